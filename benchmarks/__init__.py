@@ -1,0 +1,1 @@
+"""Benchmarks of flexobs, run by ``make bench`` (``python -m benchmarks``)."""

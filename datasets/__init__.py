@@ -1,0 +1,1 @@
+"""Data: exact-kinematics simulation of gyro outputs, and atomic file output."""

@@ -1,0 +1,1 @@
+"""The ``flexobs`` command line, the paper reproduction and the reports."""

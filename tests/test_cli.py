@@ -1,0 +1,88 @@
+"""The command line: JSON contract, help and version everywhere, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import flexobs
+from flexobs.experiments.cli import build_parser, main
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "flexobs", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_paper_json_contract() -> None:
+    proc = _run("paper", "--json")
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout)  # stdout holds the JSON and nothing else
+    assert [r["case"] for r in rows] == [
+        "sensor-level",
+        "system-level-constant",
+        "system-level-sinusoidal",
+    ]
+    for r in rows:
+        assert set(r) == {
+            "case",
+            "axis",
+            "paper_deg_per_hr",
+            "formula_deg_per_hr",
+            "simulated_deg_per_hr",
+            "note",
+        }
+        assert abs(r["simulated_deg_per_hr"] / r["formula_deg_per_hr"] - 1) < 0.01
+
+
+def test_paper_table_and_options(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["paper", "--case", "system-level-sinusoidal", "--sinusoid-phase-deg", "90"]) == 0
+    out = capsys.readouterr().out
+    assert "system-level-sinusoidal" in out and "sensor-level" not in out
+    assert "inputs differ" in out
+
+
+def test_version_and_help_on_every_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = build_parser()
+    commands = list(parser._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+    for argv in ([], *([c] for c in commands)):
+        for flag in ("--help", "--version"):
+            with pytest.raises(SystemExit) as exc:
+                main([*argv, flag])
+            assert exc.value.code == 0
+    assert flexobs.__version__ in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["nonsense"], "invalid choice"),
+        (["paper", "--bogus"], "unrecognized arguments"),
+        (["paper", "--sinusoid-accel-g", "lots"], "invalid float value"),
+        (["paper", "--sinusoid-accel-g", "-3"], "--sinusoid-accel-g"),
+        (["paper", "--sensor-dither-hz", "nan"], "finite"),
+        (["paper", "--constant-accel-axis", "w"], "invalid choice"),
+        (["paper", "--samples-per-period", "6"], "multiple of 4"),
+        (
+            ["paper", "--constant-coning-drift-deg-per-hr", "90000", "--constant-coning-hz", "0.1"],
+            "cone angle",
+        ),
+    ],
+)
+def test_user_mistakes_give_one_line_and_status_2(argv: list[str], needle: str) -> None:
+    proc = _run(*argv)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("flexobs"), proc.stderr
+    assert "error:" in lines[0] and needle in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_no_command_is_a_usage_error() -> None:
+    proc = _run()
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
