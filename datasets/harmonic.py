@@ -31,16 +31,15 @@ from flexobs.models.attitude import ConingAlgorithm, update_rotvecs
 from flexobs.models.flexure import (
     FlexureCoefficients,
     dither_rotvec,
+    dithered_frame_rate,
     sensed_rate_exact,
     sensed_rate_first_order,
 )
 from flexobs.models.rotations import (
-    body_rate,
     quat_conjugate,
     quat_cumprod,
     quat_multiply,
     quat_to_rotvec,
-    rotvec_to_dcm,
     rotvec_to_quat,
 )
 from flexobs.models.vibration import HarmonicMotion
@@ -129,9 +128,7 @@ class DitheredGyro:
             phi, phi_dot = dither_rotvec(
                 t, self.amplitude, self.frequency_hz, self.gamma_x, self.gamma_y
             )
-            C_fc = np.swapaxes(rotvec_to_dcm(phi), -1, -2)
-            w_cf_f = body_rate(phi, phi_dot)
-            w_if_f = np.einsum("nij,nj->ni", C_fc, w_ic_c) + w_cf_f  # eq. (11)
+            w_if_f = dithered_frame_rate(w_ic_c, phi, phi_dot)  # eq. (11)
             nu = units.HZ_TO_RAD_PER_S * self.frequency_hz
             out = w_ic_c.copy()
             out[:, 2] = w_if_f[:, 2] - self.amplitude * nu * np.cos(nu * t)

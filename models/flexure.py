@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexobs.models import units
+from flexobs.models.rotations import body_rate, rotvec_to_dcm
 
 FloatArray = NDArray[np.float64]
 
@@ -245,3 +246,44 @@ def dither_rotvec(
     s = amplitude * np.sin(nu * t)
     ds = amplitude * nu * np.cos(nu * t)
     return s[:, None] * axis, ds[:, None] * axis  # eq. (12), (13) when gamma is constant
+
+
+def dither_bend(beta_f: float, f_b: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Bend of the z gyro's dither axis toward x and y, eq. (10): ``gamma = beta_f * a``.
+
+    Parameters
+    ----------
+    beta_f : float
+        Dither-axis flexure constant, rad/(m/s^2).
+    f_b : array_like, shape (..., 3)
+        Specific force in the gyro's axes, m/s^2; only x and y bend the axis.
+
+    Returns
+    -------
+    gamma_x, gamma_y : ndarray, shape (...)
+    """
+    f_b = np.asarray(f_b, dtype=float)
+    return beta_f * f_b[..., 0], beta_f * f_b[..., 1]
+
+
+def dithered_frame_rate(w_ic_c: ArrayLike, phi_cf: ArrayLike, phi_cf_dot: ArrayLike) -> FloatArray:
+    """Rate of the dithered frame ``f`` in its own axes, eq. (11).
+
+    ``w_if_f = C_fc w_ic_c + w_cf_f``: the block rate turned into the dithered
+    frame by ``C_fc = exp(-[phi x])`` (not the ``I + [phi x]`` of eq. 17,
+    which is ``C_cf``), plus the dither rate of eq. (9).
+
+    Parameters
+    ----------
+    w_ic_c : array_like, shape (n, 3)
+        Block rate, rad/s.
+    phi_cf, phi_cf_dot : array_like, shape (n, 3)
+        Dither rotation vector of ``C_cf`` and its rate (:func:`dither_rotvec`).
+
+    Returns
+    -------
+    ndarray, shape (n, 3), rad/s
+    """
+    C_fc = np.swapaxes(rotvec_to_dcm(phi_cf), -1, -2)
+    w_cf_f = body_rate(phi_cf, phi_cf_dot)
+    return np.einsum("...ij,...j->...i", C_fc, np.asarray(w_ic_c, dtype=float)) + w_cf_f

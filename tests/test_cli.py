@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -86,3 +87,12 @@ def test_user_mistakes_give_one_line_and_status_2(argv: list[str], needle: str) 
 def test_no_command_is_a_usage_error() -> None:
     proc = _run()
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_unwritable_output_is_one_line(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    proc = _run("demo", "--quick", "--out", str(blocker / "out"))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(blocker) in lines[0] and "Traceback" not in proc.stderr
