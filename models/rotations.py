@@ -262,6 +262,25 @@ def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     )
 
 
+def quat_rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
+    """``C(q) @ v`` for unit quaternions (scalar-last) without forming the matrix.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+    v : array_like, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    r = q[..., :3]
+    t = 2.0 * cross(r, v)
+    return v + q[..., 3:4] * t + cross(r, t)
+
+
 def quat_conjugate(q: ArrayLike) -> FloatArray:
     """Conjugate (the inverse of a unit quaternion), scalar-last."""
     q = np.array(q, dtype=float)

@@ -1,0 +1,222 @@
+r"""Truth motion of the IMU: a nominal mission plus vibration, on an Earth model.
+
+The instrument block follows the vehicle of a :class:`~flexobs.datasets.mission.Mission`
+displaced by the vibration ``dp`` (vehicle axes) and turned by ``dphi``:
+
+.. math::
+    C_{nb} &= C_{nv}\exp([\delta\phi\times]) \\
+    v_n &= v_{v,n} + C_{nv}(\omega\times\delta p + \delta\dot p) \\
+    \dot v_n &= \dot v_{v,n} + C_{nv}\bigl(\dot\omega\times\delta p
+              + \omega\times(\omega\times\delta p) + 2\omega\times\delta\dot p
+              + \delta\ddot p\bigr)
+
+with ``omega = w_nv_v`` the vehicle's rate against the navigation frame. The
+IMU then measures
+
+.. math::
+    \omega_{ib,b} &= \omega_{vb,b} + C_{bv}\,(\omega_{nv,v} + C_{vn}\,\omega_{in,n}) \\
+    f_{ib,b} &= C_{bn}\,(\dot v_n + (2\omega_{ie,n} + \omega_{en,n})\times v_n - g_n)
+
+(``w_vb_b`` from ``dphi`` by eq. 9). Velocity, its derivative and the
+attitude are one definition, so the increments are consistent with the stored
+truth to the accuracy of the quadrature. The vehicle's position comes from
+integrating its nominal velocity once per data set (DOP853, relative
+tolerance 1e-12); the block's adds the vibration displacement to first order
+(:meth:`~flexobs.models.earth.EarthModel.displace`), which leaves the truth
+position consistent with the velocity to well below a millimetre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Final, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import OdeSolution, solve_ivp
+
+from flexobs.datasets.mission import Mission
+from flexobs.datasets.vibration import BlockMotion, VibrationSource
+from flexobs.models.earth import EarthModel
+from flexobs.models.rotations import (
+    body_rate,
+    cross,
+    quat_multiply,
+    rotvec_to_dcm,
+    rotvec_to_quat,
+)
+
+FloatArray = NDArray[np.float64]
+
+MAX_NODES: Final = 12
+
+
+def quadrature_nodes(top_frequency_hz: float, h: float, tolerance: float = 1e-10) -> int:
+    """Gauss-Legendre nodes per interval that integrate content up to ``top_frequency_hz``.
+
+    The ``n``-node rule's error for ``exp(i w t)`` over an interval ``h`` is
+    ``(w h)^(2n) (n!)^4 / ((2n + 1) ((2n)!)^3)`` relative to ``h`` (the
+    remainder term of the rule); products of two vibration components reach
+    twice the top frequency, so ``w = 4 pi top_frequency_hz``. Returns the
+    smallest ``n >= 2`` whose error is below ``tolerance``, at most
+    :data:`MAX_NODES`.
+    """
+    x = 4.0 * np.pi * top_frequency_hz * h
+    for n in range(2, MAX_NODES + 1):
+        f = math.factorial
+        if x ** (2 * n) * f(n) ** 4 / ((2 * n + 1) * f(2 * n) ** 3) < tolerance:
+            return n
+    return MAX_NODES
+
+
+class Kinematics(NamedTuple):
+    """The IMU's true motion at a set of times; shapes (n, ...)."""
+
+    position: FloatArray
+    """(lat, lon, h) or north-east-down m, (n, 3)."""
+    v_n: FloatArray
+    C_nb: FloatArray
+    w_ib_b: FloatArray
+    f_ib_b: FloatArray
+
+
+class Increments(NamedTuple):
+    """Exact IMU increments over consecutive intervals; shapes (n, 3)."""
+
+    dtheta: FloatArray
+    dv: FloatArray
+    dphi: FloatArray
+    """Integral of the products ``f_i w_i`` over each interval (the flexure regressor)."""
+
+
+@dataclass(frozen=True)
+class TruthTrajectory:
+    """The true motion of the IMU over a mission.
+
+    Parameters
+    ----------
+    mission : Mission
+    earth : EarthModel
+    start : array_like, shape (3,)
+        Start position in the Earth model's coordinates.
+    vibration : sequence of VibrationSource
+    """
+
+    mission: Mission
+    earth: EarthModel
+    start: FloatArray
+    vibration: tuple[VibrationSource, ...] = ()
+    _path: OdeSolution = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", np.asarray(self.start, dtype=float))
+        object.__setattr__(self, "_path", self._integrate_path())
+
+    def _integrate_path(self) -> OdeSolution:
+        def rhs(t: float, p: FloatArray) -> FloatArray:
+            v = self.mission.state(np.array([t])).v_n[0]
+            return self.earth.position_rate(p, v)
+
+        scale = np.abs(self.earth.position_rate(self.start, np.ones(3)))
+        sol = solve_ivp(
+            rhs,
+            (0.0, self.mission.duration),
+            self.start,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-9 * np.maximum(scale, 1e-12),
+            dense_output=True,
+        )
+        if not sol.success or sol.sol is None:
+            raise RuntimeError(f"nominal path integration failed: {sol.message}")
+        path: OdeSolution = sol.sol
+        return path
+
+    def vehicle_position(self, t: FloatArray) -> FloatArray:
+        """Nominal vehicle position at ``t``, (n, 3)."""
+        return np.asarray(self._path(t), dtype=float).T
+
+    def block_motion(self, t: FloatArray) -> BlockMotion:
+        out = BlockMotion.zeros(t.shape[0])
+        for source in self.vibration:
+            out = out + source.motion(t)
+        return out
+
+    def kinematics(self, t: FloatArray) -> Kinematics:
+        """Position, velocity, attitude, body rate and specific force at ``t``."""
+        t = np.asarray(t, dtype=float)
+        veh = self.mission.state(t)
+        vib = self.block_motion(t)
+        C_nv = veh.C_nv
+        w, w_dot = veh.w_nv_v, veh.w_nv_v_dot
+        w_x_dp = cross(w, vib.dp)
+        rel_v = w_x_dp + vib.dp_dot
+        rel_a = cross(w_dot, vib.dp) + cross(w, w_x_dp) + 2.0 * cross(w, vib.dp_dot) + vib.dp_ddot
+        v_n = veh.v_n + np.einsum("nij,nj->ni", C_nv, rel_v)
+        a_n = veh.a_n + np.einsum("nij,nj->ni", C_nv, rel_a)
+        dr_n = np.einsum("nij,nj->ni", C_nv, vib.dp)
+        position = self.earth.displace(self.vehicle_position(t), dr_n)
+        lat, h = self.earth.lat_h(position)
+        w_ie_n = self.earth.earth_rate_n(lat)
+        w_en_n = self.earth.transport_rate_n(lat, h, v_n)
+        C_vb = rotvec_to_dcm(vib.dphi)
+        C_nb = C_nv @ C_vb
+        w_in_v = w + np.einsum("nji,nj->ni", C_nv, w_ie_n + w_en_n)
+        w_ib_b = body_rate(vib.dphi, vib.dphi_dot) + np.einsum("nji,nj->ni", C_vb, w_in_v)
+        f_n = a_n + cross(2.0 * w_ie_n + w_en_n, v_n) - self.earth.gravity_n(lat, h)
+        f_ib_b = np.einsum("nji,nj->ni", C_nb, f_n)
+        return Kinematics(position, v_n, C_nb, w_ib_b, f_ib_b)
+
+    def increments(
+        self, t_end: FloatArray, h: float, nodes: int = 4, pieces: int = 1
+    ) -> Increments:
+        """Increments over ``(t_end - h, t_end]`` by Gauss-Legendre quadrature.
+
+        Each interval is cut into ``pieces`` equal parts with ``nodes`` nodes
+        each; a part integrates polynomials of degree ``2 nodes - 1`` exactly.
+        With random vibration, cut at the spline knots (``pieces`` = knot rate
+        / sample rate, knots on the sample grid): the spline's derivatives jump
+        there, and a rule spanning a jump is only as accurate as the jump allows.
+        :func:`quadrature_nodes` picks the nodes for a vibration band.
+        """
+        t_end = np.asarray(t_end, dtype=float)
+        n = t_end.shape[0]
+        x, weights = np.polynomial.legendre.leggauss(nodes)
+        hp = h / pieces
+        offsets = (hp * (np.arange(pieces)[:, None] + 0.5 * (x + 1.0))).ravel()
+        t = (t_end - h)[:, None] + offsets
+        m = offsets.size
+        k = self.kinematics(t.ravel())
+        w = k.w_ib_b.reshape(n, m, 3)
+        f = k.f_ib_b.reshape(n, m, 3)
+        wt = np.tile(0.5 * hp * weights, pieces)
+        return Increments(
+            np.einsum("j,njk->nk", wt, w),
+            np.einsum("j,njk->nk", wt, f),
+            np.einsum("j,njk->nk", wt, f * w),
+        )
+
+    def attitude_quat(self, t: FloatArray) -> FloatArray:
+        """``C_nb`` as scalar-last quaternions at ``t``, (n, 4), without forming matrices."""
+        veh = self.mission.state(t)
+        roll, pitch, yaw = veh.euler.T
+        q = _euler_quat(roll, pitch, yaw)
+        vib = self.block_motion(np.asarray(t, dtype=float))
+        return quat_multiply(q, rotvec_to_quat(vib.dphi))
+
+
+def _euler_quat(roll: FloatArray, pitch: FloatArray, yaw: FloatArray) -> FloatArray:
+    """Quaternion of ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
+    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+    cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+    return np.stack(
+        (
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ),
+        axis=-1,
+    )

@@ -1,0 +1,953 @@
+r"""Truth model of a ring-laser-gyro IMU: exact increments in, sensor outputs out.
+
+This is the *truth* model a simulator uses to corrupt exact IMU increments into
+what a real IMU would put out. It is a self-contained description of the
+sensors; estimators carry their own (possibly deliberately wrong) estimation
+model and must not import the internals of this one.
+
+Three layers, kept apart:
+
+:class:`ImuErrorSpec`
+    The statistical description a scenario or a data sheet gives
+    (:class:`GyroSpec`, :class:`AccelSpec`, the system-level
+    :class:`~flexobs.models.flexure.FlexureCoefficients` and one
+    :class:`SensorLevelFlexure` per gyro), SI throughout. Presets for
+    typical grades: :meth:`ImuErrorSpec.preset`.
+:class:`ImuErrorTruth`
+    The actual values of one IMU, drawn once from a spec with
+    ``spec.draw(rng)``: turn-on biases, scale factors, misalignments,
+    g-sensitivity, plus the spec's noise densities and flexure.
+:class:`ImuCorruptor`
+    Applies a truth to a run, chunk by chunk, carrying the Gauss-Markov
+    states, the quantization remainders and the random streams, so that any
+    chunking gives bit-identical output.
+
+Model per sample ``k`` of length ``h`` (order of operations)
+------------------------------------------------------------
+Gyro, angle increments in rad::
+
+    dtheta_f = dtheta + dphi @ B                       # 1. system-level flexure
+    dtheta_s = dtheta_f + dtheta_f @ (diag(sf) + M).T  # 2. scale factor, misalignment
+    dtheta_b = dtheta_s + (b + b_gm[k] + G f_mean) h   # 3. biases over the sample
+    dtheta_n = dtheta_b + arw sqrt(h) w[k]             # 4. angle random walk
+    dtheta_meas = quantize(dtheta_n)                   # 5. RLG pulses
+
+Accelerometer, velocity increments in m/s::
+
+    dv_s = dv + dv @ (diag(sf_a) + M_a).T
+    dv_b = dv_s + (b_a + b_gm_a[k]) h
+    dv_n = dv_b + vrw sqrt(h) w_a[k]
+    dv_meas = quantize(dv_n)
+
+* ``dphi[k, i]`` is the integral over sample ``k`` of ``f_i w_i`` (body axis
+  ``i``) formed by the simulator from the continuous truth; ``B[i, j] =
+  beta_ij`` (:meth:`FlexureCoefficients.matrix`). The product must come from
+  the high-rate truth: the product of sample means is not the mean of the
+  product, and the rectified part lives at the vibration frequency
+  (``physics.md``).
+* ``M[j, i]`` (zero diagonal) is how much of body axis ``i`` sensor ``j``
+  senses; ``G[j, i]`` is the bias of gyro ``j`` per m/s^2 along ``i``.
+* The bias terms are rates; each is integrated over its sample, which is why
+  they enter multiplied by ``h``. ``f_mean = dv / h`` is the mean exact
+  specific force of the sample. The Gauss-Markov bias is the exact discrete
+  first-order process at the sample instants, held over each sample:
+  ``x[k+1] = exp(-h/tau) x[k] + sigma sqrt(1 - exp(-2h/tau)) w[k]`` with a
+  stationary start ``x[0] ~ N(0, sigma^2)``.
+* ``G`` is the drawn g-sensitivity plus the equivalent of sensor-level
+  flexure (:func:`sensor_level_g_matrix`).
+* Quantization rounds the running sum of the pre-quantization increments to
+  whole pulses and outputs the change in pulse count, so the sum of the
+  outputs never differs from the sum of what went in by more than half a
+  pulse, however long the run and however it is chunked.
+
+Every error term is off when its value is zero; a spec or truth made with no
+arguments is a perfect IMU whose output equals its input exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import lfilter
+
+from flexobs.models import units
+from flexobs.models.closed_forms import sensor_level_drift
+from flexobs.models.flexure import BETA_NAMES, FlexureCoefficients
+
+FloatArray = NDArray[np.float64]
+
+AXES: Final = "xyz"
+
+DITHER_FRAME_AXES: Final = ((1, 2, 0), (2, 0, 1), (0, 1, 2))
+"""Body axes of each gyro's own ``(x', y', z')`` frame, ``z'`` its sensing and dither axis.
+
+Gyro ``j``'s frame is the cyclic permutation of the body axes that puts ``z'``
+on body axis ``j`` (``x`` gyro: ``x' = y, y' = z``; ``y`` gyro: ``x' = z,
+y' = x``; ``z`` gyro: the body axes), so each stays right-handed and the
+``z`` gyro is the paper's case, eqs. (10)-(20).
+"""
+
+NOISE_STREAMS: Final = ("gyro_arw", "accel_vrw", "gyro_gm", "accel_gm", "gm_initial")
+"""The independent random streams of :class:`ImuCorruptor`, in spawn order."""
+
+
+def _check_finite(owner: str, name: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
+
+
+def _check_nonnegative(owner: str, name: str, value: float) -> None:
+    _check_finite(owner, name, value)
+    if value < 0.0:
+        raise ValueError(f"{owner}.{name} must be >= 0, got {value!r}")
+
+
+def _check_correlation_time(owner: str, sigma_name: str, sigma: float, tau: float) -> None:
+    _check_finite(owner, "bias_correlation_time", tau)
+    if sigma > 0.0 and tau <= 0.0:
+        raise ValueError(
+            f"{owner}.bias_correlation_time must be > 0 when {owner}.{sigma_name} > 0, got {tau!r}"
+        )
+    if tau < 0.0:
+        raise ValueError(f"{owner}.bias_correlation_time must be >= 0, got {tau!r}")
+
+
+# --- statistical description ------------------------------------------------------------------
+
+
+def _validate_triad_spec(spec: GyroSpec | AccelSpec) -> None:
+    """Coerce a sensor spec's fields to float and check them, naming the bad one."""
+    name = type(spec).__name__
+    for f in fields(spec):
+        object.__setattr__(spec, f.name, float(getattr(spec, f.name)))
+        if f.name != "bias_correlation_time":
+            _check_nonnegative(name, f.name, getattr(spec, f.name))
+    _check_correlation_time(
+        name, "bias_instability", spec.bias_instability, spec.bias_correlation_time
+    )
+
+
+@dataclass(frozen=True)
+class GyroSpec:
+    """Statistical description of a gyro triad, SI; the same for all three axes.
+
+    Zero switches a term off. Build it from data-sheet units with
+    :meth:`from_datasheet`.
+
+    Parameters
+    ----------
+    bias_sigma : float
+        Turn-on bias repeatability, rad/s: each axis's constant bias is drawn
+        from ``N(0, bias_sigma^2)``.
+    bias_instability : float
+        Stationary standard deviation of the first-order Gauss-Markov bias,
+        rad/s. (This is the Gauss-Markov sigma itself, not an Allan-plot
+        minimum: the Allan deviation of such a process peaks at about 0.62
+        sigma, near 1.9 correlation times.)
+    bias_correlation_time : float
+        Correlation time of that process, s; must be > 0 when
+        ``bias_instability > 0``.
+    arw : float
+        Angle random walk, rad/sqrt(s) (root-PSD of the white rate noise).
+    scale_factor_sigma : float
+        Scale-factor error, dimensionless, drawn per axis.
+    misalignment_sigma : float
+        Misalignment, rad, drawn per off-diagonal entry.
+    g_sensitivity_sigma : float
+        g-sensitive bias, (rad/s)/(m/s^2), drawn per entry of ``G``.
+    quantization : float
+        Angle per output pulse, rad (an RLG's pulse weight).
+    """
+
+    bias_sigma: float = 0.0
+    bias_instability: float = 0.0
+    bias_correlation_time: float = 0.0
+    arw: float = 0.0
+    scale_factor_sigma: float = 0.0
+    misalignment_sigma: float = 0.0
+    g_sensitivity_sigma: float = 0.0
+    quantization: float = 0.0
+
+    def __post_init__(self) -> None:
+        _validate_triad_spec(self)
+
+    @classmethod
+    def from_datasheet(
+        cls,
+        *,
+        bias_deg_per_hr: float = 0.0,
+        bias_instability_deg_per_hr: float = 0.0,
+        bias_correlation_time_s: float = 0.0,
+        arw_deg_per_sqrt_hr: float = 0.0,
+        scale_factor_ppm: float = 0.0,
+        misalignment_arcsec: float = 0.0,
+        g_sensitivity_deg_per_hr_per_g: float = 0.0,
+        quantization_arcsec: float = 0.0,
+    ) -> GyroSpec:
+        """Build from data-sheet units (1-sigma values)."""
+        return cls(
+            bias_sigma=bias_deg_per_hr * units.DEG_PER_HR,
+            bias_instability=bias_instability_deg_per_hr * units.DEG_PER_HR,
+            bias_correlation_time=bias_correlation_time_s,
+            arw=arw_deg_per_sqrt_hr * units.DEG_PER_SQRT_HR,
+            scale_factor_sigma=scale_factor_ppm * units.PPM,
+            misalignment_sigma=misalignment_arcsec * units.ARCSEC,
+            g_sensitivity_sigma=g_sensitivity_deg_per_hr_per_g * units.DEG_PER_HR / units.G0,
+            quantization=quantization_arcsec * units.ARCSEC,
+        )
+
+
+@dataclass(frozen=True)
+class AccelSpec:
+    """Statistical description of an accelerometer triad, SI; the same for all axes.
+
+    Parameters
+    ----------
+    bias_sigma : float
+        Turn-on bias repeatability, m/s^2.
+    bias_instability : float
+        Gauss-Markov bias sigma, m/s^2.
+    bias_correlation_time : float
+        Its correlation time, s (> 0 when ``bias_instability > 0``).
+    vrw : float
+        Velocity random walk, m/s/sqrt(s), i.e. (m/s^2)/sqrt(Hz).
+    scale_factor_sigma : float
+        Scale-factor error, dimensionless.
+    misalignment_sigma : float
+        Misalignment, rad.
+    quantization : float
+        Velocity per output pulse, m/s.
+    """
+
+    bias_sigma: float = 0.0
+    bias_instability: float = 0.0
+    bias_correlation_time: float = 0.0
+    vrw: float = 0.0
+    scale_factor_sigma: float = 0.0
+    misalignment_sigma: float = 0.0
+    quantization: float = 0.0
+
+    def __post_init__(self) -> None:
+        _validate_triad_spec(self)
+
+    @classmethod
+    def from_datasheet(
+        cls,
+        *,
+        bias_micro_g: float = 0.0,
+        bias_instability_micro_g: float = 0.0,
+        bias_correlation_time_s: float = 0.0,
+        vrw_micro_g_per_sqrt_hz: float = 0.0,
+        scale_factor_ppm: float = 0.0,
+        misalignment_arcsec: float = 0.0,
+        quantization_m_per_s: float = 0.0,
+    ) -> AccelSpec:
+        """Build from data-sheet units (1-sigma values)."""
+        return cls(
+            bias_sigma=bias_micro_g * units.MICRO_G,
+            bias_instability=bias_instability_micro_g * units.MICRO_G,
+            bias_correlation_time=bias_correlation_time_s,
+            vrw=vrw_micro_g_per_sqrt_hz * units.MICRO_G_PER_SQRT_HZ,
+            scale_factor_sigma=scale_factor_ppm * units.PPM,
+            misalignment_sigma=misalignment_arcsec * units.ARCSEC,
+            quantization=quantization_m_per_s,
+        )
+
+
+@dataclass(frozen=True)
+class SensorLevelFlexure:
+    r"""Sensor-level flexure of one dithered gyro, through its eq. (20) equivalent.
+
+    The dither axis bends under the acceleration across it,
+    ``gamma = beta_f * a`` (eq. 10), and with coning of the block at the
+    dither frequency the gyro's output rectifies into
+    ``(alpha nu eps / 2)(gamma_x cos tau0 - gamma_y sin tau0)`` (eq. 20, sign
+    per ``docs/conventions.md``): a bias linear in the acceleration, i.e. a
+    g-sensitive bias. Simulating the dither itself needs sample rates well
+    above the dither frequency (tens of kHz for 300-500 Hz dither), so data
+    sets at kHz rates use this equivalent (:meth:`g_coefficients`).
+
+    ``x'`` and ``y'`` are the gyro's own axes (:data:`DITHER_FRAME_AXES`).
+    ``coning_amplitude`` and ``tau0`` describe the block's coning at the
+    dither frequency, held constant here. Zero ``beta_f`` (or amplitude) is off.
+
+    Parameters
+    ----------
+    amplitude : float
+        Dither amplitude ``alpha``, rad.
+    frequency_hz : float
+        Dither frequency, Hz.
+    coning_amplitude : float
+        Coning amplitude ``eps`` at the dither frequency, rad.
+    tau0 : float
+        Phase of the coning against the dither, rad.
+    beta_f : float
+        Dither-axis flexure constant, rad/(m/s^2).
+    """
+
+    amplitude: float = 0.0
+    frequency_hz: float = 0.0
+    coning_amplitude: float = 0.0
+    tau0: float = 0.0
+    beta_f: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, float(getattr(self, f.name)))
+        for name in ("amplitude", "frequency_hz", "coning_amplitude"):
+            _check_nonnegative("SensorLevelFlexure", name, getattr(self, name))
+        _check_finite("SensorLevelFlexure", "tau0", self.tau0)
+        _check_finite("SensorLevelFlexure", "beta_f", self.beta_f)
+
+    def g_coefficients(self) -> FloatArray:
+        """Drift per unit acceleration along the gyro's ``x'`` and ``y'``, (rad/s)/(m/s^2).
+
+        Eq. (20) is linear in ``gamma``, so the two coefficients are
+        :func:`~flexobs.models.closed_forms.sensor_level_drift` at a unit bend
+        per m/s^2 along each axis.
+
+        Returns
+        -------
+        ndarray, shape (2,)
+        """
+        args = (self.amplitude, self.frequency_hz, self.coning_amplitude)
+        return np.array(
+            [
+                sensor_level_drift(*args, self.beta_f, 0.0, self.tau0),
+                sensor_level_drift(*args, 0.0, self.beta_f, self.tau0),
+            ]
+        )
+
+
+def _no_sensor_level() -> tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]:
+    return (SensorLevelFlexure(), SensorLevelFlexure(), SensorLevelFlexure())
+
+
+def sensor_level_g_matrix(parts: tuple[SensorLevelFlexure, ...]) -> FloatArray:
+    """Equivalent g-sensitivity of sensor-level flexure, (rad/s)/(m/s^2).
+
+    Parameters
+    ----------
+    parts : tuple of 3 SensorLevelFlexure
+        One per gyro x, y, z.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        ``G[j, i]``: drift of gyro ``j`` per m/s^2 of specific force along
+        body axis ``i``; non-zero only across each gyro's dither axis.
+    """
+    G = np.zeros((3, 3))
+    for j, part in enumerate(parts):
+        ax, ay, _ = DITHER_FRAME_AXES[j]
+        G[j, ax], G[j, ay] = part.g_coefficients()
+    return G
+
+
+def _check_flexure(beta: FlexureCoefficients, owner: str) -> None:
+    for name in BETA_NAMES:
+        _check_finite(owner, f"flexure.{name}", getattr(beta, name))
+
+
+@dataclass(frozen=True)
+class ImuErrorSpec:
+    """Statistical description of an RLG IMU's errors, SI.
+
+    ``ImuErrorSpec()`` is a perfect IMU; :meth:`preset` gives typical grades.
+    The flexure parts are given, not drawn: the true ``beta`` of a simulation
+    is stated by its scenario.
+
+    Parameters
+    ----------
+    gyro : GyroSpec
+    accel : AccelSpec
+    flexure : FlexureCoefficients
+        System-level flexure, rad/(m/s^2).
+    sensor_level : tuple of 3 SensorLevelFlexure
+        Sensor-level flexure of the x, y and z gyro.
+    """
+
+    gyro: GyroSpec = field(default_factory=GyroSpec)
+    accel: AccelSpec = field(default_factory=AccelSpec)
+    flexure: FlexureCoefficients = field(default_factory=FlexureCoefficients)
+    sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure] = field(
+        default_factory=_no_sensor_level
+    )
+
+    PRESETS: ClassVar[tuple[str, ...]] = ("navigation", "tactical", "industrial", "consumer")
+
+    def __post_init__(self) -> None:
+        _check_flexure(self.flexure, "ImuErrorSpec")
+        if len(self.sensor_level) != 3:
+            raise ValueError(
+                f"ImuErrorSpec.sensor_level must hold 3 SensorLevelFlexure, "
+                f"got {len(self.sensor_level)}"
+            )
+
+    # --- presets: rounded figures typical of each grade's data sheets, not any one product ---
+
+    @classmethod
+    def preset(cls, name: str = "navigation", **overrides: Any) -> ImuErrorSpec:
+        """A typical grade by name (one of :attr:`PRESETS`); fields can be overridden.
+
+        >>> ImuErrorSpec.preset("tactical", flexure=FlexureCoefficients()).gyro.arw > 0
+        True
+        """
+        makers: dict[str, Callable[..., ImuErrorSpec]] = {
+            "navigation": cls.navigation,
+            "tactical": cls.tactical,
+            "industrial": cls.industrial,
+            "consumer": cls.consumer,
+        }
+        if name not in makers:
+            raise ValueError(f"unknown IMU preset {name!r}; expected one of {', '.join(makers)}")
+        return makers[name](**overrides)
+
+    @classmethod
+    def navigation(
+        cls,
+        *,
+        flexure: FlexureCoefficients | None = None,
+        sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
+        | None = None,
+    ) -> ImuErrorSpec:
+        """Navigation-grade dithered RLG IMU (``physics.md``, "Typical magnitudes").
+
+        Gyro: turn-on bias 0.005 deg/hr, Gauss-Markov 0.003 deg/hr over 3600 s,
+        ARW 0.002 deg/sqrt(hr), scale factor 3 ppm, misalignment 3 arcsec,
+        pulse 1.5 arcsec, no g-sensitivity (an RLG has no proof mass; its
+        g-dependent errors are the flexure terms). Accelerometer: bias
+        25 micro-g, Gauss-Markov 5 micro-g over 600 s, VRW 10 micro-g/sqrt(Hz),
+        scale factor 50 ppm, misalignment 5 arcsec, no quantization.
+        Flexure: all six ``beta_ij`` 0.3 arcsec/g (the paper's value, inside the
+        typical 0.1-2 arcsec/g) unless given; sensor level off unless given.
+        """
+        return cls(
+            gyro=GyroSpec.from_datasheet(
+                bias_deg_per_hr=0.005,
+                bias_instability_deg_per_hr=0.003,
+                bias_correlation_time_s=3600.0,
+                arw_deg_per_sqrt_hr=0.002,
+                scale_factor_ppm=3.0,
+                misalignment_arcsec=3.0,
+                quantization_arcsec=1.5,
+            ),
+            accel=AccelSpec.from_datasheet(
+                bias_micro_g=25.0,
+                bias_instability_micro_g=5.0,
+                bias_correlation_time_s=600.0,
+                vrw_micro_g_per_sqrt_hz=10.0,
+                scale_factor_ppm=50.0,
+                misalignment_arcsec=5.0,
+            ),
+            flexure=FlexureCoefficients.uniform_arcsec_per_g(0.3) if flexure is None else flexure,
+            sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
+        )
+
+    @classmethod
+    def tactical(
+        cls,
+        *,
+        flexure: FlexureCoefficients | None = None,
+        sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
+        | None = None,
+    ) -> ImuErrorSpec:
+        """Tactical grade (small RLG/FOG): ~1 deg/hr gyro bias, ~1 mg accelerometer bias.
+
+        Gyro: bias 1 deg/hr, Gauss-Markov 0.3 deg/hr over 300 s, ARW
+        0.1 deg/sqrt(hr), scale factor 100 ppm, misalignment 100 arcsec,
+        g-sensitivity 1 deg/hr/g. Accelerometer: bias 1000 micro-g,
+        Gauss-Markov 100 micro-g over 300 s, VRW 50 micro-g/sqrt(Hz), scale
+        factor 300 ppm, misalignment 100 arcsec. No quantization (digital
+        outputs finer than the noise); flexure off unless given.
+        """
+        return cls(
+            gyro=GyroSpec.from_datasheet(
+                bias_deg_per_hr=1.0,
+                bias_instability_deg_per_hr=0.3,
+                bias_correlation_time_s=300.0,
+                arw_deg_per_sqrt_hr=0.1,
+                scale_factor_ppm=100.0,
+                misalignment_arcsec=100.0,
+                g_sensitivity_deg_per_hr_per_g=1.0,
+            ),
+            accel=AccelSpec.from_datasheet(
+                bias_micro_g=1000.0,
+                bias_instability_micro_g=100.0,
+                bias_correlation_time_s=300.0,
+                vrw_micro_g_per_sqrt_hz=50.0,
+                scale_factor_ppm=300.0,
+                misalignment_arcsec=100.0,
+            ),
+            flexure=FlexureCoefficients() if flexure is None else flexure,
+            sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
+        )
+
+    @classmethod
+    def industrial(
+        cls,
+        *,
+        flexure: FlexureCoefficients | None = None,
+        sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
+        | None = None,
+    ) -> ImuErrorSpec:
+        """Industrial grade (good MEMS): ~10 deg/hr gyro bias, a few mg accelerometer bias.
+
+        Gyro: bias 10 deg/hr, Gauss-Markov 3 deg/hr over 100 s, ARW
+        0.3 deg/sqrt(hr), scale factor 500 ppm, misalignment 300 arcsec,
+        g-sensitivity 10 deg/hr/g. Accelerometer: bias 3000 micro-g,
+        Gauss-Markov 300 micro-g over 100 s, VRW 100 micro-g/sqrt(Hz), scale
+        factor 1000 ppm, misalignment 300 arcsec. No quantization; flexure off
+        unless given.
+        """
+        return cls(
+            gyro=GyroSpec.from_datasheet(
+                bias_deg_per_hr=10.0,
+                bias_instability_deg_per_hr=3.0,
+                bias_correlation_time_s=100.0,
+                arw_deg_per_sqrt_hr=0.3,
+                scale_factor_ppm=500.0,
+                misalignment_arcsec=300.0,
+                g_sensitivity_deg_per_hr_per_g=10.0,
+            ),
+            accel=AccelSpec.from_datasheet(
+                bias_micro_g=3000.0,
+                bias_instability_micro_g=300.0,
+                bias_correlation_time_s=100.0,
+                vrw_micro_g_per_sqrt_hz=100.0,
+                scale_factor_ppm=1000.0,
+                misalignment_arcsec=300.0,
+            ),
+            flexure=FlexureCoefficients() if flexure is None else flexure,
+            sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
+        )
+
+    @classmethod
+    def consumer(
+        cls,
+        *,
+        flexure: FlexureCoefficients | None = None,
+        sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
+        | None = None,
+    ) -> ImuErrorSpec:
+        """Consumer MEMS: hundreds of deg/hr gyro bias, several mg accelerometer bias.
+
+        Gyro: bias 300 deg/hr, Gauss-Markov 30 deg/hr over 100 s, ARW
+        1 deg/sqrt(hr), scale factor 10000 ppm (1 %), misalignment 3600 arcsec
+        (1 deg), g-sensitivity 100 deg/hr/g. Accelerometer: bias 5000 micro-g,
+        Gauss-Markov 500 micro-g over 100 s, VRW 200 micro-g/sqrt(Hz), scale
+        factor 5000 ppm, misalignment 3600 arcsec. No quantization; flexure
+        off unless given. Errors of this size hide every flexure effect.
+        """
+        return cls(
+            gyro=GyroSpec.from_datasheet(
+                bias_deg_per_hr=300.0,
+                bias_instability_deg_per_hr=30.0,
+                bias_correlation_time_s=100.0,
+                arw_deg_per_sqrt_hr=1.0,
+                scale_factor_ppm=10000.0,
+                misalignment_arcsec=3600.0,
+                g_sensitivity_deg_per_hr_per_g=100.0,
+            ),
+            accel=AccelSpec.from_datasheet(
+                bias_micro_g=5000.0,
+                bias_instability_micro_g=500.0,
+                bias_correlation_time_s=100.0,
+                vrw_micro_g_per_sqrt_hz=200.0,
+                scale_factor_ppm=5000.0,
+                misalignment_arcsec=3600.0,
+            ),
+            flexure=FlexureCoefficients() if flexure is None else flexure,
+            sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
+        )
+
+    def draw(self, rng: np.random.Generator) -> ImuErrorTruth:
+        """Draw the constant errors of one IMU.
+
+        Every entry is drawn from a zero-mean normal with the spec's sigma, in
+        a fixed order and always the same number of draws, so switching one
+        term off (sigma 0) leaves the values of the others unchanged.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        ImuErrorTruth
+        """
+        g, a = self.gyro, self.accel
+        off_diagonal = 1.0 - np.eye(3)
+        return ImuErrorTruth(
+            gyro_bias=g.bias_sigma * rng.standard_normal(3),
+            gyro_scale_factor=g.scale_factor_sigma * rng.standard_normal(3),
+            gyro_misalignment=g.misalignment_sigma * rng.standard_normal((3, 3)) * off_diagonal,
+            gyro_g_sensitivity=g.g_sensitivity_sigma * rng.standard_normal((3, 3)),
+            gyro_bias_instability=g.bias_instability,
+            gyro_bias_correlation_time=g.bias_correlation_time,
+            gyro_arw=g.arw,
+            gyro_quantization=g.quantization,
+            accel_bias=a.bias_sigma * rng.standard_normal(3),
+            accel_scale_factor=a.scale_factor_sigma * rng.standard_normal(3),
+            accel_misalignment=a.misalignment_sigma * rng.standard_normal((3, 3)) * off_diagonal,
+            accel_bias_instability=a.bias_instability,
+            accel_bias_correlation_time=a.bias_correlation_time,
+            accel_vrw=a.vrw,
+            accel_quantization=a.quantization,
+            flexure=self.flexure,
+            sensor_level=self.sensor_level,
+        )
+
+
+# --- the values of one IMU ----------------------------------------------------------------------
+
+_VECTORS: Final = ("gyro_bias", "gyro_scale_factor", "accel_bias", "accel_scale_factor")
+_MATRICES: Final = ("gyro_misalignment", "gyro_g_sensitivity", "accel_misalignment")
+_SCALARS: Final = (
+    "gyro_bias_instability",
+    "gyro_bias_correlation_time",
+    "gyro_arw",
+    "gyro_quantization",
+    "accel_bias_instability",
+    "accel_bias_correlation_time",
+    "accel_vrw",
+    "accel_quantization",
+)
+_SENSOR_LEVEL_FIELDS: Final = tuple(f.name for f in fields(SensorLevelFlexure))
+
+
+def _zeros3() -> FloatArray:
+    return np.zeros(3)
+
+
+def _zeros33() -> FloatArray:
+    return np.zeros((3, 3))
+
+
+@dataclass(frozen=True, eq=False)
+class ImuErrorTruth:
+    """The actual errors of one IMU, SI. Arrays are read-only copies.
+
+    Made by :meth:`ImuErrorSpec.draw`, or directly (every field defaults to
+    zero: a perfect IMU). Compare two truths through :meth:`as_dict`.
+
+    Parameters
+    ----------
+    gyro_bias : array_like, shape (3,)
+        Constant gyro bias, rad/s.
+    gyro_scale_factor : array_like, shape (3,)
+        Gyro scale-factor error, dimensionless.
+    gyro_misalignment : array_like, shape (3, 3)
+        ``M[j, i]``: part of body axis ``i`` sensed by gyro ``j``, rad; zero diagonal.
+    gyro_g_sensitivity : array_like, shape (3, 3)
+        ``G[j, i]``: bias of gyro ``j`` per m/s^2 along ``i``, (rad/s)/(m/s^2).
+    gyro_bias_instability, gyro_bias_correlation_time : float
+        Gauss-Markov sigma (rad/s) and correlation time (s).
+    gyro_arw : float
+        Angle random walk, rad/sqrt(s).
+    gyro_quantization : float
+        rad per pulse.
+    accel_bias : array_like, shape (3,)
+        m/s^2.
+    accel_scale_factor : array_like, shape (3,)
+    accel_misalignment : array_like, shape (3, 3)
+        rad, zero diagonal.
+    accel_bias_instability, accel_bias_correlation_time : float
+        m/s^2 and s.
+    accel_vrw : float
+        m/s/sqrt(s).
+    accel_quantization : float
+        m/s per pulse.
+    flexure : FlexureCoefficients
+    sensor_level : tuple of 3 SensorLevelFlexure
+    """
+
+    gyro_bias: FloatArray = field(default_factory=_zeros3)
+    gyro_scale_factor: FloatArray = field(default_factory=_zeros3)
+    gyro_misalignment: FloatArray = field(default_factory=_zeros33)
+    gyro_g_sensitivity: FloatArray = field(default_factory=_zeros33)
+    gyro_bias_instability: float = 0.0
+    gyro_bias_correlation_time: float = 0.0
+    gyro_arw: float = 0.0
+    gyro_quantization: float = 0.0
+    accel_bias: FloatArray = field(default_factory=_zeros3)
+    accel_scale_factor: FloatArray = field(default_factory=_zeros3)
+    accel_misalignment: FloatArray = field(default_factory=_zeros33)
+    accel_bias_instability: float = 0.0
+    accel_bias_correlation_time: float = 0.0
+    accel_vrw: float = 0.0
+    accel_quantization: float = 0.0
+    flexure: FlexureCoefficients = field(default_factory=FlexureCoefficients)
+    sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure] = field(
+        default_factory=_no_sensor_level
+    )
+
+    def __post_init__(self) -> None:
+        owner = "ImuErrorTruth"
+        for name, shape in [(n, (3,)) for n in _VECTORS] + [(n, (3, 3)) for n in _MATRICES]:
+            value = np.array(getattr(self, name), dtype=float)
+            if value.shape != shape:
+                raise ValueError(f"{owner}.{name} must have shape {shape}, got {value.shape}")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"{owner}.{name} must be finite")
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        for name in ("gyro_misalignment", "accel_misalignment"):
+            if np.any(np.diag(getattr(self, name)) != 0.0):
+                raise ValueError(f"{owner}.{name} must have a zero diagonal")
+        for name in _SCALARS:
+            object.__setattr__(self, name, float(getattr(self, name)))
+            if not name.endswith("correlation_time"):
+                _check_nonnegative(owner, name, getattr(self, name))
+        for sensor in ("gyro", "accel"):
+            sigma, tau = f"{sensor}_bias_instability", f"{sensor}_bias_correlation_time"
+            _check_finite(owner, tau, getattr(self, tau))
+            if getattr(self, tau) < 0.0 or (getattr(self, sigma) > 0 and getattr(self, tau) <= 0):
+                raise ValueError(
+                    f"{owner}.{tau} must be > 0 when {owner}.{sigma} > 0 (and never < 0), "
+                    f"got {getattr(self, tau)!r}"
+                )
+        _check_flexure(self.flexure, owner)
+        if len(self.sensor_level) != 3:
+            raise ValueError(f"{owner}.sensor_level must hold 3 SensorLevelFlexure")
+        object.__setattr__(self, "sensor_level", tuple(self.sensor_level))
+
+    def gyro_g_matrix(self) -> FloatArray:
+        """Total g-sensitivity: drawn ``G`` plus the sensor-level equivalent, shape (3, 3)."""
+        return self.gyro_g_sensitivity + sensor_level_g_matrix(self.sensor_level)
+
+    def as_dict(self) -> dict[str, float | FloatArray]:
+        """All values by name, SI, for storing in a data file.
+
+        Keys are the field names; flexure adds ``flexure_beta_<ij>`` (rad/(m/s^2))
+        and sensor-level flexure ``sensor_level_<field>`` as shape (3,) arrays
+        over the x, y, z gyro (units as in :class:`SensorLevelFlexure`).
+        """
+        out: dict[str, float | FloatArray] = {}
+        for name in (*_VECTORS, *_MATRICES):
+            out[name] = np.array(getattr(self, name))
+        for name in _SCALARS:
+            out[name] = getattr(self, name)
+        for name in BETA_NAMES:
+            out[f"flexure_{name}"] = float(getattr(self.flexure, name))
+        for name in _SENSOR_LEVEL_FIELDS:
+            out[f"sensor_level_{name}"] = np.array([getattr(p, name) for p in self.sensor_level])
+        return out
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> ImuErrorTruth:
+        """Inverse of :meth:`as_dict`; accepts lists (e.g. from JSON) for arrays.
+
+        Raises
+        ------
+        ValueError
+            On a missing or unknown key, naming it, or on an invalid value.
+        """
+        expected = set(cls().as_dict())
+        missing, unknown = sorted(expected - set(values)), sorted(set(values) - expected)
+        if missing:
+            raise ValueError(f"ImuErrorTruth: missing key {missing[0]!r}")
+        if unknown:
+            raise ValueError(f"ImuErrorTruth: unknown key {unknown[0]!r}")
+        sl = {n: np.asarray(values[f"sensor_level_{n}"], float) for n in _SENSOR_LEVEL_FIELDS}
+        for n, v in sl.items():
+            if v.shape != (3,):
+                raise ValueError(f"ImuErrorTruth: sensor_level_{n} must have shape (3,)")
+        parts = tuple(
+            SensorLevelFlexure(**{n: float(sl[n][j]) for n in _SENSOR_LEVEL_FIELDS})
+            for j in range(3)
+        )
+        kwargs: dict[str, Any] = {n: values[n] for n in (*_VECTORS, *_MATRICES)}
+        kwargs.update({n: float(values[n]) for n in _SCALARS})
+        return cls(
+            **kwargs,
+            flexure=FlexureCoefficients(**{n: float(values[f"flexure_{n}"]) for n in BETA_NAMES}),
+            sensor_level=(parts[0], parts[1], parts[2]),
+        )
+
+
+# --- applying a truth to a run --------------------------------------------------------------------
+
+
+def _plus_times(x: FloatArray, E: FloatArray) -> FloatArray:
+    """``x @ E.T`` row by row, as elementwise operations.
+
+    Written out instead of a BLAS product so every row is computed by the same
+    operations in the same order whatever the number of rows: a chunked run is
+    then bit-identical to a single call.
+    """
+    return x[:, 0:1] * E[:, 0] + x[:, 1:2] * E[:, 1] + x[:, 2:3] * E[:, 2]
+
+
+class _GaussMarkov:
+    """Exact discrete first-order Gauss-Markov process, three axes, state carried."""
+
+    def __init__(
+        self, sigma: float, tau: float, h: float, x0: FloatArray, rng: np.random.Generator
+    ):
+        self.on = sigma > 0.0
+        self.rng = rng
+        if not self.on:
+            return
+        self.phi = math.exp(-h / tau)
+        self.q = sigma * math.sqrt(-math.expm1(-2.0 * h / tau))
+        self.a = np.array([1.0, -self.phi])
+        self.x = sigma * x0  # value at the next sample, stationary start
+        self.zi = (self.phi * self.x)[None, :]  # lfilter state: phi * (last value)
+
+    def next(self, n: int) -> FloatArray:
+        """Values at the next ``n`` samples, shape (n, 3)."""
+        if not self.on:
+            return np.zeros((n, 3))
+        u = self.q * self.rng.standard_normal((n, 3))
+        # z[i] = u[i] + phi z[i-1], z[-1] = last value: z[i] is the value at sample i+1
+        z, zf = lfilter([1.0], self.a, u, axis=0, zi=self.zi)
+        out = np.concatenate([self.x[None, :], z[:-1]])
+        self.x, self.zi = z[-1].copy(), zf
+        return out
+
+
+class _Quantizer:
+    """Pulse output of a running sum: remainder carried across samples and chunks."""
+
+    def __init__(self, pulse: float):
+        self.pulse = pulse
+        self.total = np.zeros(3)  # running sum of the inputs
+        self.count = np.zeros(3)  # pulses put out so far (float64: exact below 2**53)
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        if self.pulse == 0.0:
+            return x
+        # sequential cumsum from the carried total: the same additions in the same
+        # order as one call over the whole run
+        total = np.cumsum(np.concatenate([self.total[None, :], x]), axis=0)[1:]
+        # round to nearest: the output sum stays within half a pulse of the input sum
+        count = np.rint(total / self.pulse)
+        pulses = np.diff(np.concatenate([self.count[None, :], count]), axis=0)
+        self.total, self.count = total[-1].copy(), count[-1].copy()
+        return pulses * self.pulse
+
+
+def _as_samples(name: str, x: ArrayLike) -> FloatArray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+class ImuCorruptor:
+    """Turns exact increments into IMU outputs with the errors of one IMU.
+
+    Feed a run chunk by chunk through :meth:`apply`; the Gauss-Markov states,
+    quantization remainders and random streams carry over, so any chunking of
+    a run gives bit-identical output and the same seed gives the same numbers.
+
+    Parameters
+    ----------
+    truth : ImuErrorTruth
+    seed : numpy.random.SeedSequence
+        Root of the noise. Its first five children (what ``seed.spawn(5)``
+        gives on a fresh SeedSequence, one per :data:`NOISE_STREAMS`) feed
+        independent generators, so switching one noise source off leaves the
+        draws of the others unchanged. They are derived without advancing the
+        seed's spawn counter, so passing the same seed object again repeats the
+        run; give each run its own seed (``SeedSequence(root).spawn(n_runs)``).
+    h : float
+        Sample interval, s.
+    """
+
+    def __init__(self, truth: ImuErrorTruth, seed: np.random.SeedSequence, h: float):
+        h = float(h)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f"ImuCorruptor: sample interval h must be finite and > 0, got {h!r}")
+        if not isinstance(seed, np.random.SeedSequence):
+            raise TypeError("ImuCorruptor: seed must be a numpy.random.SeedSequence")
+        self.truth = truth
+        self.h = h
+        children = [
+            np.random.SeedSequence(
+                seed.entropy, spawn_key=(*seed.spawn_key, i), pool_size=seed.pool_size
+            )
+            for i in range(len(NOISE_STREAMS))
+        ]
+        rngs = dict(zip(NOISE_STREAMS, map(np.random.default_rng, children), strict=True))
+        self._arw_rng, self._vrw_rng = rngs["gyro_arw"], rngs["accel_vrw"]
+        # both initial states drawn always, gyro first, so either can be switched off alone
+        x0 = rngs["gm_initial"].standard_normal((2, 3))
+        t = truth
+        self._gyro_gm = _GaussMarkov(
+            t.gyro_bias_instability, t.gyro_bias_correlation_time, h, x0[0], rngs["gyro_gm"]
+        )
+        self._accel_gm = _GaussMarkov(
+            t.accel_bias_instability, t.accel_bias_correlation_time, h, x0[1], rngs["accel_gm"]
+        )
+        self._gyro_q = _Quantizer(t.gyro_quantization)
+        self._accel_q = _Quantizer(t.accel_quantization)
+        self._gyro_E = np.diag(t.gyro_scale_factor) + t.gyro_misalignment
+        self._accel_E = np.diag(t.accel_scale_factor) + t.accel_misalignment
+        self._B = t.flexure.matrix()
+        self._G = t.gyro_g_matrix()
+        self.samples_done = 0
+        """Samples processed so far."""
+
+    def apply(
+        self, dtheta: ArrayLike, dv: ArrayLike, dphi: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """Corrupt one chunk of exact increments (model in the module docstring).
+
+        Parameters
+        ----------
+        dtheta : array_like, shape (n, 3)
+            Exact angle increments, rad (integral of the body rate over each sample).
+        dv : array_like, shape (n, 3)
+            Exact velocity increments, m/s (integral of the specific force).
+        dphi : array_like, shape (n, 3)
+            Integral over each sample of ``f_i w_i`` per body axis, (m/s^2) rad,
+            formed by the simulator from the high-rate truth.
+
+        Returns
+        -------
+        dtheta_meas : ndarray, shape (n, 3)
+            Gyro output, rad.
+        dv_meas : ndarray, shape (n, 3)
+            Accelerometer output, m/s.
+        """
+        dtheta = _as_samples("dtheta", dtheta)
+        dv = _as_samples("dv", dv)
+        dphi = _as_samples("dphi", dphi)
+        n = dtheta.shape[0]
+        if dv.shape[0] != n or dphi.shape[0] != n:
+            raise ValueError(
+                f"dtheta, dv and dphi must have the same length, got {n}, "
+                f"{dv.shape[0]}, {dphi.shape[0]}"
+            )
+        t, h = self.truth, self.h
+        if n == 0:
+            return dtheta.copy(), dv.copy()
+
+        # gyro
+        x = dtheta + _plus_times(dphi, self._B.T)  # eqs. (25)-(26) over the sample
+        x = x + _plus_times(x, self._gyro_E)
+        f_mean = dv / h
+        rate_bias = (t.gyro_bias + self._gyro_gm.next(n)) + _plus_times(f_mean, self._G)
+        x = x + rate_bias * h
+        if t.gyro_arw > 0.0:
+            x = x + (t.gyro_arw * math.sqrt(h)) * self._arw_rng.standard_normal((n, 3))
+        dtheta_meas = self._gyro_q(x)
+
+        # accelerometer
+        y = dv + _plus_times(dv, self._accel_E)
+        y = y + (t.accel_bias + self._accel_gm.next(n)) * h
+        if t.accel_vrw > 0.0:
+            y = y + (t.accel_vrw * math.sqrt(h)) * self._vrw_rng.standard_normal((n, 3))
+        dv_meas = self._accel_q(y)
+
+        self.samples_done += n
+        return dtheta_meas, dv_meas
