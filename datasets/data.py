@@ -146,6 +146,9 @@ class DatasetInfo:
     schema_version : int
     initial : dict
         Initial state and its 1-sigma where stated (SI, by name), empty otherwise.
+    phases : dict
+        Flight phases by name, each a list of ``[start, end]`` times in s
+        (empty for data without phases).
     """
 
     frame: Frame
@@ -159,3 +162,4 @@ class DatasetInfo:
     flexobs_version: str = ""
     schema_version: int = SCHEMA_VERSION
     initial: dict[str, Any] = field(default_factory=dict)
+    phases: dict[str, Any] = field(default_factory=dict)

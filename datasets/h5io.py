@@ -96,7 +96,8 @@ _POSITION_UNITS: Final[dict[str, tuple[str, str]]] = {
     "flat": ("m", "ned"),
 }
 
-_ROOT_TEXT: Final = ("scenario", "imu_model", "truth_parameters", "initial")
+_JSON_FIELDS: Final = ("imu_model", "truth_parameters", "initial", "phases")
+_ROOT_TEXT: Final = ("scenario", "imu_model", "truth_parameters", "initial", "phases")
 _ROOT_REQUIRED_ATTRS: Final = (
     "schema_version",
     "flexobs_version",
@@ -651,7 +652,7 @@ class DatasetWriter:
             raise DataError(f"not an integer ({info.seed!r})", file=file, field="/@seed")
         if info.seed is not None and info.seed < 0:
             raise DataError(f"negative ({info.seed})", file=file, field="/@seed")
-        for name in ("imu_model", "truth_parameters", "initial"):
+        for name in _JSON_FIELDS:
             _to_json(f"/{name}", getattr(info, name), file)
 
     def _write_info(self) -> None:
@@ -673,7 +674,7 @@ class DatasetWriter:
             "scenario", data=str(info.scenario_text), dtype=text, track_times=False
         )
         ds.attrs["encoding"] = "toml"
-        for name in ("imu_model", "truth_parameters", "initial"):
+        for name in _JSON_FIELDS:
             encoded = _to_json(f"/{name}", getattr(info, name), self._file_name)
             ds = h5.create_dataset(name, data=encoded, dtype=text, track_times=False)
             ds.attrs["encoding"] = "json"
@@ -915,6 +916,7 @@ class DatasetReader:
             flexobs_version=self._str_attr("flexobs_version"),
             schema_version=int(schema),
             initial=self._json("initial"),
+            phases=self._json("phases"),
         )
 
     def _str_attr(self, name: str) -> str:

@@ -13,26 +13,12 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import flexobs
+from flexobs.datasets.errors import DataError
 from flexobs.experiments import paper
-
-PROG = "flexobs"
-
-
-class UsageError(Exception):
-    """A user mistake: reported in one line, exit status 2."""
-
-    def __init__(self, message: str, prog: str = PROG) -> None:
-        super().__init__(message)
-        self.prog = prog
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message, self.prog)
-
+from flexobs.experiments.commands import PROG, Parser, UsageError
 
 _CASE_PREFIX = {
     paper.SensorLevelCase: "sensor",
@@ -163,7 +149,7 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``flexobs`` command."""
-    parser = _Parser(
+    parser = Parser(
         prog=PROG,
         description="Flexure analysis and in-flight flexure-coefficient estimation for "
         "ring-laser-gyro strapdown inertial systems.",
@@ -190,6 +176,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status
     except UsageError as exc:
         print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except DataError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""

@@ -1,0 +1,34 @@
+"""What every ``flexobs`` subcommand shares: the parser class and the user-error type.
+
+A subcommand module exposes ``register(sub)``, which adds its parser to the
+``argparse`` subparsers ``sub`` and sets ``func`` to a function taking the
+parsed arguments and returning the exit status. User mistakes raise
+:class:`UsageError` (or :class:`flexobs.datasets.errors.DataError` for bad
+input files); ``flexobs.experiments.cli.main`` turns either into one line on
+stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, NoReturn
+
+PROG = "flexobs"
+
+Subparsers = Any
+"""The object ``ArgumentParser.add_subparsers`` returns."""
+
+
+class UsageError(Exception):
+    """A user mistake: reported in one line, exit status 2."""
+
+    def __init__(self, message: str, prog: str = PROG) -> None:
+        super().__init__(message)
+        self.prog = prog
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are :class:`UsageError`, not an exit."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message, self.prog)
