@@ -50,6 +50,8 @@ from flexobs.models.rotations import (
 FloatArray = NDArray[np.float64]
 
 MAX_NODES: Final = 12
+SLOW_STEP: Final = 0.002
+"""Spacing of the vehicle terms interpolated to the quadrature nodes, s."""
 
 
 def quadrature_nodes(top_frequency_hz: float, h: float, tolerance: float = 1e-10) -> int:
@@ -79,6 +81,30 @@ class Kinematics(NamedTuple):
     C_nb: FloatArray
     w_ib_b: FloatArray
     f_ib_b: FloatArray
+    w_ie_n: FloatArray
+    """Earth rate in n, (n, 3), rad/s."""
+    w_en_n: FloatArray
+    """Rate of the navigation frame against the Earth (that of the vehicle's path), rad/s."""
+
+
+class SlowTerms(NamedTuple):
+    """The vehicle's part of the IMU's motion, in vehicle axes; shapes (n, 3).
+
+    The navigation frame follows the vehicle's nominal path: the block's
+    millimetre displacements would turn it by 1e-10 rad, so its rate is that
+    of the vehicle.
+    """
+
+    w: FloatArray
+    """``w_nv_v``, rad/s."""
+    w_dot: FloatArray
+    """Its derivative, rad/s^2."""
+    w_iv: FloatArray
+    """``w_iv_v = w_nv_v + C_vn w_in_n``, rad/s."""
+    f_v: FloatArray
+    """Vehicle specific force, m/s^2."""
+    cor_v: FloatArray
+    """``C_vn (2 w_ie_n + w_en_n)``, rad/s, for the Coriolis term of the vibration velocity."""
 
 
 class Increments(NamedTuple):
@@ -143,30 +169,55 @@ class TruthTrajectory:
             out = out + source.motion(t)
         return out
 
+    def _slow(
+        self, t: FloatArray
+    ) -> tuple[SlowTerms, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Vehicle terms at ``t``; its attitude, velocity, position; ``w_ie_n``, ``w_en_n``."""
+        veh = self.mission.state(t)
+        position = self.vehicle_position(t)
+        lat, h = self.earth.lat_h(position)
+        w_ie_n = self.earth.earth_rate_n(lat)
+        w_en_n = self.earth.transport_rate_n(lat, h, veh.v_n)
+        cor_n = 2.0 * w_ie_n + w_en_n
+        f_n = veh.a_n + cross(cor_n, veh.v_n) - self.earth.gravity_n(lat, h)
+        C = veh.C_nv
+        to_v = lambda x: np.einsum("nji,nj->ni", C, x)  # noqa: E731
+        slow = SlowTerms(
+            w=veh.w_nv_v,
+            w_dot=veh.w_nv_v_dot,
+            w_iv=veh.w_nv_v + to_v(w_ie_n + w_en_n),
+            f_v=to_v(f_n),
+            cor_v=to_v(cor_n),
+        )
+        return slow, C, veh.v_n, position, w_ie_n, w_en_n
+
+    def _measured(self, slow: SlowTerms, vib: BlockMotion | None) -> tuple[FloatArray, FloatArray]:
+        """Body rate and specific force of the block from vehicle terms and vibration."""
+        if vib is None:
+            return slow.w_iv, slow.f_v
+        w = slow.w
+        w_x_dp = cross(w, vib.dp)
+        rel_v = w_x_dp + vib.dp_dot
+        rel_a = cross(slow.w_dot, vib.dp) + cross(w, w_x_dp) + 2.0 * cross(w, vib.dp_dot)
+        rel_a += vib.dp_ddot
+        f_v = slow.f_v + rel_a + cross(slow.cor_v, rel_v)
+        C_vb = rotvec_to_dcm(vib.dphi)
+        w_ib_b = body_rate(vib.dphi, vib.dphi_dot) + np.einsum("nji,nj->ni", C_vb, slow.w_iv)
+        return w_ib_b, np.einsum("nji,nj->ni", C_vb, f_v)
+
     def kinematics(self, t: FloatArray) -> Kinematics:
         """Position, velocity, attitude, body rate and specific force at ``t``."""
         t = np.asarray(t, dtype=float)
-        veh = self.mission.state(t)
-        vib = self.block_motion(t)
-        C_nv = veh.C_nv
-        w, w_dot = veh.w_nv_v, veh.w_nv_v_dot
-        w_x_dp = cross(w, vib.dp)
-        rel_v = w_x_dp + vib.dp_dot
-        rel_a = cross(w_dot, vib.dp) + cross(w, w_x_dp) + 2.0 * cross(w, vib.dp_dot) + vib.dp_ddot
-        v_n = veh.v_n + np.einsum("nij,nj->ni", C_nv, rel_v)
-        a_n = veh.a_n + np.einsum("nij,nj->ni", C_nv, rel_a)
-        dr_n = np.einsum("nij,nj->ni", C_nv, vib.dp)
-        position = self.earth.displace(self.vehicle_position(t), dr_n)
-        lat, h = self.earth.lat_h(position)
-        w_ie_n = self.earth.earth_rate_n(lat)
-        w_en_n = self.earth.transport_rate_n(lat, h, v_n)
-        C_vb = rotvec_to_dcm(vib.dphi)
-        C_nb = C_nv @ C_vb
-        w_in_v = w + np.einsum("nji,nj->ni", C_nv, w_ie_n + w_en_n)
-        w_ib_b = body_rate(vib.dphi, vib.dphi_dot) + np.einsum("nji,nj->ni", C_vb, w_in_v)
-        f_n = a_n + cross(2.0 * w_ie_n + w_en_n, v_n) - self.earth.gravity_n(lat, h)
-        f_ib_b = np.einsum("nji,nj->ni", C_nb, f_n)
-        return Kinematics(position, v_n, C_nb, w_ib_b, f_ib_b)
+        slow, C_nv, v_v, p_v, w_ie_n, w_en_n = self._slow(t)
+        vib = self.block_motion(t) if self.vibration else None
+        w_ib_b, f_ib_b = self._measured(slow, vib)
+        if vib is None:
+            return Kinematics(p_v, v_v, C_nv, w_ib_b, f_ib_b, w_ie_n, w_en_n)
+        rel_v = cross(slow.w, vib.dp) + vib.dp_dot
+        v_n = v_v + np.einsum("nij,nj->ni", C_nv, rel_v)
+        position = self.earth.displace(p_v, np.einsum("nij,nj->ni", C_nv, vib.dp))
+        C_nb = C_nv @ rotvec_to_dcm(vib.dphi)
+        return Kinematics(position, v_n, C_nb, w_ib_b, f_ib_b, w_ie_n, w_en_n)
 
     def increments(
         self, t_end: FloatArray, h: float, nodes: int = 4, pieces: int = 1
@@ -179,23 +230,49 @@ class TruthTrajectory:
         / sample rate, knots on the sample grid): the spline's derivatives jump
         there, and a rule spanning a jump is only as accurate as the jump allows.
         :func:`quadrature_nodes` picks the nodes for a vibration band.
+
+        The vehicle terms vary slowly: they are evaluated every
+        :data:`SLOW_STEP` seconds and interpolated to the nodes by cubic
+        Lagrange polynomials, whose error (``H^4/24`` times the fourth
+        derivative) is below 1e-12 of the terms for manoeuvres of seconds.
         """
         t_end = np.asarray(t_end, dtype=float)
         n = t_end.shape[0]
         x, weights = np.polynomial.legendre.leggauss(nodes)
         hp = h / pieces
         offsets = (hp * (np.arange(pieces)[:, None] + 0.5 * (x + 1.0))).ravel()
-        t = (t_end - h)[:, None] + offsets
+        t = ((t_end - h)[:, None] + offsets).ravel()
+        slow = self._slow_interpolated(t)
+        vib = self.block_motion(t) if self.vibration else None
+        w_ib_b, f_ib_b = self._measured(slow, vib)
         m = offsets.size
-        k = self.kinematics(t.ravel())
-        w = k.w_ib_b.reshape(n, m, 3)
-        f = k.f_ib_b.reshape(n, m, 3)
+        w = w_ib_b.reshape(n, m, 3)
+        f = f_ib_b.reshape(n, m, 3)
         wt = np.tile(0.5 * hp * weights, pieces)
         return Increments(
             np.einsum("j,njk->nk", wt, w),
             np.einsum("j,njk->nk", wt, f),
             np.einsum("j,njk->nk", wt, f * w),
         )
+
+    def _slow_interpolated(self, t: FloatArray) -> SlowTerms:
+        H = SLOW_STEP
+        j0 = int(np.floor(t.min() / H)) - 1
+        j1 = int(np.floor(t.max() / H)) + 2
+        grid = H * np.arange(j0, j1 + 1, dtype=float)
+        values = np.concatenate(self._slow(grid)[0], axis=1)  # (g, 15)
+        pos = t / H - j0
+        j = np.clip(np.floor(pos).astype(np.intp), 1, grid.size - 3)
+        u = pos - j
+        # cubic Lagrange weights on the points j-1, j, j+1, j+2
+        wts = (
+            -u * (u - 1) * (u - 2) / 6,
+            (u + 1) * (u - 1) * (u - 2) / 2,
+            -(u + 1) * u * (u - 2) / 2,
+            (u + 1) * u * (u - 1) / 6,
+        )
+        out = sum(w[:, None] * values[j + k - 1] for k, w in enumerate(wts))
+        return SlowTerms(*np.split(np.asarray(out), 5, axis=1))
 
     def attitude_quat(self, t: FloatArray) -> FloatArray:
         """``C_nb`` as scalar-last quaternions at ``t``, (n, 4), without forming matrices."""

@@ -71,7 +71,10 @@ class Sinusoids:
 
     ``f_k = accel_k sin(2 pi freq t + accel_phase_k)`` (the displacement is
     ``-accel / (2 pi freq)^2`` times the same sine) and
-    ``dphi_k = rot_k sin(2 pi freq t + rot_phase_k)``.
+    ``dphi_k = rot_k sin(2 pi freq t + rot_phase_k)``. With a ``window`` the
+    tones are on between its two times and ramp on and off smoothly over
+    ``ramp`` seconds (the ramp's derivatives enter the motion exactly), as a
+    shaker dwell would.
 
     Parameters
     ----------
@@ -84,6 +87,10 @@ class Sinusoids:
         Rotation amplitudes, rad.
     rotation_phase : sequence of array_like (3,)
         rad.
+    window : (float, float), optional
+        On from the first time to the second, s.
+    ramp : float
+        s.
     """
 
     frequency_hz: tuple[float, ...]
@@ -91,6 +98,8 @@ class Sinusoids:
     accel_phase: tuple[FloatArray, ...]
     rotation: tuple[FloatArray, ...]
     rotation_phase: tuple[FloatArray, ...]
+    window: tuple[float, float] | None = None
+    ramp: float = 1.0
 
     def motion(self, t: FloatArray) -> BlockMotion:
         out = BlockMotion.zeros(t.shape[0])
@@ -113,7 +122,42 @@ class Sinusoids:
                 r * np.sin(xr),
                 r * w * np.cos(xr),
             )
-        return out
+        if self.window is None:
+            return out
+        g, dg, ddg = _window_gain(t, self.window, self.ramp)
+        g, dg, ddg = g[:, None], dg[:, None], ddg[:, None]
+        return BlockMotion(
+            g * out.dp,
+            g * out.dp_dot + dg * out.dp,
+            g * out.dp_ddot + 2 * dg * out.dp_dot + ddg * out.dp,
+            g * out.dphi,
+            g * out.dphi_dot + dg * out.dphi,
+        )
+
+
+def _window_gain(
+    t: FloatArray, window: tuple[float, float], ramp: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Smooth on/off gain over ``window`` and its first two derivatives."""
+    a, b = window
+    up = [p(np.clip((t - a) / ramp + 0.5, 0, 1)) for p in _SMOOTH]
+    down = [p(np.clip((t - b) / ramp + 0.5, 0, 1)) for p in _SMOOTH]
+    inside_up = ((t - a) / ramp + 0.5 > 0) & ((t - a) / ramp + 0.5 < 1)
+    inside_down = ((t - b) / ramp + 0.5 > 0) & ((t - b) / ramp + 0.5 < 1)
+    u0, u1, u2 = (
+        up[0],
+        np.where(inside_up, up[1], 0) / ramp,
+        np.where(inside_up, up[2], 0) / ramp**2,
+    )
+    d0 = 1 - down[0]
+    d1 = -np.where(inside_down, down[1], 0) / ramp
+    d2 = -np.where(inside_down, down[2], 0) / ramp**2
+    return u0 * d0, u1 * d0 + u0 * d1, u2 * d0 + 2 * u1 * d1 + u0 * d2
+
+
+_SMOOTH: Final = [
+    np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20]).deriv(k) for k in range(3)
+]
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from typing import Any
 
 import flexobs
 from flexobs.datasets.errors import DataError
-from flexobs.experiments import paper
+from flexobs.experiments import cmd_import, cmd_inspect, cmd_simulate, paper
 from flexobs.experiments.commands import PROG, Parser, UsageError
 
 _CASE_PREFIX = {
@@ -164,7 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (_add_paper_parser, _add_demo_parser)
+_SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
+    _add_paper_parser,
+    _add_demo_parser,
+    cmd_simulate.register,
+    cmd_inspect.register,
+    cmd_import.register,
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

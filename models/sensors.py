@@ -68,7 +68,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar, Final
 
 import numpy as np
@@ -565,6 +565,41 @@ class ImuErrorSpec:
             flexure=FlexureCoefficients() if flexure is None else flexure,
             sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
         )
+
+    def with_datasheet_overrides(
+        self,
+        *,
+        gyro_bias_deg_per_hr: float | None = None,
+        gyro_arw_deg_per_sqrt_hr: float | None = None,
+        accel_bias_micro_g: float | None = None,
+        accel_vrw_micro_g_per_sqrt_hz: float | None = None,
+    ) -> ImuErrorSpec:
+        """This spec with the figures a data sheet states most often replaced, where given."""
+        gyro: dict[str, float] = {}
+        accel: dict[str, float] = {}
+        if gyro_bias_deg_per_hr is not None:
+            gyro["bias_sigma"] = gyro_bias_deg_per_hr * units.DEG_PER_HR
+        if gyro_arw_deg_per_sqrt_hr is not None:
+            gyro["arw"] = gyro_arw_deg_per_sqrt_hr * units.DEG_PER_SQRT_HR
+        if accel_bias_micro_g is not None:
+            accel["bias_sigma"] = accel_bias_micro_g * units.MICRO_G
+        if accel_vrw_micro_g_per_sqrt_hz is not None:
+            accel["vrw"] = accel_vrw_micro_g_per_sqrt_hz * units.MICRO_G_PER_SQRT_HZ
+        return replace(self, gyro=replace(self.gyro, **gyro), accel=replace(self.accel, **accel))
+
+    def model_dict(self, grade: str) -> dict[str, Any]:
+        """The statistical model by name, SI, as a data set stores it (``imu_model``).
+
+        Keys: ``grade``, ``gyro_<field>`` and ``accel_<field>`` of :class:`GyroSpec`
+        and :class:`AccelSpec`, and ``flexure_beta_<ij>`` in rad/(m/s^2).
+        """
+        out: dict[str, Any] = {"grade": grade}
+        for name, part in (("gyro", self.gyro), ("accel", self.accel)):
+            for f in fields(part):
+                out[f"{name}_{f.name}"] = float(getattr(part, f.name))
+        for f in fields(self.flexure):
+            out[f"flexure_{f.name}"] = float(getattr(self.flexure, f.name))
+        return out
 
     def draw(self, rng: np.random.Generator) -> ImuErrorTruth:
         """Draw the constant errors of one IMU.

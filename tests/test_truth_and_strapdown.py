@@ -53,8 +53,11 @@ def test_truth_is_consistent_with_the_navigation_equations() -> None:
     k = tr.kinematics(t)
     h = 2e-5
     lat, hgt = k.position[:, 0], k.position[:, 2]
-    w_ie = earth.earth_rate_n(lat)
-    w_en = earth.transport_rate_n(lat, hgt, k.v_n)
+    # the navigation frame follows the vehicle's path (see SlowTerms)
+    w_ie, w_en = k.w_ie_n, k.w_en_n
+    assert np.abs(w_ie - earth.earth_rate_n(lat)).max() < 1e-13
+    # ... not the block's, whose vibration velocity (cm/s) would add ~1e-8 rad/s
+    assert np.abs(w_en - earth.transport_rate_n(lat, hgt, k.v_n)).max() < 1e-7
     C_dot = _cd(lambda x: tr.kinematics(x).C_nb, t, h)
     expected = k.C_nb @ skew(k.w_ib_b) - skew(w_ie + w_en) @ k.C_nb
     assert np.abs(C_dot - expected).max() < 1e-8 * np.abs(k.w_ib_b).max()

@@ -1,0 +1,97 @@
+"""``flexobs scenarios`` and ``flexobs simulate``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets import simulate as sm
+from flexobs.datasets.errors import DataError
+from flexobs.experiments.commands import Subparsers, UsageError
+
+
+def register(sub: Subparsers) -> None:
+    p = sub.add_parser(
+        "scenarios",
+        help="list the built-in scenarios, or print one as TOML",
+        description="List the built-in scenarios (name, duration, description), or print one "
+        "as TOML with --show so it can be copied and edited.",
+    )
+    p.add_argument("--show", metavar="NAME", help="print this scenario's TOML")
+    p.set_defaults(func=_run_scenarios)
+
+    s = sub.add_parser(
+        "simulate",
+        help="simulate a scenario into an HDF5 data set",
+        description="Simulate a scenario (a built-in name or a TOML file) into one HDF5 data "
+        "set: IMU increments with sensor errors and flexure, aiding, truth.",
+    )
+    s.add_argument("scenario", help="built-in scenario name or TOML file")
+    s.add_argument("-o", "--output", type=Path, required=True, help="HDF5 file to write")
+    s.add_argument("--seed", type=int, help="root seed (default: the scenario's)")
+    s.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulate only the first S seconds of the mission",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key (dotted path, TOML value), repeatable",
+    )
+    s.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar (default: when stderr is a terminal)",
+    )
+    s.set_defaults(func=_run_simulate)
+
+
+def _run_scenarios(args: argparse.Namespace) -> int:
+    if args.show:
+        sys.stdout.write(sc.builtin_text(args.show))
+        return 0
+    rows = []
+    for name in sc.builtin_names():
+        scn, _ = sc.load(name)
+        rows.append((name, f"{scn.duration_s / 60:.1f} min", scn.description))
+    width = max(len(r[0]) for r in rows)
+    for name, dur, desc in rows:
+        print(f"{name:<{width}}  {dur:>9}  {desc}")
+    return 0
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    if args.seed is not None and args.seed < 0:
+        raise UsageError("--seed must not be negative")
+    overrides = dict(sc.parse_override(item) for item in args.set)
+    scn, text = sc.load(args.scenario, overrides)
+    try:
+        sim = sm.prepare(scn, text, seed=args.seed, duration=args.duration)
+    except ValueError as exc:
+        raise DataError(str(exc), field="--duration") from None
+    show = sys.stderr.isatty() if args.progress is None else args.progress
+    start = time.perf_counter()
+    if show:
+        from tqdm import tqdm
+
+        with tqdm(
+            total=sim.samples, unit="sample", unit_scale=True, file=sys.stderr, desc=scn.name
+        ) as bar:
+            info = sm.run(sim, args.output, progress=bar.update)
+    else:
+        info = sm.run(sim, args.output)
+    elapsed = time.perf_counter() - start
+    print(
+        f"{args.output}: {scn.name}, {sim.duration:.1f} s at {info.imu_rate_hz:g} Hz "
+        f"({sim.samples} samples), seed {sim.seed}, frame {info.frame}, "
+        f"written in {elapsed:.1f} s"
+    )
+    return 0
