@@ -14,13 +14,17 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from pathlib import Path  # noqa: E402
 
-from benchmarks import bench_rotations, bench_simulation  # noqa: E402
+from benchmarks import bench_datasets, bench_rotations, bench_simulation  # noqa: E402
 from benchmarks.common import Figure, machine, print_figure  # noqa: E402
 from flexobs import __version__  # noqa: E402
 from flexobs.datasets.atomic import write_text_atomic  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
-SUITES = {"rotation kernels": bench_rotations, "exact-kinematics simulation": bench_simulation}
+SUITES = {
+    "rotation kernels": bench_rotations,
+    "exact-kinematics simulation": bench_simulation,
+    "data-set generation": bench_datasets,
+}
 
 
 def _markdown(results: dict[str, list[Figure]]) -> str:
@@ -44,7 +48,8 @@ def _markdown(results: dict[str, list[Figure]]) -> str:
         ]
         for f in figures:
             ratio = "" if f.ratio is None else f"{f.ratio:.2f}x {f.baseline}"
-            lines.append(f"| {f.name} | {f.value:,.0f} | {f.unit} | {ratio} | {f.note} |")
+            value = f"{f.value:,.0f}" if abs(f.value) >= 100 else f"{f.value:.3g}"
+            lines.append(f"| {f.name} | {value} | {f.unit} | {ratio} | {f.note} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -64,4 +64,5 @@ def machine() -> dict[str, str]:
 
 def print_figure(fig: Figure) -> None:
     ratio = "" if fig.ratio is None else f"  ({fig.ratio:.2f}x {fig.baseline})"
-    print(f"{fig.name:<52} {fig.value:>14,.0f} {fig.unit}{ratio}")
+    value = f"{fig.value:>14,.0f}" if abs(fig.value) >= 100 else f"{fig.value:>14.3g}"
+    print(f"{fig.name:<52} {value} {fig.unit}{ratio}")

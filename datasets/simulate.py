@@ -235,8 +235,13 @@ def prepare(
 
 
 def _aiding_times(rate: float, t0: float, t1: float) -> FloatArray:
-    k0 = math.floor(t0 * rate) + 1
-    k1 = math.floor(t1 * rate + 1e-9)
+    """Times ``k / rate`` in ``(t0, t1]``; adjacent spans share no time.
+
+    Both ends are rounded the same way, so the end of one chunk and the start
+    of the next (the same float) split the grid without overlap.
+    """
+    k0 = math.floor(t0 * rate + 1e-6) + 1
+    k1 = math.floor(t1 * rate + 1e-6)
     return np.arange(k0, k1 + 1, dtype=float) / rate
 
 

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from scipy.integrate import OdeSolution, solve_ivp
 
 from flexobs.datasets.mission import Mission
-from flexobs.datasets.vibration import BlockMotion, VibrationSource
+from flexobs.datasets.vibration import BlockMotion, RandomVibration, VibrationSource
 from flexobs.models.earth import EarthModel
 from flexobs.models.rotations import (
     body_rate,
@@ -220,7 +220,13 @@ class TruthTrajectory:
         return Kinematics(position, v_n, C_nb, w_ib_b, f_ib_b, w_ie_n, w_en_n)
 
     def increments(
-        self, t_end: FloatArray, h: float, nodes: int = 4, pieces: int = 1
+        self,
+        t_end: FloatArray,
+        h: float,
+        nodes: int = 4,
+        pieces: int = 1,
+        *,
+        compiled: bool = True,
     ) -> Increments:
         """Increments over ``(t_end - h, t_end]`` by Gauss-Legendre quadrature.
 
@@ -235,6 +241,10 @@ class TruthTrajectory:
         :data:`SLOW_STEP` seconds and interpolated to the nodes by cubic
         Lagrange polynomials, whose error (``H^4/24`` times the fourth
         derivative) is below 1e-12 of the terms for manoeuvres of seconds.
+
+        With vibration, the node loop runs compiled (:mod:`flexobs.datasets._kernels`,
+        the same arithmetic; ``compiled=False`` runs the array version); the
+        samples must then be consecutive (``t_end`` evenly spaced by ``h``).
         """
         t_end = np.asarray(t_end, dtype=float)
         n = t_end.shape[0]
@@ -242,6 +252,10 @@ class TruthTrajectory:
         hp = h / pieces
         offsets = (hp * (np.arange(pieces)[:, None] + 0.5 * (x + 1.0))).ravel()
         t = ((t_end - h)[:, None] + offsets).ravel()
+        if self.vibration and compiled:
+            out = self._increments_compiled(t_end, h, nodes, pieces, t)
+            if out is not None:
+                return out
         slow = self._slow_interpolated(t)
         vib = self.block_motion(t) if self.vibration else None
         w_ib_b, f_ib_b = self._measured(slow, vib)
@@ -254,6 +268,67 @@ class TruthTrajectory:
             np.einsum("j,njk->nk", wt, f),
             np.einsum("j,njk->nk", wt, f * w),
         )
+
+    def _increments_compiled(
+        self, t_end: FloatArray, h: float, nodes: int, pieces: int, t: FloatArray
+    ) -> Increments | None:
+        """The same sums by :mod:`flexobs.datasets._kernels`; None where it does not apply."""
+        from flexobs.datasets import _kernels
+
+        splines = [v for v in self.vibration if isinstance(v, RandomVibration)]
+        others = [v for v in self.vibration if not isinstance(v, RandomVibration)]
+        if len(splines) > 1:
+            return None
+        t_min, t_max = float(t.min()), float(t.max())
+        knot_start = 0
+        if splines:
+            knot_dt = 1.0 / splines[0].knot_rate_hz
+            knot_start = round((t_end[0] - h) / knot_dt)
+            aligned = (
+                abs(pieces * knot_dt - h) <= 1e-12 * h
+                and abs(knot_start * knot_dt - (t_end[0] - h)) <= 1e-9 * knot_dt
+            )
+            if not aligned:
+                return None
+            j0, coef = splines[0].spline_coefficients(t_min, t_max)
+            if np.abs(coef[:, 3:]).max(initial=0.0) > _kernels.MAX_ANGLE:
+                return None
+        else:
+            j0, coef, knot_dt = 0, np.zeros((0, 6)), 1.0
+        extra = np.zeros((0, 15))
+        if others:
+            vib = BlockMotion.zeros(t.shape[0])
+            for source in others:
+                vib = vib + source.motion(t)
+            if np.abs(vib.dphi).max(initial=0.0) > _kernels.MAX_ANGLE:
+                return None
+            extra = np.ascontiguousarray(np.concatenate(vib, axis=1))
+        H = SLOW_STEP
+        g0 = int(np.floor(t_min / H)) - 1
+        g1 = int(np.floor(t_max / H)) + 2
+        grid = H * np.arange(g0, g1 + 1, dtype=float)
+        slow = np.ascontiguousarray(np.concatenate(self._slow(grid)[0], axis=1))
+        x, weights = np.polynomial.legendre.leggauss(nodes)
+        out = np.empty((t_end.shape[0], 9))
+        _kernels.increments_kernel(
+            float(t_end[0] - h),
+            h,
+            t_end.shape[0],
+            pieces,
+            x,
+            weights,
+            float(grid[0]),
+            H,
+            slow,
+            knot_dt,
+            knot_start,
+            j0,
+            np.ascontiguousarray(coef),
+            _kernels.BASIS,
+            extra,
+            out,
+        )
+        return Increments(out[:, 0:3], out[:, 3:6], out[:, 6:9])
 
     def _slow_interpolated(self, t: FloatArray) -> SlowTerms:
         H = SLOW_STEP

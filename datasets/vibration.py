@@ -265,6 +265,7 @@ class AccelerationPsd:
 SPLINE_DEGREE: Final = 5
 NOISE_BLOCK: Final = 1 << 15
 """Spline coefficients generated from one noise block."""
+_CACHED_BLOCKS: Final = 16
 
 
 @dataclass(frozen=True)
@@ -279,7 +280,15 @@ class PhaseLevel:
     def gain(self, t: FloatArray) -> FloatArray:
         """Amplitude gain in ``[0, 1]``; power gains of crossfading windows sum to one."""
         g2 = np.zeros_like(t)
+        if t.size == 0:
+            return g2
+        lo, hi = float(t.min()), float(t.max())
+        half = 0.5 * self.ramp
         for a, b in self.windows:
+            if hi < a - half or lo > b + half:
+                continue  # the window does not reach these times
+            if lo >= a + half and hi <= b - half:
+                return np.ones_like(t)
             up = _smooth01((t - a) / self.ramp + 0.5)
             down = 1.0 - _smooth01((t - b) / self.ramp + 0.5)
             g2 = np.maximum(g2, up * down)
@@ -317,6 +326,9 @@ class RandomVibration:
     knot_rate_hz: float = 8000.0
     filter_taps: int = 4096
     _filters: tuple[NDArray[np.complex128], ...] = field(init=False, repr=False)
+    _cache: dict[tuple[int, int], FloatArray] = field(
+        init=False, repr=False, compare=False, default_factory=dict
+    )
 
     def __post_init__(self) -> None:
         if len(self.psds) != len(self.levels):
@@ -358,7 +370,22 @@ class RandomVibration:
         return np.random.default_rng(ss).standard_normal((NOISE_BLOCK, 3))
 
     def _coefficients(self, process: int, block: int) -> FloatArray:
-        """Spline coefficients of one block, (NOISE_BLOCK, 6): exact linear convolution."""
+        """Spline coefficients of one block, (NOISE_BLOCK, 6): exact linear convolution.
+
+        The last few blocks are kept: a simulation asks for the same span for
+        its increments, its truth and its aiding in turn.
+        """
+        cache: dict[tuple[int, int], FloatArray] = self._cache
+        key = (process, block)
+        if key in cache:
+            return cache[key]
+        out = self._convolve(process, block)
+        if len(cache) >= _CACHED_BLOCKS:
+            cache.pop(next(iter(cache)))
+        cache[key] = out
+        return out
+
+    def _convolve(self, process: int, block: int) -> FloatArray:
         L = self.filter_taps
         x = np.concatenate(
             [self._noise(process, block - 1)[-(L - 1) :], self._noise(process, block)]
@@ -367,21 +394,32 @@ class RandomVibration:
         y = np.fft.irfft(np.einsum("fij,fj->fi", self._filters[process], X), n=self._nfft, axis=0)
         return y[L - 1 : L - 1 + NOISE_BLOCK]
 
-    def motion(self, t: FloatArray) -> BlockMotion:
-        if t.size == 0:
-            return BlockMotion.zeros(0)
+    def spline_coefficients(self, t_min: float, t_max: float) -> tuple[int, FloatArray]:
+        """Coefficients covering ``[t_min, t_max]``: first global index and (m, 6) values.
+
+        Coefficient ``j`` drives ``[j dt, (j + 6) dt)`` (``dt`` the knot spacing)
+        and is centred at ``(j + 3) dt``; columns are ``dp`` then ``dphi``.
+        """
         dt = 1.0 / self.knot_rate_hz
         k = SPLINE_DEGREE
-        # coefficient j drives [j dt, (j + k + 1) dt) and is centred at (j + (k+1)/2) dt
-        j0 = int(np.floor(t.min() / dt)) - k
-        j1 = int(np.floor(t.max() / dt))
+        # one coefficient of margin each side: t / dt may round across a knot
+        j0 = int(np.floor(t_min / dt)) - k - 1
+        j1 = int(np.floor(t_max / dt)) + 1
         centres = (np.arange(j0, j1 + 1, dtype=float) + 0.5 * (k + 1)) * dt
         coef = np.zeros((j1 - j0 + 1, 6))
         for p, level in enumerate(self.levels):
             g = level.gain(centres)
             if np.any(g):
                 coef += g[:, None] * self._coefficient_span(p, j0, j1)
-        spline = BSpline(np.arange(j0, j1 + k + 2) * dt, coef, k, extrapolate=False)
+        return j0, coef
+
+    def motion(self, t: FloatArray) -> BlockMotion:
+        if t.size == 0:
+            return BlockMotion.zeros(0)
+        dt = 1.0 / self.knot_rate_hz
+        j0, coef = self.spline_coefficients(float(t.min()), float(t.max()))
+        k = SPLINE_DEGREE
+        spline = BSpline(np.arange(j0, j0 + coef.shape[0] + k + 1) * dt, coef, k, extrapolate=False)
         v = spline(t)
         d1 = spline.derivative(1)(t)
         d2 = spline.derivative(2)(t)

@@ -220,3 +220,61 @@ def test_simulate_command(tmp_path: Path) -> None:
     assert listing.returncode == 0 and "flight-vibration" in listing.stdout
     shown = _flexobs("scenarios", "--show", "shaker-sine-dwell")
     assert sc.parse(shown.stdout, "shown") == sc.load("shaker-sine-dwell")[0]
+
+
+def test_streams_have_no_duplicate_times_across_chunks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Truth and aiding times stay strictly increasing where IMU chunks meet."""
+    # chunks of 0.41 s end on truth times: with rounding that differs at the two ends
+    # of a chunk, 1 in 20 such boundaries would repeat a time
+    monkeypatch.setattr(sm, "CHUNK", 820)
+    path = _simulate(tmp_path, "shaker-sine-dwell", 30.0)
+    with open_dataset(path) as r:
+        assert r.truth is not None and np.all(np.diff(r.truth.t) > 0)
+        assert r.truth.t.size == 3001
+        assert r.fixed_position is not None and r.fixed_position.t.size == 300
+
+
+def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
+    """Five minutes of flight-vibration (idle, taxi, take-off), error-free IMU, no flexure.
+
+    The reference mechanization gives the truth back to the floor of its
+    sample-level coning and sculling under vibration up to the 2 kHz sample
+    rate: measured 2.4e-9 rad, 1.2e-5 m/s and 1.2 mm (the same data at
+    8 kHz: 1.4e-9 rad, 7e-7 m/s; without vibration 1e-10 rad, 4e-7 m/s over
+    ten minutes, test_truth_and_strapdown). Bounds: the measured floor times 4.
+    """
+    from flexobs.models import earth
+    from flexobs.models.earth import Wgs84
+
+    zero = {
+        f"imu.flexure_arcsec_per_g.beta_{ij}": 0.0 for ij in ("xy", "xz", "yx", "yz", "zx", "zy")
+    }
+    path = _simulate(
+        tmp_path,
+        "flight-vibration",
+        300.0,
+        overrides={"imu.grade": "perfect", "imu.quantization": False, **zero},
+    )
+    with open_dataset(path) as r:
+        imu, info, truth = r.read_imu(), r.info, r.truth
+    assert truth is not None
+    h, per = 1 / info.imu_rate_hz, 20
+    nav = navigation_increments(imu.dtheta, imu.dv, per)
+    init = info.initial
+    mech = Mechanization(
+        Wgs84(),
+        per * h,
+        NavState(np.array(init["position"]), np.array(init["velocity_n"]), np.array(init["q_nb"])),
+        h,
+    )
+    pos, vel, quat = mech.run(nav)
+    t_nav = per * h * np.arange(1, nav.phi.shape[0] + 1)
+    idx = np.rint(t_nav * 100.0).astype(int)
+    att = quat_to_rotvec(quat_multiply(quat_conjugate(truth.q_nb[idx]), quat))
+    R_N, R_E = earth.radii(truth.position[idx, 0])
+    scale = np.stack([R_N, R_E * np.cos(truth.position[idx, 0]), np.ones_like(R_N)], axis=1)
+    assert np.abs(att).max() < 1e-8
+    assert np.abs(vel - truth.velocity_n[idx]).max() < 5e-5
+    assert np.abs((pos - truth.position[idx]) * scale).max() < 5e-3

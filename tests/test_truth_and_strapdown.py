@@ -181,3 +181,26 @@ def test_flat_frame_round_trip_with_random_vibration(top_hz: float) -> None:
     assert att < 1e-9
     assert vel < 1e-6
     assert pos < 1e-4
+
+
+def test_compiled_node_loop_matches_the_array_version() -> None:
+    """The numba kernel against TruthTrajectory's array code, same nodes and terms.
+
+    Near t = 0 both place the nodes to 1e-16 s; later the array version carries
+    the rounding of t / dt (the kernel works in knot units), so compare early.
+    """
+    tone = Sinusoids(
+        (45.0,),
+        (np.array([1.0, -2.0, 0.5]) * units.G0,),
+        (np.zeros(3),),
+        (np.array([30.0, 20.0, 10.0]) * units.ARCSEC,),
+        (np.array([0.0, 1.0, 2.0]),),
+    )
+    tr = TruthTrajectory(_flight(), Wgs84(), START, (_random(4, 800.0), tone))
+    h = 1 / 2000
+    t_end = h * np.arange(1, 3001)
+    nodes = quadrature_nodes(800.0, h / 4)
+    compiled = tr.increments(t_end, h, nodes, 4)
+    array = tr.increments(t_end, h, nodes, 4, compiled=False)
+    for c, a in zip(compiled, array, strict=True):
+        assert np.abs(c - a).max() < 1e-12 * np.abs(a).max()

@@ -141,3 +141,14 @@ def test_bad_psd() -> None:
             np.random.SeedSequence(0),
             knot_rate_hz=2000.0,
         )
+
+
+def test_spans_starting_on_a_knot_evaluate() -> None:
+    """A span whose first time rounds onto a knot still lies inside its spline."""
+    rv = RandomVibration(
+        (PSD,), (PhaseLevel(((-1e9, 1e9),)),), Isolator(), np.random.SeedSequence(2)
+    )
+    # 2408.45 * 8000 rounds up to a whole knot in float64
+    for t0 in (2408.45, 0.1, 1.0 / 8000.0):
+        m = rv.motion(np.array([t0, t0 + 0.01]))
+        assert np.all(np.isfinite(np.concatenate(m, axis=1)))

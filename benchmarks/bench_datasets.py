@@ -1,0 +1,102 @@
+"""Data-set generation: seconds per hour of `flight-vibration` at 2 kHz, and streaming memory.
+
+Each case runs in a fresh process, so its peak resident memory is its own.
+The baseline is the same truth increments by the array version of the node
+loop (``compiled=False``), timed in the same run over a short span.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import Figure
+from flexobs.datasets import scenario as sc
+from flexobs.datasets import simulate as sm
+
+_CHILD = r"""
+import json, resource, sys, time
+from flexobs.datasets import scenario as sc, simulate as sm
+hours, out = float(sys.argv[1]), sys.argv[2]
+base, text = sc.load("flight-vibration")
+data = base.model_dump()
+cruise = dict(data["mission"]["segment"][11])
+extra = hours * 3600.0 - base.duration_s
+if extra > 0:
+    cruise["duration_s"] = extra
+    data["mission"]["segment"].insert(12, cruise)
+scn = sc.Scenario.model_validate(data)
+sim = sm.prepare(scn, text, duration=hours * 3600.0)
+sm.run(sm.prepare(scn, text, duration=1.0), out)  # compile and warm up
+t = time.perf_counter()
+sm.run(sim, out)
+elapsed = time.perf_counter() - t
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print(json.dumps({"elapsed": elapsed, "samples": sim.samples, "peak_mib": peak}))
+"""
+
+
+def _child(hours: float) -> dict[str, float]:
+    with tempfile.TemporaryDirectory(dir=Path(__file__).parent) as tmp:
+        out = str(Path(tmp) / "run.h5")
+        proc = subprocess.run(
+            [sys.executable, "-c", _CHILD, str(hours), out],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    result: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result
+
+
+def _array_baseline() -> tuple[float, float]:
+    """Seconds per sample of the truth increments, compiled and array, over 5 s of cruise."""
+    scn, text = sc.load("flight-vibration")
+    sim = sm.prepare(scn, text)
+    h = sim.h
+    t_end = 1500.0 + h * np.arange(1, 10001)
+    sim.truth.increments(t_end[:64], h, sim.nodes, sim.pieces)
+    t = time.perf_counter()
+    sim.truth.increments(t_end, h, sim.nodes, sim.pieces)
+    compiled = (time.perf_counter() - t) / t_end.size
+    t = time.perf_counter()
+    sim.truth.increments(t_end, h, sim.nodes, sim.pieces, compiled=False)
+    array = (time.perf_counter() - t) / t_end.size
+    return compiled, array
+
+
+def run() -> list[Figure]:
+    one = _child(1.0)
+    three = _child(3.0)
+    compiled, array = _array_baseline()
+    per_hour = one["elapsed"]
+    return [
+        Figure(
+            "one hour of flight-vibration at 2 kHz, generated",
+            per_hour,
+            "s",
+            note=f"{one['samples']:,.0f} samples; target < 10 s",
+        ),
+        Figure("  generation rate", one["samples"] / per_hour, "samples/s"),
+        Figure("  peak resident memory", one["peak_mib"], "MiB"),
+        Figure(
+            "three hours streamed, peak resident memory",
+            three["peak_mib"],
+            "MiB",
+            note=f"{three['elapsed']:.0f} s; target < 1536 MiB",
+        ),
+        Figure(
+            "truth increments, compiled node loop",
+            1.0 / compiled,
+            "samples/s",
+            "array version",
+            array / compiled,
+            "28 nodes per sample (7 Gauss-Legendre nodes in each of 4 knot intervals)",
+        ),
+    ]
