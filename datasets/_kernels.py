@@ -224,3 +224,41 @@ def increments_kernel(
                     acc[6 + a] += wt * fb * wb
         for c in range(9):
             out[k, c] = acc[c]
+
+
+@numba.njit(cache=True)
+def spline_kernel(
+    t: FloatArray,
+    knot_dt: float,
+    coef_j0: int,
+    coef: FloatArray,
+    basis: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Values, first and second derivatives of the quintic spline at times ``t``.
+
+    ``out`` (n, 3, C): value, rate, second derivative of each of the C columns
+    of ``coef`` (coefficients from global index ``coef_j0``, knot spacing
+    ``knot_dt``). The same arithmetic as ``increments_kernel``'s, at any times.
+    """
+    n = t.shape[0]
+    ncol = coef.shape[1]
+    inv = 1.0 / knot_dt
+    for i in range(n):
+        x = t[i] * inv
+        m = int(np.floor(x))
+        u = x - m
+        for c in range(ncol):
+            out[i, 0, c] = 0.0
+            out[i, 1, c] = 0.0
+            out[i, 2, c] = 0.0
+        for r in range(6):
+            row = m - 5 + r - coef_j0
+            b0 = _poly(basis, r, u, 0)
+            b1 = _poly(basis, r, u, 1) * inv
+            b2 = _poly(basis, r, u, 2) * inv * inv
+            for c in range(ncol):
+                v = coef[row, c]
+                out[i, 0, c] += b0 * v
+                out[i, 1, c] += b1 * v
+                out[i, 2, c] += b2 * v

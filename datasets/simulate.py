@@ -45,13 +45,16 @@ from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.flexure import FlexureCoefficients
 from flexobs.models.isolator import Isolator
-from flexobs.models.rotations import quat_multiply, rotvec_to_quat
+from flexobs.models.rotations import dcm_to_quat, quat_multiply, rotvec_to_quat
 from flexobs.models.sensors import ImuCorruptor, ImuErrorSpec
 
 FloatArray = NDArray[np.float64]
 
 CHUNK: Final = 1 << 15
 """IMU samples generated and written at once."""
+
+RANDOM_NODES: Final = 4
+"""Gauss-Legendre nodes per spline knot interval for random vibration."""
 
 # spawn keys of the random streams
 _VIBRATION, _SENSOR_DRAW, _SENSOR_NOISE, _GNSS, _ATTITUDE, _ZUPT, _FIXED = range(7)
@@ -156,10 +159,11 @@ def build_vibration(scn: sc.Scenario, seed: int) -> tuple[VibrationSource, ...]:
     return tuple(sources)
 
 
-def top_frequency(scn: sc.Scenario) -> float:
+def top_frequency(scn: sc.Scenario, *, random: bool = True) -> float:
     """Highest vibration frequency of the scenario, Hz (0 without vibration)."""
     v = scn.vibration
-    tops = [r.psd_hz[-1] for r in v.random] + [s.frequency_hz for s in v.sine]
+    tops = [r.psd_hz[-1] for r in v.random] if random else []
+    tops += [s.frequency_hz for s in v.sine]
     tops += [max(w.start_hz, w.end_hz) for w in v.sweep]
     return max(tops, default=0.0)
 
@@ -229,8 +233,15 @@ def prepare(
         start = np.array([0.0, 0.0, -e.start_alt_m])
     truth = TruthTrajectory(build_mission(scn), earth_model, start, build_vibration(scn, seed))
     h = 1.0 / scn.imu.rate_hz
-    pieces = round(knot_rate(scn) / scn.imu.rate_hz) if scn.vibration.random else 1
-    nodes = quadrature_nodes(top_frequency(scn), h / pieces)
+    if scn.vibration.random:
+        # Within a knot interval the spline terms are polynomials whose products
+        # reach degree 7: four nodes per interval integrate them exactly (the
+        # tests hold them to nine nodes within 1e-13); tones need the rule.
+        pieces = round(knot_rate(scn) / scn.imu.rate_hz)
+        nodes = max(RANDOM_NODES, quadrature_nodes(top_frequency(scn, random=False), h / pieces))
+    else:
+        pieces = 1
+        nodes = quadrature_nodes(top_frequency(scn), h)
     return Simulation(scn, text, seed, total, truth, build_imu_spec(scn), nodes, pieces)
 
 
@@ -309,7 +320,7 @@ def _truth_between(truth: TruthTrajectory, rate: float, t_a: float, t_b: float) 
     if t_a == 0.0:
         t = np.concatenate([[0.0], t])
     k = truth.kinematics(t)
-    return Truth(t, k.position, k.v_n, truth.attitude_quat(t))
+    return Truth(t, k.position, k.v_n, dcm_to_quat(k.C_nb))
 
 
 class _Aiding:

@@ -29,7 +29,6 @@ from typing import Final, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import BSpline
 
 from flexobs.models import units
 from flexobs.models.isolator import Isolator
@@ -263,8 +262,9 @@ class AccelerationPsd:
 
 
 SPLINE_DEGREE: Final = 5
-NOISE_BLOCK: Final = 1 << 15
-"""Spline coefficients generated from one noise block."""
+NOISE_BLOCK: Final = (1 << 16) - (1 << 12)
+"""Spline coefficients generated from one noise block: with the default 4096-tap
+filter one 65536-point FFT per block, 94% of it new output."""
 _CACHED_BLOCKS: Final = 16
 
 
@@ -328,6 +328,9 @@ class RandomVibration:
     _filters: tuple[NDArray[np.complex128], ...] = field(init=False, repr=False)
     _cache: dict[tuple[int, int], FloatArray] = field(
         init=False, repr=False, compare=False, default_factory=dict
+    )
+    _last_span: list[tuple[int, FloatArray]] = field(
+        init=False, repr=False, compare=False, default_factory=list
     )
 
     def __post_init__(self) -> None:
@@ -405,24 +408,37 @@ class RandomVibration:
         # one coefficient of margin each side: t / dt may round across a knot
         j0 = int(np.floor(t_min / dt)) - k - 1
         j1 = int(np.floor(t_max / dt)) + 1
+        last = self._last_span
+        if last:
+            # the span asked for last: a simulation asks for one chunk's span three times
+            c0, c = last[0]
+            if c0 <= j0 and j1 < c0 + c.shape[0]:
+                return j0, c[j0 - c0 : j1 + 1 - c0]
         centres = (np.arange(j0, j1 + 1, dtype=float) + 0.5 * (k + 1)) * dt
         coef = np.zeros((j1 - j0 + 1, 6))
         for p, level in enumerate(self.levels):
             g = level.gain(centres)
             if np.any(g):
                 coef += g[:, None] * self._coefficient_span(p, j0, j1)
+        self._last_span[:] = [(j0, coef)]
         return j0, coef
 
     def motion(self, t: FloatArray) -> BlockMotion:
         if t.size == 0:
             return BlockMotion.zeros(0)
-        dt = 1.0 / self.knot_rate_hz
+        from flexobs.datasets import _kernels
+
         j0, coef = self.spline_coefficients(float(t.min()), float(t.max()))
-        k = SPLINE_DEGREE
-        spline = BSpline(np.arange(j0, j0 + coef.shape[0] + k + 1) * dt, coef, k, extrapolate=False)
-        v = spline(t)
-        d1 = spline.derivative(1)(t)
-        d2 = spline.derivative(2)(t)
+        out = np.empty((t.shape[0], 3, 6))
+        _kernels.spline_kernel(
+            np.ascontiguousarray(t, dtype=float),
+            1.0 / self.knot_rate_hz,
+            j0,
+            coef,
+            _kernels.BASIS,
+            out,
+        )
+        v, d1, d2 = out[:, 0], out[:, 1], out[:, 2]
         return BlockMotion(v[:, :3], d1[:, :3], d2[:, :3], v[:, 3:], d1[:, 3:])
 
     def _coefficient_span(self, process: int, j0: int, j1: int) -> FloatArray:

@@ -278,3 +278,19 @@ def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
     assert np.abs(att).max() < 1e-8
     assert np.abs(vel - truth.velocity_n[idx]).max() < 5e-5
     assert np.abs((pos - truth.position[idx]) * scale).max() < 5e-3
+
+
+def test_four_nodes_per_knot_interval_are_exact() -> None:
+    """With the quadrature cut at the spline knots, the integrands are polynomials there.
+
+    Take-off vibration of flight-vibration: 4 nodes per knot interval against 9.
+    """
+    scn, text = sc.load("flight-vibration")
+    sim = sm.prepare(scn, text)
+    assert sim.nodes == sm.RANDOM_NODES and sim.pieces == 4
+    h = sim.h
+    t_end = 520.0 + h * np.arange(1, 4001)
+    used = sim.truth.increments(t_end, h, sim.nodes, sim.pieces)
+    more = sim.truth.increments(t_end, h, 9, sim.pieces)
+    for a, b in zip(used, more, strict=True):
+        assert np.abs(a - b).max() < 1e-12 * np.abs(b).max()
