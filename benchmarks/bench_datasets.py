@@ -55,7 +55,7 @@ def _child(hours: float) -> dict[str, float]:
     return result
 
 
-def _array_baseline() -> tuple[float, float]:
+def _array_baseline() -> tuple[float, float, str]:
     """Seconds per sample of the truth increments, compiled and array, over 5 s of cruise."""
     scn, text = sc.load("flight-vibration")
     sim = sm.prepare(scn, text)
@@ -68,13 +68,17 @@ def _array_baseline() -> tuple[float, float]:
     t = time.perf_counter()
     sim.truth.increments(t_end, h, sim.nodes, sim.pieces, compiled=False)
     array = (time.perf_counter() - t) / t_end.size
-    return compiled, array
+    layout = (
+        f"{sim.nodes * sim.pieces} nodes per sample ({sim.nodes} Gauss-Legendre nodes in "
+        f"each of {sim.pieces} knot intervals)"
+    )
+    return compiled, array, layout
 
 
 def run() -> list[Figure]:
     one = _child(1.0)
     three = _child(3.0)
-    compiled, array = _array_baseline()
+    compiled, array, layout = _array_baseline()
     per_hour = one["elapsed"]
     return [
         Figure(
@@ -97,6 +101,6 @@ def run() -> list[Figure]:
             "samples/s",
             "array version",
             array / compiled,
-            "28 nodes per sample (7 Gauss-Legendre nodes in each of 4 knot intervals)",
+            layout,
         ),
     ]

@@ -237,13 +237,14 @@ def test_streams_have_no_duplicate_times_across_chunks(
 
 
 def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
-    """Five minutes of flight-vibration (idle, taxi, take-off), error-free IMU, no flexure.
+    """Ten minutes of flight-vibration (idle, taxi, take-off, climb), error-free IMU.
 
     The reference mechanization gives the truth back to the floor of its
     sample-level coning and sculling under vibration up to the 2 kHz sample
-    rate: measured 2.4e-9 rad, 1.2e-5 m/s and 1.2 mm (the same data at
-    8 kHz: 1.4e-9 rad, 7e-7 m/s; without vibration 1e-10 rad, 4e-7 m/s over
-    ten minutes, test_truth_and_strapdown). Bounds: the measured floor times 4.
+    rate: measured 2.2e-8 rad, 6.6e-5 m/s and 1.2 cm (the first seven minutes
+    of the same data at 8 kHz: 2.4e-9 rad, 2e-6 m/s; the mission without
+    vibration: 2e-10 rad, 4e-7 m/s, test_truth_and_strapdown). Bounds: the
+    measured floor times 3.
     """
     from flexobs.models import earth
     from flexobs.models.earth import Wgs84
@@ -275,9 +276,9 @@ def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
     att = quat_to_rotvec(quat_multiply(quat_conjugate(truth.q_nb[idx]), quat))
     R_N, R_E = earth.radii(truth.position[idx, 0])
     scale = np.stack([R_N, R_E * np.cos(truth.position[idx, 0]), np.ones_like(R_N)], axis=1)
-    assert np.abs(att).max() < 1e-8
-    assert np.abs(vel - truth.velocity_n[idx]).max() < 5e-5
-    assert np.abs((pos - truth.position[idx]) * scale).max() < 5e-3
+    assert np.abs(att).max() < 7e-8
+    assert np.abs(vel - truth.velocity_n[idx]).max() < 2e-4
+    assert np.abs((pos - truth.position[idx]) * scale).max() < 4e-2
 
 
 def test_four_nodes_per_knot_interval_are_exact() -> None:
