@@ -284,9 +284,10 @@ class TruthTrajectory:
         if splines:
             knot_dt = 1.0 / splines[0].knot_rate_hz
             knot_start = round((t_end[0] - h) / knot_dt)
+            # samples on the knot grid, up to the rounding of times hours into a run
             aligned = (
                 abs(pieces * knot_dt - h) <= 1e-12 * h
-                and abs(knot_start * knot_dt - (t_end[0] - h)) <= 1e-9 * knot_dt
+                and abs(knot_start * knot_dt - (t_end[0] - h)) <= 1e-6 * knot_dt
             )
             if not aligned:
                 return None

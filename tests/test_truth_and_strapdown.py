@@ -204,3 +204,23 @@ def test_compiled_node_loop_matches_the_array_version() -> None:
     array = tr.increments(t_end, h, nodes, 4, compiled=False)
     for c, a in zip(compiled, array, strict=True):
         assert np.abs(c - a).max() < 1e-12 * np.abs(a).max()
+
+
+def test_compiled_loop_is_used_hours_into_a_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Far from t = 0 the sample times drift off the knot grid by rounding only."""
+    tr = TruthTrajectory(
+        Mission((Segment(4000.0, 0.0),)), FlatEarth(), np.zeros(3), (_random(6, 200.0),)
+    )
+    h = 1 / 2000
+    calls: list[object] = []
+    original = TruthTrajectory._increments_compiled
+
+    def spy(self: TruthTrajectory, *args: object) -> object:
+        calls.append(original(self, *args))  # type: ignore[arg-type]
+        return calls[-1]
+
+    monkeypatch.setattr(TruthTrajectory, "_increments_compiled", spy)
+    # chunk starts as the simulator makes them, over the first hour
+    for start in range(0, 7_200_000, 32768 * 3):
+        tr.increments(h * np.arange(start + 1, start + 65, dtype=float), h, 4, 4)
+    assert len(calls) > 10 and all(c is not None for c in calls)
