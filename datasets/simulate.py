@@ -53,7 +53,7 @@ FloatArray = NDArray[np.float64]
 CHUNK: Final = 1 << 15
 """IMU samples generated and written at once."""
 
-RANDOM_NODES: Final = 4
+RANDOM_NODES: Final = 3
 """Gauss-Legendre nodes per spline knot interval for random vibration."""
 
 # spawn keys of the random streams
@@ -121,8 +121,8 @@ def build_vibration(scn: sc.Scenario, seed: int) -> tuple[VibrationSource, ...]:
         psds, levels = [], []
         for r in v.random:
             psds.append(AccelerationPsd(tuple(r.psd_hz), tuple(r.psd_g2_per_hz), r.axis_scale))
-            spans = [tuple(w) for p in r.phases for w in windows[p]]
-            levels.append(PhaseLevel(tuple(sorted(spans)), ramp=v.ramp_s))  # type: ignore[arg-type]
+            spans = sorted((w[0], w[1]) for p in r.phases for w in windows[p])
+            levels.append(PhaseLevel(tuple(spans), ramp=v.ramp_s))
         sources.append(
             RandomVibration(
                 tuple(psds),
@@ -234,9 +234,9 @@ def prepare(
     truth = TruthTrajectory(build_mission(scn), earth_model, start, build_vibration(scn, seed))
     h = 1.0 / scn.imu.rate_hz
     if scn.vibration.random:
-        # Within a knot interval the spline terms are polynomials whose products
-        # reach degree 7: four nodes per interval integrate them exactly (the
-        # tests hold them to nine nodes within 1e-13); tones need the rule.
+        # Within a knot interval the spline terms are polynomials: three nodes per
+        # interval (exact to degree 5) hold dtheta and dv to nine nodes within
+        # 1e-13 and the degree-7 products f_i w_i within 1e-10; tones need the rule.
         pieces = round(knot_rate(scn) / scn.imu.rate_hz)
         nodes = max(RANDOM_NODES, quadrature_nodes(top_frequency(scn, random=False), h / pieces))
     else:

@@ -281,10 +281,11 @@ def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
     assert np.abs((pos - truth.position[idx]) * scale).max() < 4e-2
 
 
-def test_four_nodes_per_knot_interval_are_exact() -> None:
+def test_few_nodes_per_knot_interval_suffice() -> None:
     """With the quadrature cut at the spline knots, the integrands are polynomials there.
 
-    Take-off vibration of flight-vibration: 4 nodes per knot interval against 9.
+    Take-off vibration of flight-vibration: 3 nodes per knot interval against 9,
+    per sample and summed over 2 s (the flexure regressor's rectified part).
     """
     scn, text = sc.load("flight-vibration")
     sim = sm.prepare(scn, text)
@@ -293,5 +294,6 @@ def test_four_nodes_per_knot_interval_are_exact() -> None:
     t_end = 520.0 + h * np.arange(1, 4001)
     used = sim.truth.increments(t_end, h, sim.nodes, sim.pieces)
     more = sim.truth.increments(t_end, h, 9, sim.pieces)
-    for a, b in zip(used, more, strict=True):
-        assert np.abs(a - b).max() < 1e-12 * np.abs(b).max()
+    for a, b, tol in zip(used, more, (1e-13, 1e-12, 1e-10), strict=True):
+        assert np.abs(a - b).max() < tol * np.abs(b).max()
+        assert np.abs((a - b).sum(axis=0)).max() < 10 * tol * np.abs(b).max()
