@@ -23,3 +23,11 @@ def test_new_folder_and_permissions(tmp_path: Path) -> None:
     target = write_text_atomic(tmp_path / "a" / "b.txt", "x")
     assert target.read_text() == "x"
     assert target.stat().st_mode & 0o044  # readable by others under the usual umask
+
+
+def test_unwritable_folder_names_the_target(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(OSError) as exc, atomic_path(blocker / "out.h5"):
+        pass
+    assert exc.value.filename == str(blocker / "out.h5")
