@@ -332,6 +332,9 @@ class RandomVibration:
     _last_span: list[tuple[int, FloatArray]] = field(
         init=False, repr=False, compare=False, default_factory=list
     )
+    _last_noise: dict[int, tuple[int, FloatArray]] = field(
+        init=False, repr=False, compare=False, default_factory=dict
+    )
 
     def __post_init__(self) -> None:
         if len(self.psds) != len(self.levels):
@@ -365,6 +368,15 @@ class RandomVibration:
         return np.fft.rfft(h, n=self._nfft, axis=0)
 
     def _noise(self, process: int, block: int) -> FloatArray:
+        # each block is drawn for itself and again as the next block's history
+        last = self._last_noise.get(process)
+        if last is not None and last[0] == block:
+            return last[1]
+        out = self._draw_noise(process, block)
+        self._last_noise[process] = (block, out)
+        return out
+
+    def _draw_noise(self, process: int, block: int) -> FloatArray:
         # spawn keys are non-negative: interleave the blocks before t = 0
         index = 2 * block if block >= 0 else -2 * block - 1
         ss = np.random.SeedSequence(
@@ -390,9 +402,8 @@ class RandomVibration:
 
     def _convolve(self, process: int, block: int) -> FloatArray:
         L = self.filter_taps
-        x = np.concatenate(
-            [self._noise(process, block - 1)[-(L - 1) :], self._noise(process, block)]
-        )
+        history = self._noise(process, block - 1)[-(L - 1) :]
+        x = np.concatenate([history, self._noise(process, block)])
         X = np.fft.rfft(x, n=self._nfft, axis=0)
         y = np.fft.irfft(np.einsum("fij,fj->fi", self._filters[process], X), n=self._nfft, axis=0)
         return y[L - 1 : L - 1 + NOISE_BLOCK]
