@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from flexobs.experiments import paper
-from flexobs.models import units
 
 
 @pytest.fixture(scope="module")
@@ -95,4 +94,3 @@ def test_first_order_flexure_against_exact_axes_at_large_tilts() -> None:
     rel_large = large.simulated_deg_per_hr / large.formula_deg_per_hr - 1
     assert abs(rel_small) < 1e-3
     assert abs(rel_large) > 10 * abs(rel_small)
-    assert large.simulated_deg_per_hr / units.DEG_PER_HR != 0

@@ -47,7 +47,7 @@ def test_every_builtin_loads_and_shows_round_trip() -> None:
     for name in names:
         scn, text = sc.load(name)
         assert scn.name == name
-        assert sc.parse(text, name) == scn or "extends" in text
+        assert sc.parse(text, name) == scn  # extends resolves to the same scenario
     outage, _ = sc.load("flight-vibration-outage")
     base, _ = sc.load("flight-vibration")
     assert outage.mission == base.mission and outage.gnss is not None
@@ -189,11 +189,9 @@ def test_flight_data_set_streams_phases_and_outages(tmp_path: Path) -> None:
         assert not np.any((gnss.t >= 3.0) & (gnss.t <= 6.0)) and gnss.t.size == 8
         assert r.truth is not None and r.truth.t[-1] == pytest.approx(12.0)
         tp = r.info.truth_parameters
-        assert (
-            tp["flexure"]["beta_yx"] == pytest.approx(0.9 * units.ARCSEC_PER_G)
-            if isinstance(tp.get("flexure"), dict)
-            else True
-        )
+        # the true beta of the scenario, stored in SI
+        assert tp["flexure_beta_yx"] == pytest.approx(0.9 * units.ARCSEC_PER_G, rel=1e-12)
+        assert tp["flexure_beta_zx"] == pytest.approx(-0.7 * units.ARCSEC_PER_G, rel=1e-12)
         assert r.info.imu_model["grade"] == "navigation"
 
 
