@@ -17,7 +17,14 @@ from typing import Any
 
 import flexobs
 from flexobs.datasets.errors import DataError
-from flexobs.experiments import cmd_estimate, cmd_import, cmd_inspect, cmd_simulate, paper
+from flexobs.experiments import (
+    cmd_estimate,
+    cmd_import,
+    cmd_inspect,
+    cmd_montecarlo,
+    cmd_simulate,
+    paper,
+)
 from flexobs.experiments.commands import PROG, Parser, UsageError
 
 _CASE_PREFIX = {
@@ -183,6 +190,7 @@ _SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
     cmd_inspect.register,
     cmd_import.register,
     cmd_estimate.register,
+    cmd_montecarlo.register,
 )
 
 
