@@ -238,7 +238,11 @@ def load_campaign(
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise DataError(exc.strerror or "cannot read", file=p) from None
-    spec = validate(_Spec, read_toml(text, source), source)
+    try:
+        spec = validate(_Spec, read_toml(text, source), source)
+    except DataError as exc:
+        # pydantic's own prefix of a model check's message says nothing to a user
+        raise DataError(exc.problem.removeprefix("Value error, "), file=source, field=exc.field) from None
     if runs is not None and runs < 1:
         raise DataError("must be at least 1", field="--runs")
     if seed is not None and seed < 0:
