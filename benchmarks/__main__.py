@@ -19,6 +19,7 @@ from benchmarks import (  # noqa: E402
     bench_consistency,
     bench_datasets,
     bench_estimation,
+    bench_montecarlo,
     bench_rotations,
     bench_simulation,
 )
@@ -33,6 +34,7 @@ SUITES = {
     "data-set generation": bench_datasets,
     "estimation": bench_estimation,
     "consistency": bench_consistency,
+    "Monte Carlo engine": bench_montecarlo,
 }
 
 

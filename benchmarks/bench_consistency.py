@@ -1,62 +1,69 @@
 """Statistical consistency gate: 50 seeded runs each on `shaker-sine-dwell` and `flight-vibration`.
 
-Each run draws its flexure coefficients from the filter's prior and its
-initial errors from the filter's initial covariance (`experiments/consistency.py`);
-the IMU keeps only errors the filter models. The gate: the average NEES of
-the 21 states inside the two-sided 95% chi-square interval for 50 runs at
-90% or more of the epochs, and the beta errors within 3 sigma for at least
-99% of the (run, coefficient) pairs. Runs go to a pool of worker processes;
-every run's seed comes from the root seed and its index, so the figures do
-not depend on the number of workers.
+Two Monte Carlo campaigns of the project's runner (``flexobs montecarlo``),
+specified in ``benchmarks/campaigns/consistency-*.toml``: the IMU keeps only
+errors the filter models, the true flexure coefficients are drawn from the
+filter's prior and the initial errors from its initial covariance. The gate:
+the average NEES of the 21 states inside the two-sided 95% chi-square
+interval for 50 runs at 90% or more of the epochs, and the beta errors within
+3 sigma for at least 99% of the (run, coefficient) pairs. The runs go to two
+local workers; every run's seed comes from the campaign seed and its index,
+so the figures do not depend on the number of workers.
 """
 
 from __future__ import annotations
 
-import os
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
 
 from benchmarks.common import Figure
-from flexobs.experiments.consistency import Case, gate, run_one
+from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
 
-RUNS = 50
-ROOT_SEED = 20261213
-CASES = (
-    Case("shaker-sine-dwell", "shaker-sine-dwell", {}, {}),
-    # the ground, taxi, take-off and climb of the mission: phases of different vibration
-    Case("flight-vibration, first 15 min", "flight-vibration", {}, {}, duration=900.0),
-)
+CAMPAIGNS = Path(__file__).resolve().parent / "campaigns"
+CASES = {
+    "shaker-sine-dwell": CAMPAIGNS / "consistency-shaker.toml",
+    "flight-vibration, first 15 min": CAMPAIGNS / "consistency-flight.toml",
+}
 
 
 def run() -> list[Figure]:
     figures = []
-    workers = max(1, min(2, os.cpu_count() or 1))
-    for case in CASES:
+    for name, spec in CASES.items():
         t = time.perf_counter()
-        with ProcessPoolExecutor(workers) as ex:
-            runs = list(ex.map(run_one, [case] * RUNS, [ROOT_SEED] * RUNS, range(RUNS)))
-        g = gate(runs, 21)
-        lo, hi = g.get("interval", [float("nan")] * 2)
+        campaign = load_campaign(spec)
+        with tempfile.TemporaryDirectory() as tmp:
+            s = run_campaign(campaign, Path(tmp) / "campaign", Cluster(workers=2), report=False)
+        e = s["estimators"][0]
+        nees = e["nees"]
+        lo, hi = nees["band"] or [float("nan")] * 2
+        within = [
+            p["fraction_within_3sigma"] for k, p in e["parameters"].items() if k.startswith("beta_")
+        ]
+        pairs = float(np.mean(within)) if within else 0.0
+        passed = e["consistent"] and pairs >= 0.99
         figures += [
             Figure(
-                f"{case.name}: epochs with average NEES in the 95% interval",
-                100.0 * g.get("epochs_inside", 0.0),
+                f"{name}: epochs with average NEES in the 95% interval",
+                100.0 * nees["fraction_in_band"],
                 "%",
-                note=f"{g['runs']} runs, {g['failed']} failed; interval [{lo:.1f}, {hi:.1f}] "
-                f"for 21 states; gate >= 90%; {'passed' if g['passed'] else 'NOT passed'}",
+                note=f"{e['runs']} runs, {e['failed']} failed; interval [{lo:.1f}, {hi:.1f}] "
+                f"for {nees['states']} states; gate >= 90%; {'passed' if passed else 'NOT passed'}",
             ),
             Figure(
-                f"{case.name}: time-averaged NEES",
-                g.get("time_average_nees", float("nan")),
+                f"{name}: time-averaged NEES",
+                nees["mean"] or float("nan"),
                 "",
-                note="expected 21",
+                note=f"expected {nees['states']}",
             ),
             Figure(
-                f"{case.name}: beta errors within 3 sigma",
-                100.0 * g.get("beta_within_3_sigma", 0.0),
+                f"{name}: beta errors within 3 sigma",
+                100.0 * pairs,
                 "%",
-                note=f"{RUNS * 6} (run, coefficient) pairs; gate >= 99%; "
-                f"{time.perf_counter() - t:.0f} s with {workers} workers",
+                note=f"{e['runs'] * 6} (run, coefficient) pairs; gate >= 99%; "
+                f"{time.perf_counter() - t:.0f} s with 2 workers",
             ),
         ]
     return figures

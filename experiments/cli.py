@@ -18,6 +18,7 @@ from typing import Any
 import flexobs
 from flexobs.datasets.errors import DataError
 from flexobs.experiments import (
+    cmd_batch,
     cmd_estimate,
     cmd_import,
     cmd_inspect,
@@ -191,6 +192,7 @@ _SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
     cmd_import.register,
     cmd_estimate.register,
     cmd_montecarlo.register,
+    cmd_batch.register,
 )
 
 

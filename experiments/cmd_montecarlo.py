@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flexobs.experiments.commands import Subparsers, UsageError, add_progress_option
+
+if TYPE_CHECKING:
+    from flexobs.experiments.montecarlo.engine import Cluster
 
 
 def add_cluster_options(p: argparse.ArgumentParser) -> None:
@@ -40,7 +44,7 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def cluster_from_args(args: argparse.Namespace) -> object:
+def cluster_from_args(args: argparse.Namespace) -> Cluster:
     from flexobs.experiments.montecarlo.engine import Cluster
 
     if args.workers is not None and args.workers < 1:
@@ -82,7 +86,7 @@ def _run(args: argparse.Namespace) -> int:
             args.output,
             cluster,
             resume=args.resume,
-            progress=show,  # type: ignore[arg-type]
+            progress=show,
         )
     except EngineError as exc:
         raise UsageError(str(exc)) from None

@@ -141,8 +141,13 @@ def external_cluster(tmp_path: Path) -> Iterator[str]:
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = str(Path(sys.executable).with_name("dask"))
-    common = {"cwd": tmp_path, "env": _env(), "start_new_session": True,
-              "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    common = {
+        "cwd": tmp_path,
+        "env": _env(),
+        "start_new_session": True,
+        "stdout": subprocess.DEVNULL,
+        "stderr": subprocess.DEVNULL,
+    }
     procs = [
         subprocess.Popen(
             [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
@@ -183,8 +188,13 @@ def test_an_external_cluster_gives_the_same_runs_csv(
 def test_kill_minus_nine_then_resume(one_worker: Path, spec: Path, tmp_path: Path) -> None:
     out = tmp_path / "killed"
     cmd = [*FLEXOBS, "montecarlo", str(spec), "-o", str(out), "--workers", "1"]
-    p = subprocess.Popen(cmd, env=_env(), start_new_session=True,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        cmd,
+        env=_env(),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     runs = out / "runs"
     try:
         while p.poll() is None and not (runs.is_dir() and any(runs.glob("*.json"))):
@@ -211,9 +221,7 @@ def test_kill_minus_nine_then_resume(one_worker: Path, spec: Path, tmp_path: Pat
 # --- bad specifications ---------------------------------------------------------------------
 
 
-def _fails(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, *extra: str
-) -> str:
+def _fails(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, *extra: str) -> str:
     spec = tmp_path / "bad.toml"
     spec.write_text(text, encoding="utf-8")
     out = tmp_path / "out"
@@ -254,24 +262,41 @@ def test_the_smallest_spec_is_valid(tmp_path: Path) -> None:
     ("text", "expected"),
     [
         ("colour = 1\n" + MINIMAL, "bad.toml: colour: unknown key"),
-        (MINIMAL.replace("smooth = true", "smoth = true"), "bad.toml: estimator[0].smoth: unknown key"),
+        (
+            MINIMAL.replace("smooth = true", "smoth = true"),
+            "bad.toml: estimator[0].smoth: unknown key",
+        ),
         (MINIMAL.replace("runs = 8", "runs = 0"), "bad.toml: runs:"),
         (MINIMAL + "[sweep]\n", "bad.toml: sweep: empty sweep"),
-        (MINIMAL + '[sweep]\n"scenario.imu.rate_hz" = []\n', "bad.toml: sweep.scenario.imu.rate_hz:"),
-        (MINIMAL + '[sweep]\n"scenario.imu.colour" = [1]\n', "bad.toml: sweep.scenario.imu.colour:"),
+        (
+            MINIMAL + '[sweep]\n"scenario.imu.rate_hz" = []\n',
+            "bad.toml: sweep.scenario.imu.rate_hz:",
+        ),
+        (
+            MINIMAL + '[sweep]\n"scenario.imu.colour" = [1]\n',
+            "bad.toml: sweep.scenario.imu.colour:",
+        ),
         (MINIMAL + '[sweep]\n"estimator.other.smooth" = [true]\n', "sweep.estimator.other.smooth"),
-        (MINIMAL.replace('method = "eskf"', 'method = "gtsam"'),
-         "bad.toml: estimator[0].method: unknown method 'gtsam'"),
+        (
+            MINIMAL.replace('method = "eskf"', 'method = "gtsam"'),
+            "bad.toml: estimator[0].method: unknown method 'gtsam'",
+        ),
         (MINIMAL.replace("seed = 1", "seed = -1"), "bad.toml: seed:"),
         (MINIMAL.replace("duration_s = 120", "duration_s = 1e6"), "bad.toml: duration_s:"),
-        (MINIMAL + '[[draw]]\nkeys = ["imu.flexure_arcsec_per_g"]\ndistribution = "normal"\n',
-         "bad.toml: draw[0]: a normal draw needs sigma"),
-        (MINIMAL + '[[draw]]\nkeys = ["imu.nothing"]\ndistribution = "normal"\nsigma = 1.0\n',
-         "bad.toml: draw[0].keys:"),
+        (
+            MINIMAL + '[[draw]]\nkeys = ["imu.flexure_arcsec_per_g"]\ndistribution = "normal"\n',
+            "bad.toml: draw[0]: a normal draw needs sigma",
+        ),
+        (
+            MINIMAL + '[[draw]]\nkeys = ["imu.nothing"]\ndistribution = "normal"\nsigma = 1.0\n',
+            "bad.toml: draw[0].keys:",
+        ),
         (MINIMAL + '[[estimator]]\nname = "eskf-rts"\nmethod = "eskf"\n', "named twice"),
         (MINIMAL + '[set]\n"imu.rate_hz" = -5\n', "bad.toml: set:"),
-        (MINIMAL.replace("smooth = true", 'set = { "filter.nav_rate_hz" = -1 }'),
-         "bad.toml: estimator[0].set.filter.nav_rate_hz:"),
+        (
+            MINIMAL.replace("smooth = true", 'set = { "filter.nav_rate_hz" = -1 }'),
+            "bad.toml: estimator[0].set.filter.nav_rate_hz:",
+        ),
         (MINIMAL.replace('"shaker-sine-dwell"', '"no-such-scenario"'), "bad.toml: scenario:"),
     ],
 )

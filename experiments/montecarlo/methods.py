@@ -52,6 +52,8 @@ class Outcome:
         covariance ``H P- H^T + R``.
     metrics : dict
         RMS errors against truth (``rms_position_error_m``, ...).
+    residual_rms : dict
+        Per aiding stream, the RMS length of the innovations.
     errors_t, attitude_errors : ndarray, shapes (m,), (m, 3)
         Attitude error (rad, truth minus estimate, navigation axes) of the forward solution.
     file : ResultFile, optional
@@ -66,6 +68,8 @@ class Outcome:
     nees_states: int = 0
     nis: dict[str, tuple[FloatArray, int]] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
+    residual_rms: dict[str, float] = field(default_factory=dict)
+    """Per aiding stream: RMS of the innovation vector's length (its unit: m, m/s, rad)."""
     errors_t: FloatArray = field(default_factory=lambda: np.zeros(0))
     attitude_errors: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     file: ResultFile | None = None
@@ -209,6 +213,11 @@ def _run_eskf(
             for k, v in r.innovations.items()
         },
         metrics=dict(s["metrics"].get("smoothed" if options.smooth else "filter", {})),
+        residual_rms={
+            k: float(np.sqrt(np.mean(np.sum(v["residual"] ** 2, axis=1))))
+            for k, v in r.innovations.items()
+            if v["t"].size
+        },
         file=est.file,
         outages_s=tuple((float(a), float(b)) for a, b in config.aiding.outages_s),
     )

@@ -124,6 +124,7 @@ def summarize(
                 "dof": dim,
             }
     row.update({k: float(v) for k, v in sorted(o.metrics.items())})
+    row.update({f"rms_residual_{k}": v for k, v in sorted(o.residual_rms.items())})
     row.update(_drift(o, windows))
     return row, series
 

@@ -242,7 +242,9 @@ def load_campaign(
         spec = validate(_Spec, read_toml(text, source), source)
     except DataError as exc:
         # pydantic's own prefix of a model check's message says nothing to a user
-        raise DataError(exc.problem.removeprefix("Value error, "), file=source, field=exc.field) from None
+        raise DataError(
+            exc.problem.removeprefix("Value error, "), file=source, field=exc.field
+        ) from None
     if runs is not None and runs < 1:
         raise DataError("must be at least 1", field="--runs")
     if seed is not None and seed < 0:
