@@ -152,6 +152,8 @@ def rmse_crlb_figure(summary: dict[str, Any]) -> Figure:
     entries = summary["estimators"]
     width = 0.8 / max(1, len(entries))
     x = np.arange(len(BETA_NAMES))
+    entries = [e for e in entries if any(n in e["parameters"] for n in BETA_NAMES)]
+    width = 0.8 / max(1, len(entries))
     for c, e in enumerate(entries):
         p = e["parameters"]
         rmse = [p.get(n, {}).get("rmse", np.nan) for n in BETA_NAMES]
@@ -170,34 +172,36 @@ def rmse_crlb_figure(summary: dict[str, Any]) -> Figure:
 
 
 def drift_figure(rows: list[Row]) -> Figure:
-    """Attitude drift over the free-inertial windows, by estimator (tilt and heading)."""
+    """Attitude drift over each free-inertial window, by estimator (tilt and heading)."""
     fig = Figure(figsize=(11, 3.6), layout="constrained")
     axes = fig.subplots(1, 2)
     groups = _groups(rows)
+    names = [f"{k[0]} p{k[1]}" for k in groups]
     found = False
-    for c, (key, rs) in enumerate(groups.items()):
+    for c, rs in enumerate(groups.values()):
         for ax, what in zip(axes, ("tilt", "heading"), strict=True):
             cols = sorted(
                 {
                     k
                     for r in rs
                     for k in r
-                    if k.endswith(f"_{what}_arcsec") and k.startswith("drift")
+                    if k.startswith("drift") and k.endswith(f"_{what}_arcsec")
                 }
             )
             for j, col in enumerate(cols):
-                v = [abs(r[col]) for r in rs if r.get(col) is not None]
+                v = np.array([abs(r[col]) for r in rs if r.get(col) is not None])
+                x = c + 0.25 * (j - 0.5 * (len(cols) - 1)) / max(1, len(cols))
                 ax.plot(
-                    j + 0.1 * c + np.zeros(len(v)),
+                    np.full(v.size, x),
                     v,
                     "o",
-                    ms=3,
-                    color=f"C{c}",
-                    label=f"{key[0]} p{key[1]}" if j == 0 else None,
+                    ms=4,
+                    color=f"C{j}",
+                    label=f"window {j}" if c == 0 else None,
                 )
                 found = True
     for ax, what in zip(axes, ("tilt", "heading"), strict=True):
-        ax.set_xlabel("free-inertial window")
+        ax.set_xticks(range(len(names)), names, fontsize=8)
         ax.set_ylabel(f"|{what} drift| [arcsec]")
         ax.grid(alpha=0.3)
         if not found:
@@ -211,7 +215,7 @@ def drift_figure(rows: list[Row]) -> Figure:
             )
         elif ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    fig.suptitle("Residual attitude drift over the GNSS outages (free inertial)")
+    fig.suptitle("Attitude drift over the free-inertial windows (no aiding), per run")
     return fig
 
 
