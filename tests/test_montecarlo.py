@@ -8,6 +8,7 @@ machinery, not from the filter's convergence.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -135,46 +136,47 @@ def _free_port() -> int:
         return port
 
 
-@pytest.fixture
-def external_cluster(tmp_path: Path) -> Iterator[str]:
-    """A ``dask scheduler`` and two ``dask worker`` processes on the loopback address."""
+@contextlib.contextmanager
+def _dask_cluster(folder: Path, workers: int) -> Iterator[tuple[str, subprocess.Popen[bytes]]]:
+    """A ``dask scheduler`` and ``dask worker`` processes on the loopback address."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = str(Path(sys.executable).with_name("dask"))
-    common = {
-        "cwd": tmp_path,
-        "env": _env(),
-        "start_new_session": True,
-        "stdout": subprocess.DEVNULL,
-        "stderr": subprocess.DEVNULL,
-    }
-    procs = [
-        subprocess.Popen(
-            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-            **common,  # type: ignore[call-overload]
-        )
-    ]
-    procs.append(
-        subprocess.Popen(
-            [dask, "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-            **common,  # type: ignore[call-overload]
-        )
-    )
-    from distributed import Client
 
-    with Client(address, timeout=60) as client:
-        client.wait_for_workers(2, timeout=120)
+    def start(*argv: str) -> subprocess.Popen[bytes]:
+        return subprocess.Popen(
+            [dask, *argv, "--no-dashboard"],
+            cwd=folder,
+            env=_env(),
+            start_new_session=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port))]
     try:
-        yield address
+        procs.append(start("worker", address, "--nworkers", str(workers), "--nthreads", "1"))
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(workers, timeout=120)
+        yield address, procs[0]
     finally:
         for p in reversed(procs):
-            os.killpg(p.pid, signal.SIGTERM)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGTERM)
         for p in procs:
             try:
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+
+
+@pytest.fixture
+def external_cluster(tmp_path: Path) -> Iterator[str]:
+    with _dask_cluster(tmp_path, 2) as (address, _):
+        yield address
 
 
 def test_an_external_cluster_gives_the_same_runs_csv(
@@ -197,8 +199,7 @@ def test_kill_minus_nine_then_resume(one_worker: Path, spec: Path, tmp_path: Pat
     )
     runs = out / "runs"
     try:
-        while p.poll() is None and not (runs.is_dir() and any(runs.glob("*.json"))):
-            time.sleep(0.02)
+        _wait_for_a_run(p, runs)
     finally:
         # the command and its local cluster: scheduler, nanny and worker processes
         os.killpg(p.pid, signal.SIGKILL)
@@ -215,6 +216,31 @@ def test_kill_minus_nine_then_resume(one_worker: Path, spec: Path, tmp_path: Pat
     assert (out / "summary.json").read_bytes() == (one_worker / "summary.json").read_bytes()
     # a resume of a finished campaign runs nothing and writes the same files
     assert main(["montecarlo", str(spec), "-o", str(out), "--resume", "--workers", "1"]) == 0
+    assert (out / "runs.csv").read_bytes() == (one_worker / "runs.csv").read_bytes()
+
+
+def _wait_for_a_run(p: subprocess.Popen[bytes], runs: Path) -> None:
+    while p.poll() is None and not (runs.is_dir() and any(runs.glob("*.json"))):
+        time.sleep(0.02)
+
+
+def test_scheduler_killed_then_resume_elsewhere(
+    one_worker: Path, spec: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "lost"
+    with _dask_cluster(tmp_path, 1) as (address, scheduler):
+        cmd = [*FLEXOBS, "montecarlo", str(spec), "-o", str(out), "--scheduler", address]
+        p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _wait_for_a_run(p, out / "runs")
+        os.killpg(scheduler.pid, signal.SIGKILL)
+        _, err = p.communicate(timeout=120)
+    # the command reports the lost cluster in one line and says how to go on
+    assert p.returncode == 2, err
+    lines = err.decode().strip().splitlines()
+    assert len(lines) == 1 and "lost the cluster" in lines[0] and "--resume" in lines[0]
+    assert 1 <= len(list((out / "runs").glob("*.json"))) < 6
+    # finished on another cluster (local workers): the same numbers
+    assert main(["montecarlo", str(spec), "-o", str(out), "--resume", "--workers", "2"]) == 0
     assert (out / "runs.csv").read_bytes() == (one_worker / "runs.csv").read_bytes()
 
 

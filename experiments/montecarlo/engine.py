@@ -178,8 +178,25 @@ class Store:
 
 
 @contextlib.contextmanager
+def _quiet(name: str = "distributed") -> Iterator[None]:
+    """Dask's own client-side log (tracebacks of lost connections) off: the engine reports."""
+    log = logging.getLogger(name)
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
+@contextlib.contextmanager
 def connect(cluster: Cluster) -> Iterator[Any]:
     """A Dask client of the cluster; an unreachable scheduler is one :class:`EngineError`."""
+    with _quiet():
+        yield from _connect(cluster)
+
+
+def _connect(cluster: Cluster) -> Iterator[Any]:
     from distributed import Client, LocalCluster
 
     if cluster.scheduler:
