@@ -147,8 +147,6 @@ class Campaign:
     points: tuple[SweepPoint, ...]
     estimators: tuple[EstimatorPlan, ...]
     output: Output
-    free_inertial: tuple[tuple[float, float], ...]
-    """GNSS outages of the (unswept) scenario within the simulated span."""
 
     def digest(self) -> str:
         """Identity of the campaign's content, without the number of runs (which may grow)."""
@@ -382,12 +380,6 @@ def load_campaign(
         for i, combo in enumerate(itertools.product(*grids))
     )
     duration = spec.duration_s
-    span = duration if duration is not None else base.duration_s
-    outages = (
-        ()
-        if base.gnss is None
-        else tuple((float(a), float(b)) for a, b in base.gnss.outages_s if b <= span)
-    )
     return Campaign(
         source=source,
         scenario=name,
@@ -402,5 +394,4 @@ def load_campaign(
         points=points,
         estimators=tuple(plans),
         output=spec.output,
-        free_inertial=outages,
     )
