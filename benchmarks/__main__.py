@@ -24,7 +24,7 @@ from benchmarks import (  # noqa: E402
 )
 from benchmarks.common import Figure, machine, print_figure  # noqa: E402
 from flexobs import __version__  # noqa: E402
-from flexobs.datasets.atomic import write_text_atomic  # noqa: E402
+from flexobs.atomic import write_text_atomic  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SUITES = {

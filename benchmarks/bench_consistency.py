@@ -1,7 +1,7 @@
 """Statistical consistency gate: 50 seeded runs each on `shaker-sine-dwell` and `flight-vibration`.
 
 Each run draws its flexure coefficients from the filter's prior and its
-initial errors from the filter's initial covariance (`experiments/consistency.py`);
+initial errors from the filter's initial covariance (`experiments/studies/consistency.py`);
 the IMU keeps only errors the filter models. The gate: the average NEES of
 the 21 states inside the two-sided 95% chi-square interval for 50 runs at
 90% or more of the epochs, and the beta errors within 3 sigma for at least
@@ -17,7 +17,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 from benchmarks.common import Figure
-from flexobs.experiments.consistency import Case, gate, run_one
+from flexobs.experiments.studies.consistency import Case, gate, run_one
 
 RUNS = 50
 ROOT_SEED = 20261213

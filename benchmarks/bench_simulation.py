@@ -7,7 +7,7 @@ import time
 
 from benchmarks.common import Figure, peak_rss_mib
 from flexobs.datasets.harmonic import RateFunction, flexed_triad_rate, integrate_against_truth
-from flexobs.experiments import paper
+from flexobs.experiments.studies import paper
 from flexobs.models.attitude import CONING_ALGORITHMS
 
 SAMPLES = 10_000_000

@@ -6,7 +6,7 @@ renames it into place only when its ``with`` block ends without an exception,
 so a reader sees the old file or the new one, never half of one. Reading goes
 through :func:`open_dataset`, which checks the whole file before it returns
 (the IMU and truth chunk by chunk, so memory stays bounded for hours of kHz
-data) and raises a one-line :class:`~flexobs.datasets.errors.DataError` naming
+data) and raises a one-line :class:`~flexobs.errors.DataError` naming
 the file, the HDF5 path and the row for the first problem it finds.
 
 The same checks run on the data handed to the writer, so a writer cannot
@@ -47,7 +47,7 @@ import h5py
 import numpy as np
 
 from flexobs import __version__
-from flexobs.datasets.atomic import atomic_path
+from flexobs.atomic import atomic_path
 from flexobs.datasets.data import (
     SCHEMA_VERSION,
     AttitudeStream,
@@ -59,7 +59,7 @@ from flexobs.datasets.data import (
     Truth,
     ZeroVelocityStream,
 )
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 
 __all__ = [
     "CHUNK_ROWS",

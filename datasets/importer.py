@@ -1,13 +1,13 @@
 r"""Import recorded IMU and GNSS logs (CSV) into a flexobs data set.
 
-``flexobs import IMU.csv [--gnss GNSS.csv] -o FILE.h5`` (``experiments/cmd_import.py``)
+``flexobs import IMU.csv [--gnss GNSS.csv] -o FILE.h5`` (``experiments/commands/import_.py``)
 calls :func:`import_logs`; ``docs/import.md`` is the user's description of the
 columns, units and options, and of every check.
 
 The IMU log is read in blocks of whole lines (:data:`BLOCK_BYTES`), each parsed by
 numpy, converted and appended to a :class:`~flexobs.datasets.h5io.DatasetWriter`,
 so memory stays bounded whatever the length of the log. Every problem found in the
-data raises a one-line :class:`~flexobs.datasets.errors.DataError` that names the
+data raises a one-line :class:`~flexobs.errors.DataError` that names the
 file, the column and the physical line (1-based, the header is line 1 of a file
 without comment lines), inside the writer's ``with`` block, so nothing is left at
 the target. Suspicious but legal data (units that look wrong, gaps) give warnings,
@@ -36,8 +36,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexobs.datasets.data import DatasetInfo, FloatArray, Frame, GnssStream, ImuChunk
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import GAP_STEPS, DatasetWriter
+from flexobs.errors import DataError
 from flexobs.models import units
 from flexobs.models.earth import OMEGA_IE
 from flexobs.models.sensors import ImuErrorSpec

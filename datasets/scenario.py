@@ -2,12 +2,12 @@
 
 A scenario names its unit in every key (``duration_s``, ``accel_g``,
 ``psd_g2_per_hz``) and is checked on load: an unknown key, a missing key, a
-wrong type or a value out of range ends in one :class:`~flexobs.datasets.errors.DataError`
+wrong type or a value out of range ends in one :class:`~flexobs.errors.DataError`
 line naming the file and the key. Built-in scenarios ship in
 ``datasets/scenarios/`` and are used by name wherever a file is accepted.
 ``docs/scenarios.md`` describes every key.
 
-Validation is :mod:`flexobs.datasets.tomlconfig`'s (pydantic).
+Validation is :mod:`flexobs.tomlconfig`'s (pydantic).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from flexobs.datasets.errors import DataError
-from flexobs.datasets.tomlconfig import parse_override as parse_override
-from flexobs.datasets.tomlconfig import read_toml, validate
+from flexobs.errors import DataError
+from flexobs.tomlconfig import parse_override as parse_override
+from flexobs.tomlconfig import read_toml, validate
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

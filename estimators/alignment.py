@@ -93,7 +93,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexobs.datasets.data import GnssStream, ImuChunk
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.models import earth as em
 from flexobs.models import units
 from flexobs.models.earth import EarthModel

@@ -17,11 +17,11 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from flexobs.datasets.errors import DataError
-from flexobs.datasets.tomlconfig import read_toml, validate
+from flexobs.errors import DataError
 from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
+from flexobs.tomlconfig import read_toml, validate
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

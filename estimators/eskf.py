@@ -40,7 +40,7 @@ from flexobs.datasets.data import (
     Truth,
     ZeroVelocityStream,
 )
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.estimators import measurements as meas
 from flexobs.estimators.alignment import coarse_alignment
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model

@@ -1,4 +1,10 @@
-"""The ``flexobs`` command line.
+"""The ``flexobs`` command line: the parser and the dispatcher.
+
+Each command lives in its own module under :mod:`flexobs.experiments.commands`,
+which adds its parser (``register(sub)``) and runs it. Only the module of the
+command given is imported, so ``flexobs --help`` and ``flexobs --version`` load
+neither numpy nor any estimator; the other commands appear in the help with the
+one-line summary of :data:`COMMANDS`.
 
 Every user mistake (a bad option, a value out of range, a file that cannot be
 read) ends in one line on stderr, ``flexobs: error: ...``, and exit status 2;
@@ -8,159 +14,60 @@ no traceback.
 from __future__ import annotations
 
 import argparse
-import json
+import importlib
 import sys
-from collections.abc import Callable, Sequence
-from dataclasses import fields
-from pathlib import Path
-from typing import Any
+from collections.abc import Collection, Sequence
+from typing import Final, NamedTuple
 
 import flexobs
-from flexobs.datasets.errors import DataError
-from flexobs.experiments import cmd_estimate, cmd_import, cmd_inspect, cmd_simulate, paper
+from flexobs.errors import DataError
 from flexobs.experiments.commands import PROG, Parser, UsageError
 
-_CASE_PREFIX = {
-    paper.SensorLevelCase: "sensor",
-    paper.ConstantAccelerationCase: "constant",
-    paper.SinusoidalAccelerationCase: "sinusoid",
+
+class Command(NamedTuple):
+    """A ``flexobs`` command: its module under ``flexobs.experiments.commands``, its summary."""
+
+    module: str
+    help: str
+
+
+COMMANDS: Final[dict[str, Command]] = {
+    "paper": Command("paper", "reproduce the source paper's three flexure results"),
+    "demo": Command("demo", "run the main job on the built-in default and write the report"),
+    "scenarios": Command("scenarios", "list the built-in scenarios, or print one as TOML"),
+    "simulate": Command("simulate", "simulate a scenario into an HDF5 data set"),
+    "info": Command("inspect", "summarize a data-set file"),
+    "plot": Command("inspect", "write a quick-look figure of a data set or an estimation result"),
+    "import": Command(
+        "import_", "import a recorded IMU log (and GNSS log) from CSV into a data set"
+    ),
+    "estimate": Command(
+        "estimate", "run a navigation filter (ESKF, optional RTS smoothing) on a data set"
+    ),
+    "export": Command("export", "export a result's navigation solution as CSV"),
 }
+"""Every command, in the order of ``flexobs --help``. A module may add more than one."""
 
 
-def _case_option(cls: type[paper.PaperCase], field_name: str) -> str:
-    return f"--{_CASE_PREFIX[cls]}-{field_name.replace('_', '-')}"
+def _selected(argv: Sequence[str]) -> str | None:
+    """The command named on the command line: the first argument not an option."""
+    for arg in argv:
+        if arg == "--":
+            return None
+        if not arg.startswith("-"):
+            return arg if arg in COMMANDS else None
+    return None
 
 
-def _add_paper_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "paper",
-        help="reproduce the source paper's three flexure results",
-        description=(
-            "Recompute the source paper's headline flexure drifts by closed form and by "
-            "exact-kinematics simulation, beside the paper's printed figures. Change any "
-            "input to explore; the paper's figure is then not shown."
-        ),
-    )
-    p.add_argument("--json", action="store_true", help="print the table as JSON on stdout")
-    p.add_argument(
-        "--case",
-        action="append",
-        choices=paper.CASE_NAMES,
-        help="run only this case (repeatable; default: all three)",
-    )
-    p.add_argument(
-        "--samples-per-period",
-        type=int,
-        default=paper.Simulation.samples_per_period,
-        help="gyro samples per vibration period, multiple of 4 (default: %(default)s)",
-    )
-    p.add_argument(
-        "--periods",
-        type=int,
-        default=paper.Simulation.periods,
-        help="vibration periods simulated (default: %(default)s)",
-    )
-    for cls in paper.CASES:
-        group = p.add_argument_group(f"{cls.name} inputs", (cls.__doc__ or "").split("\n")[0])
-        default = cls()
-        for f in fields(cls):
-            value = getattr(default, f.name)
-            option = _case_option(cls, f.name)
-            if isinstance(value, str):
-                group.add_argument(
-                    option,
-                    dest=f"{cls.name}:{f.name}",
-                    choices=("x", "y", "z"),
-                    default=value,
-                    help="(default: %(default)s)",
-                )
-                continue
-            bound = cls.bounds[f.name]
-            group.add_argument(
-                option,
-                dest=f"{cls.name}:{f.name}",
-                type=float,
-                default=value,
-                metavar=bound.unit.upper().replace("/", "_PER_"),
-                help=f"{bound.low:g} to {bound.high:g} {bound.unit} (default: %(default)s)",
-            )
-    p.set_defaults(func=_run_paper)
+def build_parser(commands: Collection[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of the ``flexobs`` command.
 
-
-def _cases_from_args(args: argparse.Namespace) -> list[paper.PaperCase]:
-    wanted = args.case or list(paper.CASE_NAMES)
-    out = []
-    for cls in paper.CASES:
-        if cls.name not in wanted:
-            continue
-        values = {f.name: getattr(args, f"{cls.name}:{f.name}") for f in fields(cls)}
-        case = cls(**values)
-        try:
-            case.validate()
-        except ValueError as exc:
-            field_name = str(exc).split(" ", 1)[0]
-            option = _case_option(cls, field_name) if field_name in values else cls.name
-            raise UsageError(f"{option}: {exc}") from None
-        out.append(case)
-    return out
-
-
-def _simulation_from_args(args: argparse.Namespace) -> paper.Simulation:
-    sim = paper.Simulation(args.samples_per_period, args.periods)
-    try:
-        sim.check()
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    return sim
-
-
-def _run_paper(args: argparse.Namespace) -> int:
-    cases = _cases_from_args(args)
-    sim = _simulation_from_args(args)
-    rows = [paper.evaluate(c, sim) for c in cases]
-    if args.json:
-        json.dump([r.as_json() for r in rows], sys.stdout, indent=2)
-        sys.stdout.write("\n")
-    else:
-        print(paper.format_table(rows))
-    return 0
-
-
-def _add_demo_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "demo",
-        help="run the main job on the built-in default and write the report",
-        description="Reproduce the paper's flexure results, then simulate a flight with "
-        "flight-phase vibration and GNSS outages, estimate the flexure coefficients with the "
-        "ESKF and RTS smoother (with and without the flexure states), and write HTML reports.",
-    )
-    p.add_argument(
-        "--out", type=Path, default=Path("out"), help="output folder (default: %(default)s)"
-    )
-    p.add_argument("--quick", action="store_true", help="fewer points in the sweeps")
-    p.add_argument(
-        "--duration",
-        type=float,
-        metavar="S",
-        help="fly only the first S seconds of the flight study (default: the whole mission)",
-    )
-    p.set_defaults(func=_run_demo)
-
-
-def _run_demo(args: argparse.Namespace) -> int:
-    from flexobs.experiments import flight_study, report
-
-    path = report.write_paper_report(args.out / "paper", quick=args.quick)
-    print(f"report written to {path}")
-    if args.duration is not None and args.duration <= 0:
-        raise UsageError("--duration must be positive")
-    path = flight_study.write_flight_report(args.out / "flight", duration=args.duration)
-    print(f"report written to {path}")
-    return 0
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``flexobs`` command."""
+    Parameters
+    ----------
+    commands : collection of str, optional
+        Build these commands' parsers in full (importing their modules) and the others
+        as their one-line summaries only. Default: every command in full.
+    """
     parser = Parser(
         prog=PROG,
         description="Flexure analysis and in-flight flexure-coefficient estimation for "
@@ -169,28 +76,30 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {flexobs.__version__}")
     sub = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
     sub.required = True
-    for add in _SUBCOMMANDS:
-        add(sub)
+    chosen = COMMANDS if commands is None else commands
+    wanted = {COMMANDS[name].module for name in chosen}
+    registered: set[str] = set()
+    for name, cmd in COMMANDS.items():
+        if name in sub.choices:
+            continue
+        if cmd.module in wanted and cmd.module not in registered:
+            module = importlib.import_module(f"flexobs.experiments.commands.{cmd.module}")
+            module.register(sub)
+            registered.add(cmd.module)
+        if name not in sub.choices:
+            sub.add_parser(name, help=cmd.help)
     for action in sub.choices.values():
         action.add_argument("--version", action="version", version=f"{PROG} {flexobs.__version__}")
     return parser
 
 
-_SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
-    _add_paper_parser,
-    _add_demo_parser,
-    cmd_simulate.register,
-    cmd_inspect.register,
-    cmd_import.register,
-    cmd_estimate.register,
-)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    parser = build_parser()
+    args_in = sys.argv[1:] if argv is None else list(argv)
+    command = _selected(args_in)
+    parser = build_parser([] if command is None else [command])
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(args_in)
         status: int = args.func(args)
         return status
     except UsageError as exc:
@@ -199,6 +108,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DataError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return 0
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"{PROG}: error: {where}{exc.strerror or exc}", file=sys.stderr)
@@ -206,5 +117,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        return 0

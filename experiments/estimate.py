@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
+from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf

@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexobs import __version__
-from flexobs.datasets.atomic import atomic_path
-from flexobs.datasets.errors import DataError
+from flexobs.atomic import atomic_path
+from flexobs.errors import DataError
 
 FloatArray = NDArray[np.float64]
 

@@ -32,7 +32,8 @@ import os
 
 import numpy as np
 
-from flexobs.experiments import paper, report
+from flexobs.experiments.reports import paper as report
+from flexobs.experiments.studies import paper
 from flexobs.models import closed_forms, units
 
 QUICK = os.environ.get("FLEXOBS_NOTEBOOK_QUICK", "") not in ("", "0")
@@ -64,7 +65,7 @@ report.drift_time_figure(rows, runs)
 # vanishes. The sensor-level drift follows ``cos(tau0)`` for a bend toward x.
 
 # %%
-study = report.run_paper_study(sim, points=points)
+study = paper.run_paper_study(sim, points=points)
 report.phase_figure(study.phase)
 
 # %% [markdown]

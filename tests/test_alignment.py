@@ -42,7 +42,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from flexobs.datasets.data import GnssStream, ImuChunk
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.estimators.alignment import (
     Alignment,
     coarse_alignment,

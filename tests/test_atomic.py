@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from flexobs.datasets.atomic import atomic_path, write_text_atomic
+from flexobs.atomic import atomic_path, write_text_atomic
 
 
 def test_failed_write_keeps_the_old_file(tmp_path: Path) -> None:

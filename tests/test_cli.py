@@ -10,7 +10,10 @@ from pathlib import Path
 import pytest
 
 import flexobs
-from flexobs.experiments.cli import build_parser, main
+from flexobs.experiments.cli import COMMANDS, build_parser, main
+
+HEAVY = ("numpy", "scipy", "numba", "filterpy", "h5py", "matplotlib", "pydantic", "gtsam", "tqdm")
+"""Libraries that ``flexobs --help`` and ``--version`` do not need."""
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -56,6 +59,50 @@ def test_version_and_help_on_every_subcommand(capsys: pytest.CaptureFixture[str]
                 main([*argv, flag])
             assert exc.value.code == 0
     assert flexobs.__version__ in capsys.readouterr().out
+
+
+def _summaries(parser: object) -> dict[str, str]:
+    sub = parser._subparsers._group_actions[0]  # type: ignore[attr-defined]
+    return {a.dest: a.help for a in sub._choices_actions}
+
+
+def test_command_summaries_are_those_of_the_command_modules() -> None:
+    full = _summaries(build_parser())
+    assert list(full) == list(COMMANDS)
+    assert _summaries(build_parser([])) == full
+    assert full == {name: c.help for name, c in COMMANDS.items()}
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["--help"], ["info", "--version"]])
+def test_help_and_version_import_no_numerical_library(argv: list[str]) -> None:
+    """Only the command named is imported: ``--help`` and ``--version`` load no numerics."""
+    code = (
+        "import contextlib, io, json, sys\n"
+        "from flexobs.experiments.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n"
+        f"        main({argv!r})\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print(json.dumps(sorted(sys.modules)))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    loaded = set(json.loads(proc.stdout))
+    top = {m.split(".")[0] for m in loaded}
+    if argv[0] == "info":  # its module reads HDF5 files
+        assert "flexobs.experiments.commands.inspect" in loaded
+        assert not {"numba", "filterpy", "gtsam", "matplotlib"} & top
+        assert not any(m.startswith("flexobs.estimators") for m in loaded)
+    else:
+        assert not set(HEAVY) & top
+        assert not [m for m in loaded if m.startswith("flexobs.experiments.commands.")]
+        assert not [
+            m
+            for m in loaded
+            if m.split(".")[:2]
+            in (["flexobs", "estimators"], ["flexobs", "datasets"], ["flexobs", "models"])
+        ]
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,7 @@
 Ten runs of the first 140 s of ``shaker-sine-dwell`` at 1 kHz (rest, then the
 x dwells), each with its own seed, true flexure coefficients drawn from the
 filter's prior and initial errors drawn from its initial covariance
-(``experiments/consistency.py``). The bound is the two-sided 95% chi-square
+(``experiments/studies/consistency.py``). The bound is the two-sided 95% chi-square
 interval for N = 10 runs of 21 states, ``[chi2.ppf(0.025, 210) / 10,
 chi2.ppf(0.975, 210) / 10] = [17.2, 25.2]``; the average NEES must lie in it at
 90% of the epochs or more, and every beta error within 3 sigma for 99% of the
@@ -17,7 +17,7 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 from scipy.stats import chi2
 
-from flexobs.experiments.consistency import Case, gate, run_one
+from flexobs.experiments.studies.consistency import Case, gate, run_one
 
 RUNS = 10
 

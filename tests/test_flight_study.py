@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexobs.experiments import flight_study
+from flexobs.experiments.reports.flight import write_flight_report
 from flexobs.experiments.results import read_result
 
 
 def test_flight_report_holds_the_table_the_figures_and_both_filters(tmp_path: Path) -> None:
-    index = flight_study.write_flight_report(tmp_path, duration=300.0)
+    index = write_flight_report(tmp_path, duration=300.0)
     html = index.read_text()
     for part in ("beta_xy", "attitude_error.png", "beta_convergence.png", "plain filter"):
         assert part in html

@@ -30,8 +30,8 @@ from flexobs.datasets.data import (
     Truth,
     ZeroVelocityStream,
 )
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import CHUNK_ROWS, DatasetWriter, open_dataset
+from flexobs.errors import DataError
 
 RATE_HZ = 2000.0
 N = 20_000  # 10 s at 2 kHz: IMU span [0.0, 10.0] s

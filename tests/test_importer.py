@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
 from flexobs.datasets.importer import (
     ImportOptions,
@@ -27,8 +26,9 @@ from flexobs.datasets.importer import (
     nominal_rate_hz,
     read_gnss_csv,
 )
-from flexobs.experiments import cmd_import
+from flexobs.errors import DataError
 from flexobs.experiments.commands import Parser, UsageError
+from flexobs.experiments.commands import import_ as cmd_import
 from flexobs.models import units
 from flexobs.models.earth import OMEGA_IE
 

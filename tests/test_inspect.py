@@ -25,10 +25,11 @@ import numpy as np
 import pytest
 
 from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, Truth
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import DatasetWriter, open_dataset
-from flexobs.experiments import cmd_inspect, quicklook
+from flexobs.errors import DataError
 from flexobs.experiments.commands import Parser, UsageError
+from flexobs.experiments.commands import inspect as cmd_inspect
+from flexobs.experiments.reports import quicklook
 from flexobs.models import units
 
 RATE_HZ = 1000.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexobs.experiments import paper
+from flexobs.experiments.studies import paper
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,8 @@ import pytest
 
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
+from flexobs.errors import DataError
 from flexobs.models import closed_forms, units
 from flexobs.models.earth import FlatEarth
 from flexobs.models.flexure import FlexureCoefficients

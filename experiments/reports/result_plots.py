@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 from matplotlib.figure import Figure, SubFigure
 
+from flexobs.experiments.reports.html import figure_png
 from flexobs.experiments.results import ResultFile
 from flexobs.models import units
 from flexobs.models.flexure import BETA_NAMES
@@ -96,6 +95,4 @@ def result_png(r: ResultFile, dpi: float = 100.0) -> bytes:
     top, bottom = np.asarray(fig.subfigures(2, 1, height_ratios=(8, 6))).ravel()
     error_figure(r, top)
     beta_figure(r, bottom)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
+    return figure_png(fig, dpi=dpi)

@@ -1,4 +1,4 @@
-"""``flexobs scenarios`` and ``flexobs simulate``."""
+"""``flexobs simulate``: a scenario into an HDF5 data set."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.experiments.commands import (
     Subparsers,
     UsageError,
@@ -19,15 +19,6 @@ from flexobs.experiments.commands import (
 
 
 def register(sub: Subparsers) -> None:
-    p = sub.add_parser(
-        "scenarios",
-        help="list the built-in scenarios, or print one as TOML",
-        description="List the built-in scenarios (name, duration, description), or print one "
-        "as TOML with --show so it can be copied and edited.",
-    )
-    p.add_argument("--show", metavar="NAME", help="print this scenario's TOML")
-    p.set_defaults(func=_run_scenarios)
-
     s = sub.add_parser(
         "simulate",
         help="simulate a scenario into an HDF5 data set",
@@ -46,20 +37,6 @@ def register(sub: Subparsers) -> None:
     add_set_option(s, "scenario")
     add_progress_option(s)
     s.set_defaults(func=_run_simulate)
-
-
-def _run_scenarios(args: argparse.Namespace) -> int:
-    if args.show:
-        sys.stdout.write(sc.builtin_text(args.show))
-        return 0
-    rows = []
-    for name in sc.builtin_names():
-        scn, _ = sc.load(name)
-        rows.append((name, f"{scn.duration_s / 60:.1f} min", scn.description))
-    width = max(len(r[0]) for r in rows)
-    for name, dur, desc in rows:
-        print(f"{name:<{width}}  {dur:>9}  {desc}")
-    return 0
 
 
 def _run_simulate(args: argparse.Namespace) -> int:

@@ -3,8 +3,8 @@
 ``info`` prints what a file holds (metadata, IMU span and rate, gaps, streams,
 truth, true flexure, flight phases), as text or as one JSON object
 (:func:`summarize` builds it). ``plot`` writes the quick-look figure of
-:mod:`flexobs.experiments.quicklook`. A file the reader refuses gives its
-one-line :class:`~flexobs.datasets.errors.DataError`.
+:mod:`flexobs.experiments.reports.quicklook`. A file the reader refuses gives its
+one-line :class:`~flexobs.errors.DataError`.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from typing import Any, Final
 
 import numpy as np
 
-from flexobs.datasets.atomic import write_bytes_atomic
+from flexobs.atomic import write_bytes_atomic
 from flexobs.datasets.data import FloatArray
 from flexobs.datasets.h5io import CHUNK_ROWS, DatasetReader, open_dataset
-from flexobs.experiments import quicklook
 from flexobs.experiments.commands import Subparsers, UsageError
-from flexobs.experiments.results import is_result
+from flexobs.experiments.reports import quicklook
+from flexobs.experiments.results import is_result, read_result
 from flexobs.models import units
 
 __all__ = ["format_summary", "register", "run_info", "run_plot", "summarize"]
@@ -221,18 +221,19 @@ def run_plot(args: argparse.Namespace) -> int:
     out = Path(args.output)
     _check_output(out)
     if is_result(args.file):
-        from flexobs.experiments.cmd_estimate import plot_result
+        from flexobs.experiments.reports.result_plots import result_png
 
-        plot_result(args.file, out, args.dpi)
-        print(f"result figure written to {out}")
-        return 0
-    with open_dataset(args.file) as reader:
-        png = quicklook.quicklook_png(reader, dpi=args.dpi)
+        png = result_png(read_result(args.file), dpi=args.dpi)
+        what = "result figure"
+    else:
+        with open_dataset(args.file) as reader:
+            png = quicklook.quicklook_png(reader, dpi=args.dpi)
+        what = "quick-look"
     try:
         write_bytes_atomic(out, png)
     except OSError as exc:
         raise UsageError(f"{out}: cannot write ({exc.strerror or exc})") from None
-    print(f"quick-look written to {out}")
+    print(f"{what} written to {out}")
     return 0
 
 

@@ -7,19 +7,16 @@ objects directly, so no pyplot state or interactive backend is involved.
 
 from __future__ import annotations
 
-import base64
-import html
-import io
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from flexobs import __version__
-from flexobs.datasets.atomic import write_bytes_atomic, write_text_atomic
-from flexobs.experiments import paper
+from flexobs.atomic import write_text_atomic
+from flexobs.experiments.reports.html import Page, table_html
+from flexobs.experiments.studies import paper
+from flexobs.experiments.studies.paper import run_paper_study
 from flexobs.models import units
 from flexobs.models.flexure import AXES
 
@@ -28,50 +25,6 @@ _CASE_LABEL = {
     paper.ConstantAccelerationCase.name: "system level, constant (eq. 28)",
     paper.SinusoidalAccelerationCase.name: "system level, sinusoidal (eq. 30)",
 }
-
-
-@dataclass(frozen=True)
-class PaperStudy:
-    """Everything the report shows: the table and the sweeps."""
-
-    rows: list[paper.CaseResult]
-    runs: dict[str, paper.Simulated]
-    phase: dict[str, paper.Sweep]
-    frequency: dict[str, paper.Sweep]
-    validity: dict[str, paper.Sweep]
-
-
-def run_paper_study(sim: paper.Simulation = paper.Simulation(), *, points: int = 13) -> PaperStudy:
-    """Evaluate the three cases and the phase, frequency and amplitude sweeps."""
-    cases = [cls() for cls in paper.CASES]
-    rows = [paper.evaluate(c, sim) for c in cases]
-    runs = {c.name: paper.simulate(c, sim) for c in cases}
-    sensor, sinus = paper.SensorLevelCase(), paper.SinusoidalAccelerationCase()
-    phases = np.linspace(0.0, 360.0, points)
-    phase = {
-        sinus.name: paper.sweep(sinus, "phase_deg", phases, sim),
-        sensor.name: paper.sweep(sensor, "tau0_deg", phases, sim),
-    }
-    n_freq = max(4, points // 2)
-    frequency = {
-        sinus.name: paper.sweep(sinus, "vibration_hz", np.linspace(10.0, 500.0, n_freq), sim),
-        sensor.name: paper.sweep(sensor, "dither_hz", np.linspace(100.0, 1000.0, n_freq), sim),
-    }
-    n_amp = max(4, points // 2)
-    validity = {
-        sinus.name: paper.sweep(sinus, "cone_arcsec", np.geomspace(100.0, 36000.0, n_amp), sim),
-        sensor.name: paper.sweep(
-            sensor, "dither_amplitude_deg", np.geomspace(0.01, 45.0, n_amp), sim
-        ),
-        sensor.name + ":exact": paper.sweep(
-            sensor,
-            "dither_amplitude_deg",
-            np.geomspace(0.01, 45.0, n_amp),
-            sim,
-            exact_formula=True,
-        ),
-    }
-    return PaperStudy(rows, runs, phase, frequency, validity)
 
 
 def drift_time_figure(rows: list[paper.CaseResult], runs: dict[str, paper.Simulated]) -> Figure:
@@ -175,13 +128,8 @@ def validity_figure(validity: dict[str, paper.Sweep]) -> Figure:
     return fig
 
 
-def _png(fig: Figure) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    return buf.getvalue()
-
-
-def _table_html(rows: list[paper.CaseResult]) -> str:
+def paper_table_html(rows: list[paper.CaseResult]) -> str:
+    """The table of the three cases: the paper's figure, closed form, exact simulation."""
     head = (
         "case",
         "axis",
@@ -190,9 +138,8 @@ def _table_html(rows: list[paper.CaseResult]) -> str:
         "exact simulation [deg/hr]",
         "note",
     )
-    out = ["<table>", "<tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>"]
-    for r in rows:
-        cells = (
+    cells = [
+        (
             r.case,
             r.axis,
             "-" if r.paper_deg_per_hr is None else f"{r.paper_deg_per_hr:g}",
@@ -200,20 +147,9 @@ def _table_html(rows: list[paper.CaseResult]) -> str:
             f"{r.simulated_deg_per_hr:.5g}",
             r.note,
         )
-        cls = ' class="flag"' if r.flagged else ""
-        out.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
-    out.append("</table>")
-    return "\n".join(out)
-
-
-_STYLE = """
-body { font-family: sans-serif; max-width: 1150px; margin: 2em auto; color: #222; }
-table { border-collapse: collapse; font-size: 0.9em; }
-th, td { border: 1px solid #bbb; padding: 4px 8px; vertical-align: top; }
-th { background: #eee; }
-tr.flag td { background: #fff3e0; }
-img { max-width: 100%; }
-"""
+        for r in rows
+    ]
+    return table_html(head, cells, flagged=[r.flagged for r in rows])
 
 
 def write_paper_report(folder: Path, *, quick: bool = False) -> Path:
@@ -229,35 +165,30 @@ def write_paper_report(folder: Path, *, quick: bool = False) -> Path:
     """
     study = run_paper_study(points=7 if quick else 13)
     folder = Path(folder)
-    figures = {
-        "drift_vs_time.png": drift_time_figure(study.rows, study.runs),
-        "drift_vs_phase.png": phase_figure(study.phase),
-        "drift_vs_frequency.png": frequency_figure(study.frequency),
-        "small_angle_validity.png": validity_figure(study.validity),
-    }
-    images = []
-    for name, fig in figures.items():
-        data = _png(fig)
-        write_bytes_atomic(folder / name, data)
-        images.append((name, base64.b64encode(data).decode("ascii")))
+    page = Page(
+        folder,
+        "flexure results of the source paper",
+        "Flexure drift: the source paper's results recomputed",
+    )
+    page.intro(
+        "Each case is computed from its closed form "
+        "and from an exact-kinematics simulation (rotation vectors, no small-angle "
+        "approximation; four-sample attitude algorithm; flexure on minus flexure off). "
+        "Rows whose printed figure disagrees with the paper's own formula by more than "
+        f"{100 * paper.FLAG_TOLERANCE:.0f}% are shaded."
+    )
+    page.html(paper_table_html(study.rows))
+    page.figures(
+        {
+            "drift_vs_time.png": drift_time_figure(study.rows, study.runs),
+            "drift_vs_phase.png": phase_figure(study.phase),
+            "drift_vs_frequency.png": frequency_figure(study.frequency),
+            "small_angle_validity.png": validity_figure(study.validity),
+        },
+        dpi=110,
+    )
     write_text_atomic(
         folder / "table.json", json.dumps([r.as_json() for r in study.rows], indent=2) + "\n"
     )
     write_text_atomic(folder / "table.txt", paper.format_table(study.rows) + "\n")
-    body = [
-        "<!doctype html><html><head><meta charset='utf-8'>",
-        "<title>flexobs: flexure results of the source paper</title>",
-        f"<style>{_STYLE}</style></head><body>",
-        "<h1>Flexure drift: the source paper's results recomputed</h1>",
-        f"<p>flexobs {html.escape(__version__)}. Each case is computed from its closed form "
-        "and from an exact-kinematics simulation (rotation vectors, no small-angle "
-        "approximation; four-sample attitude algorithm; flexure on minus flexure off). "
-        "Rows whose printed figure disagrees with the paper's own formula by more than "
-        f"{100 * paper.FLAG_TOLERANCE:.0f}% are shaded.</p>",
-        _table_html(study.rows),
-    ]
-    for name, b64 in images:
-        body.append(f"<h2>{html.escape(name[:-4].replace('_', ' '))}</h2>")
-        body.append(f"<img alt='{html.escape(name)}' src='data:image/png;base64,{b64}'>")
-    body.append("</body></html>")
-    return write_text_atomic(folder / "index.html", "\n".join(body) + "\n")
+    return page.write()

@@ -2,7 +2,7 @@
 
 pydantic does the validation: typed, range-checked models with the path of
 the offending key, which a hand-written checker would repeat for every field.
-Every problem ends in one :class:`~flexobs.datasets.errors.DataError` line
+Every problem ends in one :class:`~flexobs.errors.DataError` line
 naming the file and the key.
 """
 
@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 

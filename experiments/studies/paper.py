@@ -483,3 +483,45 @@ def sweep(
             formula.append(c.closed_form()[k] / units.DEG_PER_HR)
         simulated.append(simulate(c, sim).drift[k] / units.DEG_PER_HR)
     return Sweep(field_name, values, np.array(formula), np.array(simulated))
+
+
+@dataclass(frozen=True)
+class PaperStudy:
+    """Everything the report shows: the table and the sweeps."""
+
+    rows: list[CaseResult]
+    runs: dict[str, Simulated]
+    phase: dict[str, Sweep]
+    frequency: dict[str, Sweep]
+    validity: dict[str, Sweep]
+
+
+def run_paper_study(sim: Simulation = Simulation(), *, points: int = 13) -> PaperStudy:
+    """Evaluate the three cases and the phase, frequency and amplitude sweeps."""
+    cases = [cls() for cls in CASES]
+    rows = [evaluate(c, sim) for c in cases]
+    runs = {c.name: simulate(c, sim) for c in cases}
+    sensor, sinus = SensorLevelCase(), SinusoidalAccelerationCase()
+    phases = np.linspace(0.0, 360.0, points)
+    phase = {
+        sinus.name: sweep(sinus, "phase_deg", phases, sim),
+        sensor.name: sweep(sensor, "tau0_deg", phases, sim),
+    }
+    n_freq = max(4, points // 2)
+    frequency = {
+        sinus.name: sweep(sinus, "vibration_hz", np.linspace(10.0, 500.0, n_freq), sim),
+        sensor.name: sweep(sensor, "dither_hz", np.linspace(100.0, 1000.0, n_freq), sim),
+    }
+    n_amp = max(4, points // 2)
+    validity = {
+        sinus.name: sweep(sinus, "cone_arcsec", np.geomspace(100.0, 36000.0, n_amp), sim),
+        sensor.name: sweep(sensor, "dither_amplitude_deg", np.geomspace(0.01, 45.0, n_amp), sim),
+        sensor.name + ":exact": sweep(
+            sensor,
+            "dither_amplitude_deg",
+            np.geomspace(0.01, 45.0, n_amp),
+            sim,
+            exact_formula=True,
+        ),
+    }
+    return PaperStudy(rows, runs, phase, frequency, validity)

@@ -3,7 +3,7 @@
 A subcommand module exposes ``register(sub)``, which adds its parser to the
 ``argparse`` subparsers ``sub`` and sets ``func`` to a function taking the
 parsed arguments and returning the exit status. User mistakes raise
-:class:`UsageError` (or :class:`flexobs.datasets.errors.DataError` for bad
+:class:`UsageError` (or :class:`flexobs.errors.DataError` for bad
 input files); ``flexobs.experiments.cli.main`` turns either into one line on
 stderr and exit status 2.
 """

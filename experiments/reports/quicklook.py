@@ -17,24 +17,25 @@ nominal steps) are taken to cover one nominal step.
 
 from __future__ import annotations
 
-import io
 import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
-from matplotlib.figure import Figure
 from numpy.typing import NDArray
-from scipy import signal
 
-from flexobs.datasets.atomic import write_bytes_atomic
+from flexobs.atomic import write_bytes_atomic
 from flexobs.datasets.data import FloatArray
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import CHUNK_ROWS, GAP_STEPS, DatasetReader
+from flexobs.errors import DataError
+from flexobs.experiments.reports.html import figure_png
 from flexobs.models import units
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "PSD_SECONDS",
@@ -297,6 +298,8 @@ def phase_psds(
             continue
         _, f_b, _ = _slice_rates(reader, lo, hi)
         nperseg = min(hi - lo, max(_MIN_PSD_SAMPLES, round(rate / resolution_hz)))
+        from scipy import signal
+
         freq, psd = signal.welch(f_b / units.G0, fs=rate, nperseg=nperseg, axis=0)
         out[name] = PhasePsd((start, end), hi - lo, freq, psd)
     return out
@@ -482,6 +485,8 @@ def quicklook_figure(reader: DatasetReader, *, psd_seconds: float = PSD_SECONDS)
     track = ground_track(reader)
     psds = phase_psds(reader, max_seconds=psd_seconds)
     rect = rectified_products_per_second(reader)
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(13, 11), layout="constrained")
     grid = fig.add_gridspec(3, 6)
     _draw_track(fig.add_subplot(grid[0, :3]), fig.add_subplot(grid[0, 3:]), track)
@@ -499,9 +504,7 @@ def quicklook_figure(reader: DatasetReader, *, psd_seconds: float = PSD_SECONDS)
 
 def quicklook_png(reader: DatasetReader, *, dpi: float = 100.0) -> bytes:
     """The quick-look figure as PNG bytes."""
-    buf = io.BytesIO()
-    quicklook_figure(reader).savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
+    return figure_png(quicklook_figure(reader), dpi=dpi)
 
 
 def write_quicklook(

@@ -1,0 +1,34 @@
+"""``flexobs scenarios``: list the built-in scenarios, or print one as TOML."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from flexobs.datasets import scenario as sc
+from flexobs.experiments.commands import Subparsers
+
+
+def register(sub: Subparsers) -> None:
+    p = sub.add_parser(
+        "scenarios",
+        help="list the built-in scenarios, or print one as TOML",
+        description="List the built-in scenarios (name, duration, description), or print one "
+        "as TOML with --show so it can be copied and edited.",
+    )
+    p.add_argument("--show", metavar="NAME", help="print this scenario's TOML")
+    p.set_defaults(func=_run_scenarios)
+
+
+def _run_scenarios(args: argparse.Namespace) -> int:
+    if args.show:
+        sys.stdout.write(sc.builtin_text(args.show))
+        return 0
+    rows = []
+    for name in sc.builtin_names():
+        scn, _ = sc.load(name)
+        rows.append((name, f"{scn.duration_s / 60:.1f} min", scn.description))
+    width = max(len(r[0]) for r in rows)
+    for name, dur, desc in rows:
+        print(f"{name:<{width}}  {dur:>9}  {desc}")
+    return 0
