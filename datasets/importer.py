@@ -13,10 +13,16 @@ without comment lines), inside the writer's ``with`` block, so nothing is left a
 the target. Suspicious but legal data (units that look wrong, gaps) give warnings,
 returned in :class:`ImportSummary`.
 
-IMU sample ``k`` covers ``(t[k-1], t[k]]`` (``docs/data-format.md``). Rates and
-specific forces are converted to increments over that interval,
-``dtheta[k] = w[k] (t[k] - t[k-1])`` and ``dv[k] = f[k] (t[k] - t[k-1])``, the
-first sample's interval being the median step of the first second of the log.
+The nominal rate comes from the steps of the first :data:`_PROBE_ROWS` rows (their
+median, then the mean of the steps near it), so a gap, even one after the first
+sample, cannot set it. IMU sample ``k`` covers ``(t[k-1], t[k]]``
+(``docs/data-format.md``). Rates and specific forces are converted to increments
+over that interval, ``dtheta[k] = w[k] (t[k] - t[k-1])`` and
+``dv[k] = f[k] (t[k] - t[k-1])``; the first row, and a row after a gap (a step
+longer than ``GAP_STEPS`` nominal steps), cover one measured regular step, and the
+rest of a gap stays a gap, which estimators bridge. An increment row after a gap
+covers the whole gap and is spread evenly over it, unless the options say the rows
+of the gap were lost (``increments_after_gap = "step"``).
 """
 
 from __future__ import annotations
@@ -106,10 +112,10 @@ _FLU_TO_FRD: Final = np.array([1.0, -1.0, -1.0])
 """Forward-left-up to forward-right-down: y and z change sign."""
 
 _PROBE_SECONDS: Final = 1.0
-"""Length of the start of the log that sets the median step and the unit checks."""
+"""Samples' worth of time at the start of the log that the unit checks read."""
 
 _PROBE_ROWS: Final = 1 << 16
-"""At most this many rows in that start (bounds memory for very high rates)."""
+"""Rows at the start of the log whose steps set the rate (all of a shorter log)."""
 
 _SPAN_TOL_STEPS: Final = 1e-3
 """Slack of the GNSS-in-IMU-span check, in nominal steps (as the data-set reader)."""
@@ -154,7 +160,8 @@ class ImportOptions:
         Axes of the IMU columns; ``"flu"`` (forward-left-up) is turned into
         forward-right-down by changing the sign of y and z.
     rate_hz : float, optional
-        Nominal IMU rate; None: from the median step (:func:`nominal_rate_hz`).
+        Nominal IMU rate; None: from the regular step of the log's first rows
+        (:func:`nominal_rate_hz`).
     gnss_frame : {"ned", "enu"}, optional
         Frame of local GNSS positions and velocities; None: ned. Geodetic logs
         (lat, lon, alt) take ned velocities only.
@@ -175,6 +182,11 @@ accel_bias_micro_g : float, optional
         velocity random walk and accelerometer turn-on bias (1-sigma).
     ignore_columns : sequence of str
         Columns to skip in either log (otherwise an unknown column is an error).
+    increments_after_gap : {"cover", "step"}
+        What an increment row after a gap holds: the increment over the whole gap
+        (``"cover"``: an accumulating counter read late; spread evenly over the gap),
+        or over one regular step (``"step"``: the rows of the gap were lost; the gap
+        stays for the estimators to bridge). Rates are unaffected.
     """
 
     gyro_unit: str | None = None
@@ -192,12 +204,17 @@ accel_bias_micro_g : float, optional
     accel_vrw_micro_g_per_sqrt_hz: float | None = None
     accel_bias_micro_g: float | None = None
     ignore_columns: tuple[str, ...] = ()
+    increments_after_gap: Literal["cover", "step"] = "cover"
 
     def __post_init__(self) -> None:
         if self.body_frame not in ("frd", "flu"):
             raise ValueError(f"body_frame must be 'frd' or 'flu', got {self.body_frame!r}")
         if self.gnss_frame not in (None, "ned", "enu"):
             raise ValueError(f"gnss_frame must be 'ned' or 'enu', got {self.gnss_frame!r}")
+        if self.increments_after_gap not in ("cover", "step"):
+            raise ValueError(
+                f"increments_after_gap must be 'cover' or 'step', got {self.increments_after_gap!r}"
+            )
         for name in ("rate_hz", "gnss_sigma_m", "gnss_vel_sigma", "gravity"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0.0):
@@ -228,7 +245,8 @@ class ImportSummary:
     ----------
     output : Path
     samples : int
-        IMU samples.
+        IMU samples written (an increment spread over a gap counts as the samples
+        it was spread over).
     t_first, t_last : float
         First and last IMU time, s.
     rate_hz : float
@@ -723,13 +741,13 @@ def imu_model(
     return model
 
 
-def nominal_rate_hz(median_step: float) -> float:
-    """The nominal rate of a median time step: whole Hz from 100 Hz up, else 3 digits.
+def nominal_rate_hz(step: float) -> float:
+    """The nominal rate of a regular time step (s): whole Hz from 100 Hz up, else 3 digits.
 
     >>> nominal_rate_hz(0.0050001), nominal_rate_hz(1 / 1024), nominal_rate_hz(0.04)
     (200.0, 1024.0, 25.0)
     """
-    rate = 1.0 / median_step
+    rate = 1.0 / step
     return float(round(rate)) if rate >= 100.0 else float(f"{rate:.3g}")
 
 
@@ -796,22 +814,232 @@ def _time_blocks(log: _CsvLog) -> Iterator[_Block]:
         yield block
 
 
+def _probe(log: _CsvLog, blocks: Iterator[_Block]) -> _Block:
+    """The start of the log: its first :data:`_PROBE_ROWS` rows (all of a shorter log).
+
+    Read from ``blocks``, which then go on after it. It sets the rate and the unit
+    checks; a log of fewer than two rows is refused.
+    """
+    parts: list[_Block] = []
+    rows = 0
+    for block in blocks:
+        parts.append(block)
+        rows += len(block)
+        if rows >= _PROBE_ROWS:
+            break
+    if not parts:
+        raise log.error("no data rows (header only)", line=log.header_line)
+    head = _Block(
+        np.concatenate([b.values for b in parts]), np.concatenate([b.lines for b in parts])
+    )
+    if len(head) < 2:
+        raise log.error("a single data row: too short to import", line=int(head.lines[0]))
+    return head
+
+
+@dataclass(frozen=True)
+class _Rate:
+    """The IMU rate of a log.
+
+    Attributes
+    ----------
+    hz : float
+        Nominal rate stored in the data set (sets the IMU span and what is a gap).
+    source : str
+        ``"measured step"`` or ``"--rate-hz"``.
+    step : float
+        Measured regular step, s: the mean of the steps within a factor of
+        :data:`~flexobs.datasets.h5io.GAP_STEPS` of the median, so neither gaps nor
+        jitter nor a quantized clock move it. The interval of the first sample and
+        of a rate sample after a gap.
+    median_step : float
+        Median step of the probed start, s.
+    steps : int
+        Steps it was measured from.
+    """
+
+    hz: float
+    source: str
+    step: float
+    median_step: float
+    steps: int
+
+
+def _infer_rate(log: _CsvLog, t: FloatArray, rate_hz: float | None) -> tuple[_Rate, list[str]]:
+    """The rate of a log from the times ``t`` (s, (m,), m >= 2) of its start, and warnings.
+
+    The median of all ``m - 1`` steps (up to :data:`_PROBE_ROWS` of them) finds the
+    step whatever a few gaps do; the mean of the steps near it gives its value.
+    ``rate_hz`` (``--rate-hz``) replaces the nominal rate, not the measured step.
+    """
+    steps = np.diff(t)
+    median = float(np.median(steps))
+    near = steps[(steps >= median / GAP_STEPS) & (steps <= median * GAP_STEPS)]
+    step = float(near.mean())
+    warnings = []
+    if rate_hz is None:
+        hz, source = nominal_rate_hz(step), "measured step"
+    else:
+        hz, source = float(rate_hz), "--rate-hz"
+        if abs(hz * step - 1.0) > 0.1:
+            warnings.append(
+                f"{log.name}: --rate-hz {_fmt(hz)} but the regular step of the log is "
+                f"{_fmt(step)} s ({_fmt(1.0 / step)} Hz, from {steps.shape[0]} steps)"
+            )
+    if not 1.0 <= hz <= 1e5:
+        warnings.append(
+            f"{log.name}: nominal rate {_fmt(hz)} Hz (step {_fmt(step)} s): is column t in seconds?"
+        )
+    return _Rate(hz, source, step, median, int(steps.shape[0])), warnings
+
+
+def _steps(t: FloatArray, t_prev: float | None) -> FloatArray:
+    """Time steps ending at each ``t`` (s); NaN for the first sample of the log."""
+    return np.diff(t, prepend=np.nan if t_prev is None else t_prev)
+
+
+class _Converter:
+    """Rows of the IMU log to data-set samples: SI, body frd, increments.
+
+    Sample ``k`` covers ``(t[k-1], t[k]]``. A rate row stands for the mean rate over
+    that interval, except for the first row and one after a gap (a step longer than
+    ``GAP_STEPS`` nominal steps): it covers one regular step, and the rest of the gap
+    is left a gap for the estimators to bridge. An increment row covers its whole
+    interval; after a gap it is spread evenly over as many samples, at evenly spaced
+    times, as regular steps fit in the gap (``increments_after_gap = "cover"``), or
+    taken to cover one step when rows were lost (``"step"``).
+    """
+
+    def __init__(self, layout: _ImuLayout, options: ImportOptions, rate: _Rate) -> None:
+        self.layout = layout
+        self.mode = options.increments_after_gap
+        self.step = rate.step
+        self.max_step = GAP_STEPS / rate.hz
+        flip = _FLU_TO_FRD if options.body_frame == "flu" else np.ones(3)
+        self.gyro_scale = layout.gyro_scale * flip
+        self.accel_scale = layout.accel_scale * flip
+
+    def si(self, block: _Block) -> tuple[FloatArray, FloatArray]:
+        """Gyro and accelerometer columns in SI, body frd: (m, 3) each, in the log's form."""
+        v = block.values
+        return v[:, self.layout.gyro] * self.gyro_scale, v[:, self.layout.accel] * self.accel_scale
+
+    def intervals(self, steps: FloatArray) -> FloatArray:
+        """The time (s) each row's data cover, from its step (NaN for the first row)."""
+        covered = np.where(np.isnan(steps), self.step, steps)
+        if self.layout.form == "rates" or self.mode == "step":
+            covered = np.where(covered > self.max_step, self.step, covered)
+        return covered
+
+    def rates(self, block: _Block, steps: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Angular rate (rad/s) and specific force (m/s^2) of each row, (m, 3) each."""
+        g, a = self.si(block)
+        if self.layout.form == "increments":
+            covered = self.intervals(steps)[:, None]
+            g, a = g / covered, a / covered
+        return g, a
+
+    def samples(self, block: _Block, steps: FloatArray) -> ImuChunk:
+        """The data-set samples of the rows of ``block`` with their steps ``steps``."""
+        t = np.ascontiguousarray(block.values[:, self.layout.t])
+        g, a = self.si(block)
+        if self.layout.form == "rates":
+            covered = self.intervals(steps)[:, None]
+            return ImuChunk(t, g * covered, a * covered)
+        spread = (steps > self.max_step) if self.mode == "cover" else np.zeros(len(block), bool)
+        if not spread.any():
+            return ImuChunk(t, g, a)
+        counts = np.where(spread, np.rint(steps / self.step), 1.0).astype(np.int64)
+        rep = np.repeat(np.arange(t.shape[0]), counts)
+        first = np.cumsum(counts) - counts
+        share = (np.arange(rep.shape[0]) - first[rep] + 1) / counts[rep]
+        t_out = t[rep] - np.where(counts[rep] > 1, steps[rep] * (1.0 - share), 0.0)
+        n = counts[rep, None].astype(np.float64)
+        return ImuChunk(t_out, g[rep] / n, a[rep] / n)
+
+
+class _GapCounter:
+    """Gaps of the log (steps longer than ``GAP_STEPS`` nominal steps), fast rows, regularity."""
+
+    def __init__(self, log: _CsvLog, rate: _Rate, form: ImuForm, mode: str) -> None:
+        self.log, self.rate, self.form, self.mode = log, rate, form, mode
+        self.max_step = GAP_STEPS / rate.hz
+        self.gaps = 0
+        self.largest, self.largest_line = 0.0, 0
+        self.start_gap: tuple[float, int] | None = None
+        self.steps = self.regular = 0
+        self.fast, self.fast_line = 0, 0
+
+    def observe(self, steps: FloatArray, lines: IntArray, w_norm: FloatArray) -> None:
+        """Count the steps (s, NaN for the first row) and angular rates (rad/s) of a block."""
+        known = ~np.isnan(steps)
+        long = known & (steps > self.max_step)
+        if self.steps == 0 and known.any() and long[np.argmax(known)]:
+            k = int(np.argmax(known))
+            self.start_gap = (float(steps[k]), int(lines[k]))
+        self.steps += int(known.sum())
+        self.regular += int((known & (np.abs(steps * self.rate.hz - 1.0) <= 0.5)).sum())
+        if long.any():
+            self.gaps += int(long.sum())
+            k = int(np.argmax(np.where(long, steps, -np.inf)))
+            if steps[k] > self.largest:
+                self.largest, self.largest_line = float(steps[k]), int(lines[k])
+        fast = w_norm > _MAX_PLAUSIBLE_RATE
+        if fast.any():
+            if self.fast == 0:
+                self.fast_line = int(lines[int(np.argmax(fast))])
+            self.fast += int(fast.sum())
+
+    def warnings(self) -> list[str]:
+        name, out = self.log.name, []
+        if self.start_gap is not None:
+            gap, line = self.start_gap
+            out.append(
+                f"{name}: the log starts with a gap: {_fmt(gap)} s between its first two "
+                f"samples (line {line}); the rate comes from the regular step of "
+                f"{self.rate.steps} steps, {_fmt(self.rate.step)} s"
+            )
+        if self.gaps:
+            if self.form == "increments" and self.mode == "cover":
+                what = (
+                    "the increment after each gap covers it and is spread evenly over it "
+                    "(--increments-after-gap step if rows were lost)"
+                )
+            else:
+                what = "the sample after a gap covers one step; estimators bridge the rest"
+            out.append(
+                f"{name}: {self.gaps} gap{'s' if self.gaps > 1 else ''} longer than "
+                f"{GAP_STEPS:g} nominal steps ({_fmt(self.max_step)} s); the largest "
+                f"{_fmt(self.largest)} s, ending at line {self.largest_line} ({what}; check "
+                "the log if unexpected)"
+            )
+        if self.steps and self.regular < 0.5 * self.steps:
+            out.append(
+                f"{name}: only {self.regular} of {self.steps} steps lie within half a step of "
+                f"the nominal {_fmt(1.0 / self.rate.hz)} s: does the rate change within the "
+                "log? (give it with --rate-hz)"
+            )
+        if self.fast > 0.1 * self.rate.hz:
+            unit = "deg/s" if self.form == "rates" else "deg"
+            out.append(
+                f"{name}: {self.fast} samples turn faster than {_MAX_PLAUSIBLE_RATE:g} rad/s "
+                f"(first at line {self.fast_line}): rates look like deg/s: use --gyro-unit {unit}"
+            )
+        return out
+
+
 def _unit_warnings(
     log: _CsvLog,
     layout: _ImuLayout,
     head: _Block,
-    first_step: float,
+    converter: _Converter,
+    rate: _Rate,
     spec: dict[str, Any],
 ) -> list[str]:
-    """Warnings about the units, from the first second of the log (SI, in the chosen units)."""
-    t = head.values[:, layout.t]
-    window = (t <= t[0] + _PROBE_SECONDS) & (np.arange(t.shape[0]) < _PROBE_ROWS)
-    window[:2] = True
-    dt = np.diff(t[window], prepend=t[0] - first_step)
-    g = head.values[window][:, layout.gyro] * layout.gyro_scale
-    a = head.values[window][:, layout.accel] * layout.accel_scale
-    if layout.form == "increments":
-        g, a = g / dt[:, None], a / dt[:, None]
+    """Warnings about the units, from the first second of samples (in the chosen units)."""
+    m = max(2, min(len(head), round(_PROBE_SECONDS * rate.hz)))
+    first = _Block(head.values[:m], head.lines[:m])
+    g, a = converter.rates(first, _steps(first.values[:, layout.t], None))
     out = []
     f_norm = np.linalg.norm(a, axis=1)
     f_mean = float(f_norm.mean())
@@ -854,8 +1082,7 @@ def _source_text(
     imu: _CsvLog,
     layout: _ImuLayout,
     options: ImportOptions,
-    rate_hz: float,
-    rate_from: str,
+    rate: _Rate,
     frame: Frame,
     gnss: GnssLog | None,
 ) -> str:
@@ -877,12 +1104,15 @@ def _source_text(
         "gyro_unit": layout.gyro_unit,
         "accel_unit": layout.accel_unit,
         "body_frame": options.body_frame,
-        "rate_hz": rate_hz,
-        "rate_from": rate_from,
-        "first_interval": "median step" if layout.form == "rates" else "given",
-        "imu_grade": options.imu_grade,
-        "ignore_columns": list(options.ignore_columns),
+        "rate_hz": rate.hz,
+        "rate_from": rate.source,
+        "step_s": rate.step,
+        "first_interval": "measured step" if layout.form == "rates" else "given",
     }
+    if layout.form == "increments":
+        imu_keys["increments_after_gap"] = options.increments_after_gap
+    imu_keys["imu_grade"] = options.imu_grade
+    imu_keys["ignore_columns"] = list(options.ignore_columns)
     head: dict[str, Any] = {"frame": frame}
     if options.gravity is not None:
         head["gravity"] = float(options.gravity)
@@ -897,6 +1127,50 @@ def _source_text(
     if gnss is not None:
         parts += ["", "[import.gnss]", *(f"{k} = {toml(v)}" for k, v in gnss.description.items())]
     return "\n".join(parts) + "\n"
+
+
+@dataclass(frozen=True)
+class _Written:
+    """What :func:`_write_imu` appended: sample count and first and last time, s."""
+
+    samples: int
+    t_first: float
+    t_last: float
+
+
+def _write_imu(
+    writer: DatasetWriter,
+    blocks: Iterator[_Block],
+    converter: _Converter,
+    counter: _GapCounter,
+) -> _Written:
+    """Convert every block (the probed start first), count its gaps and append it."""
+    n = 0
+    t_prev: float | None = None
+    t_first = math.nan
+    for block in blocks:
+        t = block.values[:, converter.layout.t]
+        steps = _steps(t, t_prev)
+        w_norm = np.linalg.norm(converter.rates(block, steps)[0], axis=1)
+        counter.observe(steps, block.lines, w_norm)
+        chunk = converter.samples(block, steps)
+        writer.append_imu(chunk)
+        if t_prev is None:
+            t_first = float(chunk.t[0])
+        n += len(chunk)
+        t_prev = float(t[-1])
+    assert t_prev is not None  # the probed start has two rows or more
+    return _Written(n, t_first, t_prev)
+
+
+def _sensor_model(options: ImportOptions) -> dict[str, Any]:
+    return imu_model(
+        options.imu_grade,
+        gyro_arw_deg_per_sqrt_hr=options.gyro_arw_deg_per_sqrt_hr,
+        gyro_bias_deg_per_hr=options.gyro_bias_deg_per_hr,
+        accel_vrw_micro_g_per_sqrt_hz=options.accel_vrw_micro_g_per_sqrt_hz,
+        accel_bias_micro_g=options.accel_bias_micro_g,
+    )
 
 
 def import_logs(
@@ -936,125 +1210,44 @@ def import_logs(
     frame: Frame = (
         gnss.frame if gnss is not None else ("flat" if options.gravity is not None else "wgs84")
     )
-    spec = imu_model(
-        options.imu_grade,
-        gyro_arw_deg_per_sqrt_hr=options.gyro_arw_deg_per_sqrt_hr,
-        gyro_bias_deg_per_hr=options.gyro_bias_deg_per_hr,
-        accel_vrw_micro_g_per_sqrt_hz=options.accel_vrw_micro_g_per_sqrt_hz,
-        accel_bias_micro_g=options.accel_bias_micro_g,
-    )
-    warnings: list[str] = []
+    spec = _sensor_model(options)
     with _CsvLog(imu_csv, block_bytes) as log:
         layout = _imu_layout(log, options)
         blocks = _time_blocks(log)
-        # the start of the log sets the median step (rate, first interval) and the unit checks
-        probe: list[_Block] = []
-        for block in blocks:
-            probe.append(block)
-            t_probe = block.values[:, layout.t]
-            rows = sum(map(len, probe))
-            if t_probe[-1] - probe[0].values[0, layout.t] >= _PROBE_SECONDS or rows >= _PROBE_ROWS:
-                break
-        if not probe:
-            raise log.error("no data rows (header only)", line=log.header_line)
-        head = _Block(
-            np.concatenate([b.values for b in probe]), np.concatenate([b.lines for b in probe])
-        )
-        if len(head) < 2:
-            raise log.error("a single data row: too short to import", line=int(head.lines[0]))
-        t_head = head.values[:_PROBE_ROWS, layout.t]
-        t_head = t_head[t_head <= t_head[0] + _PROBE_SECONDS]  # whatever the block size
-        median_step = float(np.median(np.diff(head.values[: max(2, len(t_head)), layout.t])))
-        if options.rate_hz is None:
-            rate_hz, rate_from = nominal_rate_hz(median_step), "median step"
-        else:
-            rate_hz, rate_from = float(options.rate_hz), "--rate-hz"
-            if abs(rate_hz * median_step - 1.0) > 0.1:
-                warnings.append(
-                    f"{log.name}: --rate-hz {_fmt(rate_hz)} but the median step of the first "
-                    f"second is {_fmt(median_step)} s ({_fmt(1.0 / median_step)} Hz)"
-                )
-        if not 1.0 <= rate_hz <= 1e5:
-            warnings.append(
-                f"{log.name}: nominal rate {_fmt(rate_hz)} Hz (median step {_fmt(median_step)}"
-                " s): is column t in seconds?"
-            )
-        warnings += _unit_warnings(log, layout, head, median_step, spec)
+        head = _probe(log, blocks)
+        rate, warnings = _infer_rate(log, head.values[:_PROBE_ROWS, layout.t], options.rate_hz)
+        converter = _Converter(layout, options, rate)
+        warnings += _unit_warnings(log, layout, head, converter, rate, spec)
+        counter = _GapCounter(log, rate, layout.form, options.increments_after_gap)
         info = DatasetInfo(
             frame=frame,
-            imu_rate_hz=rate_hz,
+            imu_rate_hz=rate.hz,
             gravity=0.0 if options.gravity is None else float(options.gravity),
             imu_model=spec,
             scenario_name="import",
-            scenario_text=_source_text(log, layout, options, rate_hz, rate_from, frame, gnss),
+            scenario_text=_source_text(log, layout, options, rate, frame, gnss),
             seed=None,
         )
-        max_step = GAP_STEPS / rate_hz
-        gaps, largest_gap, largest_line = 0, 0.0, 0
-        fast_samples, fast_line = 0, 0
-        n = 0
-        t_prev = float(head.values[0, layout.t]) - median_step
-        t_first = float(head.values[0, layout.t])
-        flip = _FLU_TO_FRD if options.body_frame == "flu" else np.ones(3)
         with DatasetWriter(output, info) as writer:
-            for block in itertools.chain([head], blocks):
-                v = block.values
-                t = np.ascontiguousarray(v[:, layout.t])
-                dt = np.diff(t, prepend=t_prev)
-                g = v[:, layout.gyro] * (layout.gyro_scale * flip)
-                a = v[:, layout.accel] * (layout.accel_scale * flip)
-                if layout.form == "rates":
-                    dtheta, dv = g * dt[:, None], a * dt[:, None]
-                    w_norm = np.linalg.norm(g, axis=1)
-                else:
-                    dtheta, dv = g, a
-                    w_norm = np.linalg.norm(g, axis=1) / dt
-                long = dt > max_step
-                if n == 0:
-                    long[0] = False  # the first interval is the median step by definition
-                if long.any():
-                    gaps += int(long.sum())
-                    k = int(np.argmax(np.where(long, dt, -np.inf)))
-                    if dt[k] > largest_gap:
-                        largest_gap, largest_line = float(dt[k]), int(block.lines[k])
-                fast = w_norm > _MAX_PLAUSIBLE_RATE
-                if fast.any():
-                    if fast_samples == 0:
-                        fast_line = int(block.lines[int(np.argmax(fast))])
-                    fast_samples += int(fast.sum())
-                writer.append_imu(ImuChunk(t, dtheta, dv))
-                n += len(block)
-                t_prev = float(t[-1])
-            t_last = t_prev
+            written = _write_imu(writer, itertools.chain([head], blocks), converter, counter)
             if gnss is not None:
-                _check_gnss_span(gnss, t_first - 1.0 / rate_hz, t_last, rate_hz, log.name)
+                lo = written.t_first - 1.0 / rate.hz
+                _check_gnss_span(gnss, lo, written.t_last, rate.hz, log.name)
                 writer.write_gnss(gnss.stream)
-    if gaps:
-        warnings.append(
-            f"{log.name}: {gaps} gap{'s' if gaps > 1 else ''} longer than {GAP_STEPS:g} nominal "
-            f"steps ({_fmt(max_step)} s); the largest {_fmt(largest_gap)} s, ending at line "
-            f"{largest_line} (estimators bridge gaps; check the log if unexpected)"
-        )
-    if fast_samples > 0.1 * rate_hz:
-        unit = "deg/s" if layout.form == "rates" else "deg"
-        warnings.append(
-            f"{log.name}: {fast_samples} samples turn faster than {_MAX_PLAUSIBLE_RATE:g} rad/s "
-            f"(first at line {fast_line}): rates look like deg/s: use --gyro-unit {unit}"
-        )
     return ImportSummary(
         output=Path(output),
-        samples=n,
-        t_first=t_first,
-        t_last=t_last,
-        rate_hz=rate_hz,
+        samples=written.samples,
+        t_first=written.t_first,
+        t_last=written.t_last,
+        rate_hz=rate.hz,
         form=layout.form,
         frame=frame,
         gravity=info.gravity,
         gnss_fixes=0 if gnss is None else int(gnss.stream.t.shape[0]),
         gnss_velocity=gnss is not None and gnss.stream.velocity is not None,
-        gaps=gaps,
-        largest_gap=largest_gap,
-        warnings=tuple(warnings),
+        gaps=counter.gaps,
+        largest_gap=counter.largest,
+        warnings=(*warnings, *counter.warnings()),
     )
 
 

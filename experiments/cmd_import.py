@@ -98,7 +98,15 @@ def register(sub: Subparsers) -> None:
         "--rate-hz",
         type=_number(0.0, unit="Hz"),
         metavar="HZ",
-        help="nominal IMU rate (default: from the median time step of the first second)",
+        help="nominal IMU rate (default: from the regular time step of the log)",
+    )
+    imu.add_argument(
+        "--increments-after-gap",
+        choices=("cover", "step"),
+        default="cover",
+        help="what an increment row after a gap holds: the increment over the whole gap "
+        "(cover: spread evenly over it) or over one step (step: the gap's rows were lost; "
+        "estimators bridge the gap) (default: %(default)s)",
     )
     imu.add_argument(
         "--ignore-column",
@@ -191,6 +199,7 @@ def options_from_args(args: argparse.Namespace) -> importer.ImportOptions:
         accel_vrw_micro_g_per_sqrt_hz=args.accel_vrw_micro_g_per_sqrt_hz,
         accel_bias_micro_g=args.accel_bias_micro_g,
         ignore_columns=tuple(args.ignore_column),
+        increments_after_gap=args.increments_after_gap,
     )
 
 

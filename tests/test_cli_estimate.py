@@ -201,6 +201,8 @@ def test_gaps_are_bridged_and_reported(tmp_path: Path, capsys: pytest.CaptureFix
             "0.5",
             "--rate-hz",
             str(rate),
+            "--increments-after-gap",
+            "step",  # the rows of the gap were lost
         ],
         capsys,
     )

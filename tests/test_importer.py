@@ -4,13 +4,14 @@ The logs are built here from a simple analytic motion at 200 Hz: 2 s at rest, th
 turning and accelerating, with navigation-grade magnitudes (the Earth's rate at 45 deg
 latitude on a level block, tenths of rad/s and m/s^2 of motion). Expected values are the
 conversions written out by hand: ``dtheta[k] = w[k] (t[k] - t[k-1])`` with the first
-interval one nominal step, deg -> rad by pi/180, g -> m/s^2 by 9.80665, flu -> frd by
-negating y and z, enu -> ned by ``(y, x, -z)``.
+interval, and one after a gap, one nominal step, deg -> rad by pi/180, g -> m/s^2 by
+9.80665, flu -> frd by negating y and z, enu -> ned by ``(y, x, -z)``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -489,9 +490,10 @@ def test_gaps_are_reported_not_refused(tmp_path: Path) -> None:
     with open_dataset(out) as ds:
         assert len(ds.gaps) == 2
         dth = ds.read_imu().dtheta
-    # the interval across a gap is the whole gap
+    # the rate after a gap covers one step; the rest of the gap stays a gap
     k = 1000 - 3
-    np.testing.assert_allclose(dth[k], w[1010] * 11 / RATE_HZ, rtol=1e-9)
+    np.testing.assert_allclose(dth[k], w[1010] / RATE_HZ, rtol=1e-9)
+    np.testing.assert_allclose(dth[k - 1], w[999] / RATE_HZ, rtol=1e-9)
 
 
 # --- the command line ---------------------------------------------------------------------------
@@ -560,3 +562,117 @@ def test_cli_refuses_to_overwrite_its_input(imu_csv: Path) -> None:
     args = _parse([str(imu_csv), "-o", str(imu_csv)])
     with pytest.raises(UsageError, match="input file"):
         cmd_import.run(args)
+
+
+# --- rate inference and gaps --------------------------------------------------------------------
+
+
+def vehicle_times(seed: int = 11) -> np.ndarray:
+    """A 100 Hz logger's clock: a 1.9 s start-up gap after the first sample, two gaps of
+    0.5 s and 3 s later, and 0.5 ms of timing jitter (1-sigma) on every stamp."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(0, 6001)
+    k = k[(k == 0) | (k >= 191)]  # 1.9 s between the first two samples
+    k = k[(k < 2000) | (k >= 2050)]
+    k = k[(k < 4000) | (k >= 4300)]
+    return 1.0 + k / 100.0 + rng.normal(0.0, 5e-4, k.shape[0])
+
+
+def test_start_up_gap_and_jitter_do_not_set_the_rate(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    t = vehicle_times()
+    w = np.tile([1e-3, -2e-3, 0.05], (t.shape[0], 1))
+    f = np.tile([0.3, 0.0, -G], (t.shape[0], 1))
+    path = write_csv(tmp_path / "imu.csv", rate_columns(t, w, f))
+    out = tmp_path / "run.h5"
+    summary = import_logs(path, out, options=FLAT)
+    assert summary.rate_hz == 100.0
+    assert summary.gaps == 3 and summary.largest_gap == float(np.diff(t).max())
+    start, gaps = summary.warnings
+    assert "starts with a gap" in start and "between its first two samples (line 3)" in start
+    assert "3 gaps longer than 1.5 nominal steps" in gaps
+    # the sample after each gap holds one regular step of rate; the first row one too
+    described = tomllib.loads(open_dataset(out).info.scenario_text)
+    step = described["import"]["imu"]["step_s"]
+    assert step == pytest.approx(0.01, rel=1e-4)  # jitter averaged over 5700 steps
+    _, t_out, dth, dv = read(out)
+    np.testing.assert_array_equal(t_out, t)
+    dt = np.diff(t, prepend=np.nan)
+    covered = np.where(np.isnan(dt) | (dt > 0.015), step, dt)
+    np.testing.assert_allclose(dth, w * covered[:, None], rtol=1e-12)
+    np.testing.assert_allclose(dv, f * covered[:, None], rtol=1e-12)
+    # the data set lists the three gaps, and `flexobs info` shows the nominal 100 Hz
+    from flexobs.experiments.cli import main
+
+    assert main(["info", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["imu"]["nominal_rate_hz"] == 100.0
+    assert s["imu"]["measured_median_rate_hz"] == pytest.approx(100.0, rel=1e-3)
+    assert s["gaps"]["count"] == 3
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "nominal 100 Hz, measured 99.9" in text or "nominal 100 Hz, measured 100" in text
+
+
+def test_rate_option_does_not_change_the_measured_step(imu_csv: Path, tmp_path: Path) -> None:
+    import_logs(imu_csv, tmp_path / "a.h5", options=FLAT)
+    summary = import_logs(imu_csv, tmp_path / "b.h5", options=ImportOptions(gravity=G, rate_hz=170))
+    assert summary.rate_hz == 170.0
+    assert (
+        len(summary.warnings) == 1 and "--rate-hz 170.0 but the regular step" in summary.warnings[0]
+    )
+    np.testing.assert_array_equal(read(tmp_path / "a.h5")[2], read(tmp_path / "b.h5")[2])
+
+
+def test_quantized_clock_gives_the_mean_step(tmp_path: Path) -> None:
+    """128 Hz stamped in whole milliseconds: steps of 7 and 8 ms, median 8 ms (125 Hz)."""
+    t = np.floor(1000.0 * np.arange(1, 1281) / 128.0) / 1000.0
+    w = np.zeros((t.shape[0], 3))
+    f = np.tile([0.0, 0.0, -G], (t.shape[0], 1))
+    summary = import_logs(
+        write_csv(tmp_path / "imu.csv", rate_columns(t, w, f)), tmp_path / "run.h5", options=FLAT
+    )
+    assert summary.rate_hz == 128.0 and summary.warnings == ()
+
+
+def test_a_rate_that_changes_within_the_log_is_reported(tmp_path: Path) -> None:
+    """The rows of the probed start at 200 Hz, the rest of the log at 50 Hz."""
+    t = np.concatenate([np.arange(1, 70001) / 200.0, 350.0 + np.arange(1, 80001) / 50.0])
+    w = np.zeros((t.shape[0], 3))
+    f = np.tile([0.0, 0.0, -G], (t.shape[0], 1))
+    path = write_csv(tmp_path / "imu.csv", rate_columns(t, w, f))
+    summary = import_logs(path, tmp_path / "run.h5", options=FLAT)
+    assert summary.rate_hz == 200.0
+    assert any("only 69999 of 149999 steps" in w for w in summary.warnings)
+
+
+def test_increments_after_a_gap_cover_it_or_one_step(tmp_path: Path) -> None:
+    t, dth, dv = expected_increments()
+    keep = np.ones(N, dtype=bool)
+    keep[1:40] = False  # a start-up gap of 40 steps
+    keep[1000:1010] = False  # 11 steps
+    # an accumulating counter read late: the row after a gap holds the whole gap
+    cum_th, cum_v = np.cumsum(dth, axis=0)[keep], np.cumsum(dv, axis=0)[keep]
+    acc_th = np.diff(cum_th, axis=0, prepend=np.zeros((1, 3)))
+    acc_v = np.diff(cum_v, axis=0, prepend=np.zeros((1, 3)))
+    path = write_csv(tmp_path / "acc.csv", increment_columns(t[keep], acc_th, acc_v))
+    summary = import_logs(path, tmp_path / "acc.h5", options=FLAT)
+    assert summary.gaps == 2 and summary.samples == N
+    assert any("spread evenly over it" in w for w in summary.warnings)
+    with open_dataset(tmp_path / "acc.h5") as ds:
+        assert ds.gaps == []  # the whole interval is covered
+        c = ds.read_imu()
+    np.testing.assert_allclose(c.t, t, rtol=0, atol=1e-12)  # evenly spaced across each gap
+    np.testing.assert_allclose(c.dtheta.sum(axis=0), dth.sum(axis=0), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(c.dv.sum(axis=0), dv.sum(axis=0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c.dv[1:41], np.tile(acc_v[1] / 40, (40, 1)), rtol=1e-12)
+    # lost rows: each kept row holds its own step, the gaps stay for the estimators
+    path = write_csv(tmp_path / "lost.csv", increment_columns(t[keep], dth[keep], dv[keep]))
+    options = ImportOptions(gravity=G, increments_after_gap="step")
+    summary = import_logs(path, tmp_path / "lost.h5", options=options)
+    assert summary.samples == int(keep.sum())
+    assert any("estimators bridge the rest" in w for w in summary.warnings)
+    with open_dataset(tmp_path / "lost.h5") as ds:
+        assert [g[0] for g in ds.gaps] == [1, 1000 - 39]
+        np.testing.assert_array_equal(ds.read_imu().dv, dv[keep])
