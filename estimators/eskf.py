@@ -169,10 +169,11 @@ class _Feed:
 
     A gap ``(k, a, b)`` of the data set is the time ``(a, b - h]`` that no sample
     covers (sample ``k`` covers one nominal step ``h``, ``docs/data-format.md``).
-    It is bridged by ``g = round((b - a) / h) - 1`` samples at the mean of the two
-    neighbours' rates, ``(d[k-1] + d[k]) / (2 h)``, over exactly the missing time:
-    each holds ``(d[k-1] + d[k]) / 2 * (b - a - h) / (g h)``. Each is flagged so the
-    filter inflates its noise.
+    It is bridged by ``g = round((b - a) / h) - 1`` samples, the missing time in
+    whole steps, each at the mean rate of its two neighbours times ``h``,
+    ``(d[k-1] + d[k]) / 2``, and flagged so the filter inflates its noise. The
+    bridge spans ``g h``, within ``h / 2`` of the missing time, so gravity and the
+    filter's clock stay consistent with the increments.
     """
 
     def __init__(self, src: DataSource, start: int, h: float) -> None:
@@ -180,8 +181,6 @@ class _Feed:
         self.pos = start
         self.n = src.imu_count
         self.gaps = {k: round((b - a) / h) - 1 for k, a, b in src.gaps if k > start}
-        # share of a neighbour's increment in each bridging sample: missing time / (g h)
-        self.scale = {k: (b - a - h) / (self.gaps[k] * h) for k, a, b in src.gaps if k > start}
         self.filled = 0
         self._buf: list[tuple[FloatArray, FloatArray, FloatArray]] = []
         self._have = 0
@@ -199,9 +198,8 @@ class _Feed:
             missing = self.gaps[k]
             prev_d = c.dtheta[i - 1] if i > 0 else self._last[0]  # type: ignore[index]
             prev_u = c.dv[i - 1] if i > 0 else self._last[1]  # type: ignore[index]
-            w = 0.5 * self.scale[k]
-            parts_d += [c.dtheta[lo:i], np.tile(w * (prev_d + c.dtheta[i]), (missing, 1))]
-            parts_u += [c.dv[lo:i], np.tile(w * (prev_u + c.dv[i]), (missing, 1))]
+            parts_d += [c.dtheta[lo:i], np.tile(0.5 * (prev_d + c.dtheta[i]), (missing, 1))]
+            parts_u += [c.dv[lo:i], np.tile(0.5 * (prev_u + c.dv[i]), (missing, 1))]
             parts_f += [np.zeros(i - lo), np.ones(missing)]
             self.filled += missing
             lo = i
