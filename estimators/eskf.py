@@ -167,8 +167,13 @@ class EskfResult:
 class _Feed:
     """IMU samples in order with gaps bridged, taken in runs of any length.
 
-    A gap of ``g`` missing samples is bridged by ``g`` samples equal to the
-    mean of its two neighbours, each flagged so the filter inflates its noise.
+    A gap ``(k, a, b)`` of the data set is the time ``(a, b - h]`` that no sample
+    covers (sample ``k`` covers one nominal step ``h``, ``docs/data-format.md``).
+    It is bridged by ``g = round((b - a) / h) - 1`` samples, the missing time in
+    whole steps, each at the mean rate of its two neighbours times ``h``,
+    ``(d[k-1] + d[k]) / 2``, and flagged so the filter inflates its noise. The
+    bridge spans ``g h``, within ``h / 2`` of the missing time, so gravity and the
+    filter's clock stay consistent with the increments.
     """
 
     def __init__(self, src: DataSource, start: int, h: float) -> None:
