@@ -25,8 +25,8 @@ from typing import Any, Final
 import numpy as np
 
 from flexobs import __version__
-from flexobs.datasets.atomic import write_text_atomic
-from flexobs.datasets.errors import DataError
+from flexobs.atomic import write_text_atomic
+from flexobs.errors import DataError
 from flexobs.experiments.montecarlo.engine import Cluster, EngineError, Store, Task, execute
 from flexobs.experiments.montecarlo.methods import METHODS, method_named
 from flexobs.experiments.montecarlo.run import one_line

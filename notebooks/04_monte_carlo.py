@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
-from flexobs.experiments.montecarlo import report as mc
+from flexobs.experiments.reports import montecarlo as mc
 
 QUICK = os.environ.get("FLEXOBS_NOTEBOOK_QUICK", "") not in ("", "0")
 

@@ -24,8 +24,8 @@ import pytest
 
 from flexobs.experiments.cli import main
 from flexobs.experiments.montecarlo import load_campaign
-from flexobs.experiments.montecarlo.report import read_runs
 from flexobs.experiments.montecarlo.run import draw_values, simulation_seed
+from flexobs.experiments.reports.montecarlo import read_runs
 
 SPEC = """
 scenario = "shaker-sine-dwell"

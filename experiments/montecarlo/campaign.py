@@ -19,7 +19,7 @@ from typing import Any, Final
 import numpy as np
 
 from flexobs import __version__
-from flexobs.datasets.atomic import write_text_atomic
+from flexobs.atomic import write_text_atomic
 from flexobs.experiments.montecarlo import stats
 from flexobs.experiments.montecarlo.engine import Cluster, EngineError, Store, Task, execute
 from flexobs.experiments.montecarlo.run import RunJob, execute_run, simulation_seed
@@ -286,7 +286,7 @@ def run_campaign(
     write_text_atomic(folder / RUNS_CSV, runs_csv(campaign, rows))
     write_text_atomic(folder / SUMMARY_JSON, summary_text(summary))
     if report:
-        from flexobs.experiments.montecarlo.report import write_report
+        from flexobs.experiments.reports.montecarlo import write_report
 
         write_report(folder / REPORT_HTML, campaign, rows, summary)
     return summary

@@ -34,8 +34,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from flexobs import __version__
-from flexobs.datasets.atomic import write_text_atomic
-from flexobs.datasets.errors import DataError
+from flexobs.atomic import write_text_atomic
+from flexobs.errors import DataError
 
 CONNECT_TIMEOUT_S: Final = 10.0
 """How long to wait for a scheduler given by address before reporting it unreachable."""

@@ -20,9 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
-from flexobs.datasets.tomlconfig import validate
+from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, load_config
 from flexobs.estimators.eskf import InitialState, initial_from_file
@@ -30,6 +29,7 @@ from flexobs.experiments.estimate import estimate
 from flexobs.experiments.results import ResultFile, write_result
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.rotations import quat_multiply, rotvec_to_quat
+from flexobs.tomlconfig import validate
 
 FloatArray = NDArray[np.float64]
 

@@ -21,9 +21,9 @@ from typing import Any, Final
 
 import numpy as np
 
+from flexobs.atomic import atomic_path
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
-from flexobs.datasets.atomic import atomic_path
 from flexobs.experiments.montecarlo.methods import METHODS, Outcome
 from flexobs.experiments.montecarlo.spec import Draw, EstimatorPlan
 from flexobs.models import units

@@ -3,7 +3,7 @@
 A specification is a TOML file (``docs/montecarlo.md`` describes every key),
 checked on load like the scenarios: an unknown key, a wrong type, an empty
 sweep, zero runs, an unknown estimator method end in one
-:class:`~flexobs.datasets.errors.DataError` line naming the file and the key.
+:class:`~flexobs.errors.DataError` line naming the file and the key.
 Everything is checked before anything is written, including that every
 override, drawn key and swept key makes a valid scenario or estimator
 configuration.
@@ -23,10 +23,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from flexobs.datasets import scenario as sc
-from flexobs.datasets.errors import DataError
-from flexobs.datasets.tomlconfig import read_toml, validate
+from flexobs.errors import DataError
 from flexobs.experiments.montecarlo.methods import METHODS, Method, method_named
 from flexobs.models.flexure import BETA_NAMES
+from flexobs.tomlconfig import read_toml, validate
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]

@@ -1,8 +1,9 @@
 """Figures and the HTML report of a Monte Carlo campaign, from ``runs.csv`` and ``summary.json``.
 
 The figure functions take the rows of ``runs.csv`` (:func:`read_runs`) and the
-summary (:func:`read_summary`), so ``notebooks/04_monte_carlo.py`` and
-``report.html`` draw the same pictures from the same files.
+summary (:func:`read_summary`), so ``notebooks/04_monte_carlo.py`` and the
+campaign's ``report.html`` (one page, figures embedded, written last) draw the
+same pictures from the same files.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import base64
 import csv
 import html
-import io
 import json
 from pathlib import Path
 from typing import Any
@@ -19,7 +19,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from flexobs import __version__
-from flexobs.datasets.atomic import write_text_atomic
+from flexobs.atomic import write_text_atomic
+from flexobs.experiments.reports.html import STYLE, figure_png
 from flexobs.models.flexure import BETA_NAMES
 
 Row = dict[str, Any]
@@ -220,9 +221,7 @@ def drift_figure(rows: list[Row]) -> Figure:
 
 
 def _png64(fig: Figure) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return base64.b64encode(figure_png(fig)).decode("ascii")
 
 
 def _fmt(v: Any) -> str:
@@ -245,10 +244,7 @@ def write_report(path: Path, campaign: Any, rows: list[Row], summary: dict[str, 
     body = [
         "<!doctype html><html><head><meta charset='utf-8'>",
         "<title>flexobs: Monte Carlo campaign</title>",
-        "<style>body{font-family:sans-serif;max-width:1150px;margin:2em auto;color:#222}"
-        "table{border-collapse:collapse;font-size:.9em}td,th{border:1px solid #bbb;"
-        "padding:3px 8px;text-align:right}th{background:#eee}img{max-width:100%}"
-        "tr.bad td{background:#fff3e0}</style></head><body>",
+        f"<style>{STYLE}</style></head><body>",
         "<h1>Monte Carlo campaign</h1>",
         f"<p>flexobs {html.escape(__version__)}; scenario <code>{html.escape(summary['scenario'])}"
         f"</code>, campaign seed {summary['seed']}; {summary['runs']} runs, "
@@ -260,7 +256,7 @@ def write_report(path: Path, campaign: Any, rows: list[Row], summary: dict[str, 
     for e in summary["estimators"]:
         n = e["nees"]
         b = "" if n["band"] is None else f"{n['band'][0]:.2f} - {n['band'][1]:.2f}"
-        cls = "" if e["consistent"] else " class='bad'"
+        cls = "" if e["consistent"] else " class='flag'"
         body.append(
             f"<tr{cls}><td>{html.escape(_label(e))}</td><td>{e['completed']}</td>"
             f"<td>{e['failed']}</td><td>{_fmt(n['mean'])}</td><td>{n['states']}</td>"

@@ -7,14 +7,14 @@ import json
 import sys
 from pathlib import Path
 
-from flexobs.datasets.tomlconfig import parse_override
-from flexobs.experiments.cmd_montecarlo import add_cluster_options, cluster_from_args
 from flexobs.experiments.commands import (
     Subparsers,
     UsageError,
     add_progress_option,
     add_set_option,
 )
+from flexobs.experiments.commands.montecarlo import add_cluster_options, cluster_from_args
+from flexobs.tomlconfig import parse_override
 
 
 def register(sub: Subparsers) -> None:
@@ -40,7 +40,7 @@ def register(sub: Subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from flexobs.datasets.errors import DataError
+    from flexobs.errors import DataError
     from flexobs.experiments.batch import run_batch
     from flexobs.experiments.montecarlo import EngineError
 
