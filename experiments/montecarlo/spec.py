@@ -223,13 +223,166 @@ def _check_scenario(
         ) from None
 
 
+@dataclass(frozen=True)
+class _Scenario:
+    """The campaign's scenario: its text, where it came from, the spec's overrides."""
+
+    name: str
+    text: str
+    source: str
+    overrides: dict[str, Any]
+    base: sc.Scenario
+
+    def check(self, extra: dict[str, Any], spec_source: str, where: str) -> sc.Scenario:
+        return _check_scenario(
+            self.text, self.source, {**self.overrides, **extra}, spec_source, where
+        )
+
+
+def _scenario(spec: _Spec, folder: Path, source: str) -> _Scenario:
+    """A built-in name, or a file relative to the spec; with the spec's ``set``."""
+    name = spec.scenario
+    path = Path(name)
+    if not path.is_absolute() and (path.suffix == ".toml" or (folder / name).exists()):
+        path = folder / path
+    try:
+        if path.suffix == ".toml" or path.exists():
+            scn_source, text = str(path), path.read_text(encoding="utf-8")
+        else:
+            scn_source, text = f"{name} (built-in)", sc.builtin_text(name)
+    except OSError as exc:
+        raise DataError(
+            f"{path}: {exc.strerror or 'cannot read'}", file=source, field="scenario"
+        ) from None
+    except DataError as exc:
+        raise DataError(exc.problem, file=source, field="scenario") from None
+    overrides = flatten(spec.set)
+    base = _check_scenario(text, scn_source, overrides, source, "set")
+    if spec.duration_s is not None and spec.duration_s > base.duration_s:
+        raise DataError(
+            f"{spec.duration_s:g} s is longer than the scenario's {base.duration_s:g} s",
+            file=source,
+            field="duration_s",
+        )
+    return _Scenario(name, text, scn_source, overrides, base)
+
+
+def _estimators(spec: _Spec, folder: Path, source: str) -> tuple[EstimatorPlan, ...]:
+    """The method of each ``[[estimator]]`` from the registry, its options by its own model."""
+    plans: list[EstimatorPlan] = []
+    for i, raw in enumerate(spec.estimator):
+        where = f"estimator[{i}]"
+        est_name = raw.get("name")
+        if not isinstance(est_name, str) or not est_name:
+            raise DataError(
+                "missing key" if est_name is None else "must be a non-empty string",
+                file=source,
+                field=f"{where}.name",
+            )
+        if any(c in est_name for c in "/\\,\n") or est_name.startswith("."):
+            raise DataError(
+                "must not hold '/', '\\', ',' or start with '.'", file=source, field=f"{where}.name"
+            )
+        if est_name in {e.name for e in plans}:
+            raise DataError(
+                f"estimator {est_name!r} is named twice", file=source, field=f"{where}.name"
+            )
+        if "method" not in raw:
+            raise DataError("missing key", file=source, field=f"{where}.method")
+        try:
+            impl = method_named(raw["method"])
+        except DataError as exc:
+            raise DataError(exc.problem, file=source, field=f"{where}.method") from None
+        body = {k: v for k, v in raw.items() if k not in ("name", "method")}
+        try:
+            options = impl.options(body, folder)
+        except DataError as exc:
+            raise _prefixed(exc, source, where) from None
+        plans.append(EstimatorPlan(est_name, impl.name, options))
+    return tuple(plans)
+
+
+def _check_draws(spec: _Spec, scn: _Scenario, source: str) -> None:
+    """Every drawn key must make a valid scenario with a drawn value in it."""
+    for i, d in enumerate(spec.draw):
+        value = d.mean if d.distribution == "normal" else d.low
+        scn.check({k: value for k in d.expanded_keys()}, source, f"draw[{i}].keys")
+
+
+def _check_swept(
+    key: str, values: list[Any], scn: _Scenario, plans: tuple[EstimatorPlan, ...], source: str
+) -> None:
+    """Every value of a swept key must make a valid scenario or estimator."""
+    where = f"sweep.{key}"
+    if key == "duration_s":
+        top = scn.base.duration_s
+        for v in values:
+            if not isinstance(v, int | float) or not 0 < v <= top:
+                raise DataError(f"value {v!r} is outside (0, {top:g}] s", file=source, field=where)
+    elif key.startswith("scenario."):
+        for v in values:
+            scn.check({key[len("scenario.") :]: v}, source, where)
+    elif key.startswith("estimator."):
+        est_name, _, rest = key[len("estimator.") :].partition(".")
+        plan = next((e for e in plans if e.name == est_name), None)
+        if plan is None or not rest:
+            names = ", ".join(sorted(e.name for e in plans))
+            raise DataError(
+                f"expected estimator.NAME.KEY with NAME one of {names}", file=source, field=where
+            )
+        for v in values:
+            try:
+                plan.impl.vary(plan.options, {rest: v})
+            except DataError as exc:
+                raise DataError(f"value {v!r}: {exc.problem}", file=source, field=where) from None
+    else:
+        raise DataError(
+            "expected scenario.KEY, estimator.NAME.KEY or duration_s", file=source, field=where
+        )
+
+
+def _sweep(
+    spec: _Spec, scn: _Scenario, plans: tuple[EstimatorPlan, ...], source: str
+) -> tuple[tuple[str, ...], tuple[SweepPoint, ...]]:
+    """The swept keys and the points of their grid (the product, in the order written)."""
+    keys: list[str] = []
+    grids: list[list[Any]] = []
+    if spec.sweep is not None:
+        flat = flatten(spec.sweep)
+        if not flat:
+            raise DataError(
+                "empty sweep (give a key and its values, or drop [sweep])",
+                file=source,
+                field="sweep",
+            )
+        for k, values in flat.items():
+            if not isinstance(values, list) or not values:
+                raise DataError(
+                    "must be a non-empty list of values", file=source, field=f"sweep.{k}"
+                )
+            _check_swept(k, values, scn, plans, source)
+            keys.append(k)
+            grids.append(values)
+    points = tuple(
+        SweepPoint(i, dict(zip(keys, combo, strict=True)))
+        for i, combo in enumerate(itertools.product(*grids))
+    )
+    return tuple(keys), points
+
+
 def load_campaign(
     path: str | Path,
     *,
     runs: int | None = None,
     seed: int | None = None,
 ) -> Campaign:
-    """Read and check a campaign specification; ``runs`` and ``seed`` override the spec's."""
+    """Read and check a campaign specification; ``runs`` and ``seed`` override the spec's.
+
+    Raises
+    ------
+    DataError
+        One line naming the file and the key of the first problem.
+    """
     p = Path(path)
     source = str(p)
     try:
@@ -257,141 +410,22 @@ def load_campaign(
         raise DataError(
             "missing key (give it in the spec or with --seed)", file=source, field="seed"
         )
-
-    # the scenario: a built-in name, or a file relative to the spec
-    name = spec.scenario
-    scn_path = Path(name)
-    if not scn_path.is_absolute() and (scn_path.suffix == ".toml" or (p.parent / name).exists()):
-        scn_path = p.parent / scn_path
-    try:
-        if scn_path.suffix == ".toml" or scn_path.exists():
-            scn_source = str(scn_path)
-            scn_text = scn_path.read_text(encoding="utf-8")
-        else:
-            scn_source, scn_text = f"{name} (built-in)", sc.builtin_text(name)
-    except OSError as exc:
-        raise DataError(
-            f"{scn_path}: {exc.strerror or 'cannot read'}", file=source, field="scenario"
-        ) from None
-    except DataError as exc:
-        raise DataError(exc.problem, file=source, field="scenario") from None
-    overrides = flatten(spec.set)
-    base = _check_scenario(scn_text, scn_source, overrides, source, "set")
-    if spec.duration_s is not None and spec.duration_s > base.duration_s:
-        raise DataError(
-            f"{spec.duration_s:g} s is longer than the scenario's {base.duration_s:g} s",
-            file=source,
-            field="duration_s",
-        )
-
-    # estimators: the method from the registry, its options by the method's own model
-    plans: list[EstimatorPlan] = []
-    for i, raw in enumerate(spec.estimator):
-        where = f"estimator[{i}]"
-        est_name = raw.get("name")
-        if not isinstance(est_name, str) or not est_name:
-            raise DataError(
-                "missing key" if est_name is None else "must be a non-empty string",
-                file=source,
-                field=f"{where}.name",
-            )
-        if any(c in est_name for c in "/\\,\n") or est_name.startswith("."):
-            raise DataError(
-                "must not hold '/', '\\', ',' or start with '.'", file=source, field=f"{where}.name"
-            )
-        if est_name in {e.name for e in plans}:
-            raise DataError(
-                f"estimator {est_name!r} is named twice", file=source, field=f"{where}.name"
-            )
-        if "method" not in raw:
-            raise DataError("missing key", file=source, field=f"{where}.method")
-        try:
-            impl = method_named(raw["method"])
-        except DataError as exc:
-            raise DataError(exc.problem, file=source, field=f"{where}.method") from None
-        body = {k: v for k, v in raw.items() if k not in ("name", "method")}
-        try:
-            options = impl.options(body, p.parent)
-        except DataError as exc:
-            raise _prefixed(exc, source, where) from None
-        plans.append(EstimatorPlan(est_name, impl.name, options))
-
-    # draws: every key must make a valid scenario with a drawn value in it
-    for i, d in enumerate(spec.draw):
-        trial = dict(overrides)
-        for k in d.expanded_keys():
-            trial[k] = d.mean if d.distribution == "normal" else d.low
-        _check_scenario(scn_text, scn_source, trial, source, f"draw[{i}].keys")
-
-    # the sweep grid
-    sweep_keys: list[str] = []
-    grids: list[list[Any]] = []
-    if spec.sweep is not None:
-        flat = flatten(spec.sweep)
-        if not flat:
-            raise DataError(
-                "empty sweep (give a key and its values, or drop [sweep])",
-                file=source,
-                field="sweep",
-            )
-        names = {e.name for e in plans}
-        for k, values in flat.items():
-            where = f"sweep.{k}"
-            if not isinstance(values, list) or not values:
-                raise DataError("must be a non-empty list of values", file=source, field=where)
-            if k == "duration_s":
-                for v in values:
-                    if not isinstance(v, int | float) or not 0 < v <= base.duration_s:
-                        raise DataError(
-                            f"value {v!r} is outside (0, {base.duration_s:g}] s",
-                            file=source,
-                            field=where,
-                        )
-            elif k.startswith("scenario."):
-                for v in values:
-                    _check_scenario(scn_text, scn_source, {**overrides, k[9:]: v}, source, where)
-            elif k.startswith("estimator."):
-                rest = k[len("estimator.") :]
-                est_name, _, key = rest.partition(".")
-                if est_name not in names or not key:
-                    raise DataError(
-                        f"expected estimator.NAME.KEY with NAME one of {', '.join(sorted(names))}",
-                        file=source,
-                        field=where,
-                    )
-                plan = next(e for e in plans if e.name == est_name)
-                for v in values:
-                    try:
-                        plan.impl.vary(plan.options, {key: v})
-                    except DataError as exc:
-                        raise DataError(
-                            f"value {v!r}: {exc.problem}", file=source, field=where
-                        ) from None
-            else:
-                raise DataError(
-                    "expected scenario.KEY, estimator.NAME.KEY or duration_s",
-                    file=source,
-                    field=where,
-                )
-            sweep_keys.append(k)
-            grids.append(values)
-    points = tuple(
-        SweepPoint(i, dict(zip(sweep_keys, combo, strict=True)))
-        for i, combo in enumerate(itertools.product(*grids))
-    )
-    duration = spec.duration_s
+    scn = _scenario(spec, p.parent, source)
+    plans = _estimators(spec, p.parent, source)
+    _check_draws(spec, scn, source)
+    sweep_keys, points = _sweep(spec, scn, plans, source)
     return Campaign(
         source=source,
-        scenario=name,
-        scenario_text=scn_text,
-        scenario_source=scn_source,
-        overrides=overrides,
-        duration_s=duration,
+        scenario=scn.name,
+        scenario_text=scn.text,
+        scenario_source=scn.source,
+        overrides=scn.overrides,
+        duration_s=spec.duration_s,
         runs=n_runs,
         seed=root_seed,
         draws=tuple(spec.draw),
-        sweep_keys=tuple(sweep_keys),
+        sweep_keys=sweep_keys,
         points=points,
-        estimators=tuple(plans),
+        estimators=plans,
         output=spec.output,
     )
