@@ -1,15 +1,17 @@
 """The Monte Carlo engine: parallel efficiency, overhead per run, memory per worker.
 
 Runs of 60 s of ``shaker-sine-dwell`` at 2 kHz (simulate, then the ESKF with
-RTS smoothing), one thread per worker process.
+RTS smoothing), one thread per worker process, on local clusters warmed by
+one run per worker first (worker start-up and the compiled kernels loaded
+from their cache; reported on their own).
 
-- Parallel efficiency: the wall time of a campaign on one local worker over
-  twice that on two, both clusters warmed by one run first (worker start-up,
-  the compiled kernels loaded from their cache) and timed to the committed
-  runs; start-up is reported on its own.
-- Overhead per run: the campaign on one warmed worker (scheduling, transfer,
-  committing the record of each run) against the same runs executed one after
-  the other in this process, as a fraction of a run's time.
+- Parallel efficiency: the wall time of a campaign on one worker over twice
+  that on two.
+- Overhead per run: a campaign's wall time against the time its runs spent in
+  their workers (each run times itself), as a fraction of a run's time:
+  scheduling, transfer and committing each run's record. Both are measured
+  over the same minutes, so the machine's other load cancels; the workers'
+  busy fraction on two workers is the same figure for the parallel case.
 - Memory: the peak resident memory of a worker process after a campaign of 2
   runs and after one of 8 (each on a fresh cluster): bounded by one run's
   need, it does not grow with the campaign.
@@ -17,17 +19,16 @@ RTS smoothing), one thread per worker process.
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import resource
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from benchmarks.common import Figure
 from flexobs.experiments.montecarlo import Campaign, Cluster, load_campaign, run_campaign
-from flexobs.experiments.montecarlo.campaign import plan
-from flexobs.experiments.montecarlo.run import execute_run
 
 SPEC = """
 scenario = "shaker-sine-dwell"
@@ -53,8 +54,13 @@ def _campaign(folder: Path, runs: int, seed: int) -> Campaign:
     return load_campaign(spec)
 
 
-def _timed_on(n_workers: int, folder: Path) -> tuple[float, float, list[float]]:
-    """Start-up + warm-up time, campaign time of RUNS runs, and the workers' peak memory."""
+def _in_worker_seconds(folder: Path) -> float:
+    manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+    return float(sum(t["seconds"] for t in manifest["tasks"]))
+
+
+def _timed_on(n_workers: int, folder: Path) -> tuple[float, float, float]:
+    """Start-up + warm-up, campaign wall time of RUNS runs, the runs' time in the workers."""
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
@@ -66,19 +72,17 @@ def _timed_on(n_workers: int, folder: Path) -> tuple[float, float, list[float]]:
             dashboard_address=None,
             silence_logs=logging.ERROR,
         ) as local,
-        Client(local) as client,
+        Client(local),
     ):
         cluster = Cluster(scheduler=local.scheduler_address)
-        # one run per worker: imports and the compiled kernels' cache
-        run_campaign(
-            _campaign(folder, n_workers, 99), folder / f"warm{n_workers}", cluster, report=False
-        )
+        warm = _campaign(folder, n_workers, 99)
+        run_campaign(warm, folder / f"warm{n_workers}", cluster, report=False)
         startup = time.perf_counter() - t0
         t = time.perf_counter()
-        run_campaign(_campaign(folder, RUNS, 1), folder / f"w{n_workers}", cluster, report=False)
+        out = folder / f"w{n_workers}"
+        run_campaign(_campaign(folder, RUNS, 1), out, cluster, report=False)
         wall = time.perf_counter() - t
-        peaks = list(client.run(_worker_peak_mib).values())
-    return startup, wall, peaks
+    return startup, wall, _in_worker_seconds(out)
 
 
 def _peak_after(runs: int, folder: Path) -> float:
@@ -94,63 +98,51 @@ def _peak_after(runs: int, folder: Path) -> float:
         ) as local,
         Client(local) as client,
     ):
-        run_campaign(
-            _campaign(folder, runs, 5),
-            folder / f"mem{runs}",
-            Cluster(scheduler=local.scheduler_address),
-            report=False,
-        )
+        cluster = Cluster(scheduler=local.scheduler_address)
+        run_campaign(_campaign(folder, runs, 5), folder / f"mem{runs}", cluster, report=False)
         return max(client.run(_worker_peak_mib).values())
 
 
 def run() -> list[Figure]:
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        c = _campaign(folder, RUNS, 1)
-        tasks = plan(c, folder / "serial")
-        execute_run(tasks[0].payload)  # warm this process
-        serial = []
-        for task in tasks:
-            t = time.perf_counter()
-            execute_run(task.payload)
-            serial.append(time.perf_counter() - t)
-        per_run = statistics.median(serial)
-        start1, wall1, _ = _timed_on(1, folder)
-        start2, wall2, peaks2 = _timed_on(2, folder)
+        start1, wall1, busy1 = _timed_on(1, folder)
+        start2, wall2, busy2 = _timed_on(2, folder)
         mem2 = _peak_after(2, folder)
         mem8 = _peak_after(8, folder)
-    efficiency = wall1 / (2.0 * wall2)
-    overhead = (wall1 - sum(serial)) / sum(serial)
+    load = max(load, os.getloadavg()[0])
     return [
-        Figure(
-            "one run (60 s at 2 kHz, ESKF + RTS), in process",
-            per_run,
-            "s",
-            note=f"median of {RUNS}",
-        ),
         Figure(
             f"campaign of {RUNS} runs, 1 local worker",
             wall1,
             "s",
-            note=f"after {start1:.1f} s of start-up and warm-up",
+            note=f"{busy1 / RUNS:.1f} s per run in the worker; start-up and warm-up {start1:.0f} s",
         ),
         Figure(
             f"campaign of {RUNS} runs, 2 local workers",
             wall2,
             "s",
-            note=f"after {start2:.1f} s of start-up and warm-up",
+            note=f"{busy2 / RUNS:.1f} s per run in the workers; start-up, warm-up {start2:.0f} s",
         ),
         Figure(
             "parallel efficiency, 2 workers against 1",
-            100.0 * efficiency,
+            100.0 * wall1 / (2.0 * wall2),
             "%",
-            note="target >= 90%; the machine's other load counts against it",
+            note=f"target >= 90%; machine load average up to {load:.1f} on "
+            f"{os.cpu_count()} cores during the run",
         ),
         Figure(
-            "overhead per run (scheduling, transfer, commit)",
-            100.0 * overhead,
+            "overhead per run, 1 worker (scheduling, transfer, commit)",
+            100.0 * (wall1 - busy1) / busy1,
             "%",
-            note="1 worker against the same runs in process; target <= 5%",
+            note="campaign wall time against the runs' time in the worker; target <= 5%",
+        ),
+        Figure(
+            "overhead per run, 2 workers",
+            100.0 * (2.0 * wall2 - busy2) / busy2,
+            "%",
+            note="twice the wall time against the runs' time in the workers",
         ),
         Figure("worker peak memory, campaign of 2 runs", mem2, "MiB"),
         Figure(
@@ -159,6 +151,5 @@ def run() -> list[Figure]:
             "MiB",
             baseline="2 runs",
             ratio=mem8 / mem2,
-            note=f"2-worker cluster: {max(peaks2):.0f} MiB",
         ),
     ]

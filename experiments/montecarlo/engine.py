@@ -166,6 +166,8 @@ class Store:
             row["status"] = "pending" if rec is None else rec["status"]
             if rec is not None and rec.get("reason"):
                 row["reason"] = rec["reason"]
+            if rec is not None and "seconds" in rec:
+                row["seconds"] = rec["seconds"]
             rows.append(row)
         doc = {
             "kind": self.kind,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -136,7 +137,18 @@ def one_line(exc: BaseException) -> str:
 
 
 def execute_run(job: RunJob) -> dict[str, Any]:
-    """Run one job; a failure anywhere is recorded with its reason, never raised."""
+    """Run one job; a failure anywhere is recorded with its reason, never raised.
+
+    The record's ``seconds`` (the run's time in its worker) goes into the committed run
+    file and the manifest, never into ``runs.csv`` or ``summary.json``.
+    """
+    start = time.perf_counter()
+    record = _execute(job)
+    record["seconds"] = time.perf_counter() - start
+    return record
+
+
+def _execute(job: RunJob) -> dict[str, Any]:
     sim_seed = simulation_seed(job.seed, job.point, job.run)
     record: dict[str, Any] = {"seed": sim_seed, "status": "ok", "reason": "", "rows": {}}
     try:
