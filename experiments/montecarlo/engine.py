@@ -180,15 +180,22 @@ class Store:
 
 
 @contextlib.contextmanager
-def _quiet(name: str = "distributed") -> Iterator[None]:
+def _quiet(prefix: str = "distributed") -> Iterator[None]:
     """Dask's own client-side log (tracebacks of lost connections) off: the engine reports."""
-    log = logging.getLogger(name)
-    level = log.level
-    log.setLevel(logging.CRITICAL)
+    import distributed  # noqa: F401  (configures its loggers, which we then quiet)
+
+    names = [
+        n for n in logging.root.manager.loggerDict if n == prefix or n.startswith(prefix + ".")
+    ]
+    loggers = [logging.getLogger(n) for n in [prefix, *names]]
+    levels = [log.level for log in loggers]
+    for log in loggers:
+        log.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
-        log.setLevel(level)
+        for log, level in zip(loggers, levels, strict=True):
+            log.setLevel(level)
 
 
 @contextlib.contextmanager
