@@ -129,8 +129,8 @@ def run() -> list[Figure]:
             "parallel efficiency, 2 workers against 1",
             100.0 * wall1 / (2.0 * wall2),
             "%",
-            note=f"target >= 90%; machine load average up to {load:.1f} on "
-            f"{os.cpu_count()} cores during the run",
+            note=f"target >= 90%; a run took {busy2 / busy1:.2f}x as long on 2 workers as on 1 "
+            f"(load average up to {load:.1f} on {os.cpu_count()} cores)",
         ),
         Figure(
             "overhead per run, 1 worker (scheduling, transfer, commit)",
