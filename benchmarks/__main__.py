@@ -21,6 +21,7 @@ from benchmarks import (  # noqa: E402
     bench_estimation,
     bench_rotations,
     bench_simulation,
+    bench_startup,
 )
 from benchmarks.common import Figure, machine, print_figure  # noqa: E402
 from flexobs import __version__  # noqa: E402
@@ -28,6 +29,7 @@ from flexobs.atomic import write_text_atomic  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SUITES = {
+    "start-up": bench_startup,
     "rotation kernels": bench_rotations,
     "exact-kinematics simulation": bench_simulation,
     "data-set generation": bench_datasets,

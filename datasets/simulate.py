@@ -226,7 +226,9 @@ def prepare(
     else:
         earth_model = FlatEarth(e.gravity_m_per_s2)
         start = np.array([0.0, 0.0, -e.start_alt_m])
-    truth = TruthTrajectory(build_mission(scn), earth_model, start, build_vibration(scn, seed))
+    truth = TruthTrajectory(
+        build_mission(scn), earth_model, start, build_vibration(scn, seed), span=total
+    )
     h = 1.0 / scn.imu.rate_hz
     if scn.vibration.random:
         # Within a knot interval the spline terms are polynomials: three nodes per

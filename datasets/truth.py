@@ -140,12 +140,16 @@ class TruthTrajectory:
     start : array_like, shape (3,)
         Start position in the Earth model's coordinates.
     vibration : sequence of VibrationSource
+    span : float, optional
+        The nominal path is integrated over ``[0, span]``, s (default: the whole
+        mission); a simulation of the first seconds need not integrate the rest.
     """
 
     mission: Mission
     earth: EarthModel
     start: FloatArray
     vibration: tuple[VibrationSource, ...] = ()
+    span: float | None = None
     _path: OdeSolution = field(init=False, repr=False)
     _grid_memo: list[tuple[float, int, _SlowValues]] = field(
         init=False, repr=False, compare=False, default_factory=list
@@ -163,7 +167,7 @@ class TruthTrajectory:
         scale = np.abs(self.earth.position_rate(self.start, np.ones(3)))
         sol = solve_ivp(
             rhs,
-            (0.0, self.mission.duration),
+            (0.0, self.mission.duration if self.span is None else self.span),
             self.start,
             method="DOP853",
             rtol=1e-12,
