@@ -13,7 +13,7 @@ Measurement model of one IMU sample (``h`` the sample interval):
     \Delta v_m &= (I + \mathrm{diag}\,s_a)\,\Delta v + b_a h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample and ``B[i, j] =
-beta_ij`` (eqs. 25-26, ``physics.md``). The kHz stage inverts it with the
+beta_ij`` (eqs. 25-26, ``docs/physics.md``). The kHz stage inverts it with the
 current estimates, sample by sample, and forms ``Delta Phi`` from the
 measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
 the product over each sample, not the product of means over a navigation

@@ -92,7 +92,7 @@ BASE: Final = (*NAVIGATION, "gyro_bias", "accel_bias")
 
 OPTIONAL: Final = ("beta", "gyro_scale_factor", "accel_scale_factor", "gyro_g_sensitivity")
 """Blocks selected by configuration. ``gyro_g_sensitivity`` is ``G[j, i]``, the bias of
-gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes (``physics.md``)."""
+gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes (``docs/physics.md``)."""
 
 
 class StateLayout:

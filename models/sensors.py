@@ -44,7 +44,7 @@ Accelerometer, velocity increments in m/s::
   beta_ij`` (:meth:`FlexureCoefficients.matrix`). The product must come from
   the high-rate truth: the product of sample means is not the mean of the
   product, and the rectified part lives at the vibration frequency
-  (``physics.md``).
+  (``docs/physics.md``).
 * ``M[j, i]`` (zero diagonal) is how much of body axis ``i`` sensor ``j``
   senses; ``G[j, i]`` is the bias of gyro ``j`` per m/s^2 along ``i``.
 * The bias terms are rates; each is integrated over its sample, which is why
@@ -458,7 +458,7 @@ class ImuErrorSpec:
         sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
         | None = None,
     ) -> ImuErrorSpec:
-        """Navigation-grade dithered RLG IMU (``physics.md``, "Typical magnitudes").
+        """Navigation-grade dithered RLG IMU (``docs/physics.md``, "Typical magnitudes").
 
         Gyro: turn-on bias 0.005 deg/hr, Gauss-Markov 0.003 deg/hr over 3600 s,
         ARW 0.002 deg/sqrt(hr), scale factor 3 ppm, misalignment 3 arcsec,

@@ -46,9 +46,9 @@ def test_two_sample_residual_is_lambda4_over_30() -> None:
 @pytest.mark.parametrize(
     ("name", "rate_hz", "physics_md"),
     [
-        # physics.md: "a one-sample algorithm at 400 Hz leaves about 1 deg/hr"
-        ("one-sample", 400.0, 1.0),
-        # physics.md: "a two-sample algorithm at 2 kHz leaves about 4e-4 deg/hr"
+        # docs/physics.md, error budget: "one-sample ... at 400 Hz 1.3 deg/hr"
+        ("one-sample", 400.0, 1.3),
+        # docs/physics.md, error budget: "two-sample ... at 2 kHz 4e-4 deg/hr"
         ("two-sample", 2000.0, 4e-4),
         ("one-plus-previous", 400.0, None),
         ("three-sample", 1200.0, None),

@@ -4,7 +4,7 @@ A static IMU on a shaker (attitude reference, surveyed position): three
 x-axis dwells with the aiding on (the augmented filter learns ``beta_xy`` and
 ``beta_xz`` there), then a fourth dwell with every aiding stream withheld
 (free inertial). In phase, the rectified product of the dwells is
-``c = a w / 2`` (eq. 29-30, ``physics.md``), so the flexed gyros drift by
+``c = a w / 2`` (eq. 29-30, ``docs/physics.md``), so the flexed gyros drift by
 ``beta_xy c`` about body y and ``beta_xz c`` about body z. Over the
 free-inertial dwell the plain filter's attitude error must grow at that
 closed-form rate plus what its own bias error adds; the augmented filter's

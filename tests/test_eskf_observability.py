@@ -3,7 +3,7 @@ r"""Observability of beta shows in the filter's numbers.
 A static IMU on a shaker in a laboratory (attitude reference, zero velocity
 and the surveyed position as aiding), linear and angular vibration along x
 in phase, so the rectified product ``f_x w_x`` drives ``beta_xy`` and
-``beta_xz`` (``physics.md``). With the vibration on for the whole run,
+``beta_xz`` (``docs/physics.md``). With the vibration on for the whole run,
 ``Phi_x`` grows at a constant rate and ``beta_xy`` only ever appears as
 ``b_y + beta_xy Phi_x / t``: the filter learns that sum, and the sigma of
 ``beta_xy`` stays near its prior. With the same vibration switched on and off

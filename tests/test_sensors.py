@@ -1,7 +1,7 @@
 """IMU truth model: each error term against its formula, noise statistics, chunking, specs.
 
 Statistical tests are seeded; each states its bound. Unless a test says otherwise the
-numbers are navigation grade (``physics.md``, "Typical magnitudes") at h = 1/2000 s.
+numbers are navigation grade (``docs/physics.md``, "Typical magnitudes") at h = 1/2000 s.
 """
 
 from __future__ import annotations
@@ -463,7 +463,7 @@ def test_as_dict_round_trip_through_json() -> None:
 
 
 def test_navigation_preset_lies_in_the_typical_ranges() -> None:
-    """physics.md, "Typical magnitudes (navigation-grade, dithered RLG)"."""
+    """docs/physics.md, "Typical magnitudes (navigation grade, dithered RLG)"."""
     g, a = NAV.gyro, NAV.accel
     assert 0.003 <= g.bias_sigma / units.DEG_PER_HR <= 0.01
     assert 0.001 <= g.arw / units.DEG_PER_SQRT_HR <= 0.003

@@ -7,8 +7,10 @@ normalized estimation error squared ``e^T P^-1 e`` over every state
 (navigation errors against truth and sensor parameters against their true
 values). Over ``N`` runs the average NEES of ``n`` states must lie in the
 two-sided 95% chi-square interval ``[chi2(0.025, N n) / N, chi2(0.975, N n) / N]``
-at most epochs, and the beta errors within 3 sigma for nearly all pairs
-(``../shared/design/reliability.md``).
+(about [19.2, 22.8] for 21 states and 50 runs) at most epochs, and the beta errors
+within 3 sigma for nearly all pairs: :func:`gate` passes at 90% of the epochs (the
+binomial slack of a 95% interval) and 99% of the (run, coefficient) pairs, with no
+failed run.
 
 The scenario is the caller's; for a fair test it should hold only errors the
 filter models (the variants here switch misalignment, scale factor, pulse
