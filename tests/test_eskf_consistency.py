@@ -22,6 +22,7 @@ from flexobs.experiments.studies.consistency import Case, gate, run_one
 RUNS = 10
 
 
+@pytest.mark.slow
 def test_average_nees_is_inside_the_chi_square_interval() -> None:
     case = Case("lab", "shaker-sine-dwell", {"imu.rate_hz": 1000.0}, {}, 140.0)
     with ProcessPoolExecutor(2) as ex:

@@ -14,6 +14,7 @@ bound leaves room for that and little else.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from flexobs.estimators.imu_model import SensorEstimates, compensate
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
@@ -62,6 +63,7 @@ def _run(
     return nav, st.Phi @ P0 @ st.Phi.T + st.Q, st.sigma[-1]
 
 
+@pytest.mark.slow
 def test_propagated_covariance_matches_monte_carlo() -> None:
     layout = StateLayout(["beta"])
     n = layout.size

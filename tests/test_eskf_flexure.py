@@ -31,6 +31,8 @@ from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.models import units
 from flexobs.models.rotations import quat_to_dcm
 
+pytestmark = pytest.mark.slow  # the fixture simulates two shaker runs and filters each twice
+
 ACCEL_G, ROT_ARCSEC, FREQ = 3.0, 120.0, 40.0
 FREE = (250.0, 330.0)
 DWELL = (260.0, 320.0)

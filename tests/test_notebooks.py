@@ -1,22 +1,84 @@
-"""The notebooks run top to bottom (jupytext percent scripts, executed with nbclient)."""
+"""The notebooks run top to bottom, and what they show is what the closed forms say.
+
+Each notebook is a jupytext percent script executed with nbclient. A last
+cell, added here, describes every figure the notebook displayed (titles,
+axis labels, line data: ``tests/_figures.py``), and the paper-reproduction
+notebook's figures and printed table are checked like the report's
+(``tests/_paper_figures.py``).
+"""
 
 from __future__ import annotations
 
+import inspect
+import json
 from pathlib import Path
+from typing import Any
 
+import _figures
 import jupytext
+import nbformat
 import pytest
+from _paper_figures import (
+    DOCUMENTED,
+    check_drift_time,
+    check_frequency,
+    check_phase,
+    check_validity,
+)
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.py"))
+MARK = "figure descriptions: "
+
+_DESCRIBE = (
+    inspect.getsource(_figures)
+    + "\nimport json as _json\n"
+    + "print("
+    + repr(MARK)
+    + " + _json.dumps([describe_figure(o) for o in Out.values()"
+    + " if type(o).__name__ == 'Figure']))\n"
+)
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("FLEXOBS_NOTEBOOK_QUICK", "1")
+def _run(path: Path) -> tuple[list[dict[str, Any]], str]:
+    """Execute the notebook; its figures' descriptions and all it printed."""
     nb = jupytext.read(path)
+    nb.cells.append(nbformat.v4.new_code_cell(_DESCRIBE))
     NotebookClient(nb, timeout=600, kernel_name="python3").execute()
     outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", [])]
     assert not [o for o in outputs if o.get("output_type") == "error"]
-    images = [o for o in outputs if "image/png" in o.get("data", {})]
-    assert len(images) >= 4
+    text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
+    line = next(ln for ln in text.splitlines() if ln.startswith(MARK))
+    shown = [o for o in outputs if "image/png" in o.get("data", {})]
+    figures: list[dict[str, Any]] = json.loads(line[len(MARK) :])
+    assert len(figures) == len(shown)  # every figure displayed is described
+    return figures, text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FLEXOBS_NOTEBOOK_QUICK", "1")
+    figures, text = _run(path)
+    assert figures
+    if path.stem != "01_paper_reproduction":
+        return
+    drift, phase, frequency, validity = figures
+    check_drift_time(drift)
+    check_phase(phase)
+    check_frequency(frequency)
+    check_validity(validity)
+    # the printed table: each case with its axis, the paper's figure and the closed form
+    for case, (axis, printed, formula) in DOCUMENTED.items():
+        row = next(ln.split() for ln in text.splitlines() if ln.startswith(case + " "))
+        assert row[1:4] == [axis, f"{printed:g}", f"{formula:.5g}"]
+        assert float(row[4]) == pytest.approx(formula, rel=0.01)
+    # a term eq. (28) misses: with it, the closed form matches the exact simulation
+    vectors = {}
+    for ln in text.splitlines():
+        if "[deg/hr]:" in ln:
+            name, values = ln.split("[deg/hr]:")
+            vectors[name.strip()] = [float(v) for v in values.strip(" []").split()]
+    assert vectors["eq. (28) gyro-output term"][0] == 0.0
+    assert vectors["exact simulation"][0] == pytest.approx(0.001212, rel=0.01)
+    assert vectors["with non-commutativity"][0] == pytest.approx(0.001212, rel=0.01)

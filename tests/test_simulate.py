@@ -234,6 +234,7 @@ def test_streams_have_no_duplicate_times_across_chunks(
         assert r.fixed_position is not None and r.fixed_position.t.size == 300
 
 
+@pytest.mark.slow
 def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
     """Ten minutes of flight-vibration (idle, taxi, take-off, climb), error-free IMU.
 

@@ -20,7 +20,7 @@ from flexobs.experiments.studies.flight import (
 )
 from flexobs.models import units
 
-__all__ = ["attitude_figure", "write_flight_report"]
+__all__ = ["attitude_figure", "report_flight_study", "write_flight_report"]
 
 
 def attitude_figure(study: FlightStudy) -> Figure:
@@ -52,14 +52,20 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 
 
 def write_flight_report(folder: Path, *, duration: float | None = None) -> Path:
-    """Run the study and write ``index.html`` (last, so it never refers to missing files).
+    """Run the study into ``folder`` and write its report there (:func:`report_flight_study`)."""
+    folder = Path(folder)
+    return report_flight_study(run_flight_study(folder, duration=duration), folder)
 
-    Beside the page: the data set and both result files (from the study), the figures
-    as PNG and ``summary.json`` with the tables' numbers (beta in arcsec/g, drifts in
-    arcsec and deg/hr).
+
+def report_flight_study(study: FlightStudy, folder: Path) -> Path:
+    """Write the report of a study run into ``folder``; returns ``index.html``.
+
+    Beside the study's data set and result files: the figures as PNG,
+    ``summary.json`` with the tables' numbers (beta in arcsec/g, drifts in
+    arcsec and deg/hr) and ``index.html``, written last, so it never refers to
+    missing files.
     """
     folder = Path(folder)
-    study = run_flight_study(folder, duration=duration)
     flex = read_result(folder / "result-flexure.h5")
     table = beta_table(study)
     summary = {
