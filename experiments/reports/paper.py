@@ -138,17 +138,7 @@ def paper_table_html(rows: list[paper.CaseResult]) -> str:
         "exact simulation [deg/hr]",
         "note",
     )
-    cells = [
-        (
-            r.case,
-            r.axis,
-            "-" if r.paper_deg_per_hr is None else f"{r.paper_deg_per_hr:g}",
-            f"{r.formula_deg_per_hr:.5g}",
-            f"{r.simulated_deg_per_hr:.5g}",
-            r.note,
-        )
-        for r in rows
-    ]
+    cells = [(*paper.row_cells(r), r.note) for r in rows]
     return table_html(head, cells, flagged=[r.flagged for r in rows])
 
 

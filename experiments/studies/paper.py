@@ -425,19 +425,21 @@ def with_inputs(case: PaperCase, **changes: Any) -> PaperCase:
     return out
 
 
+def row_cells(r: CaseResult) -> tuple[str, str, str, str, str]:
+    """Case, axis, the paper's figure, closed form and simulation, formatted (deg/hr)."""
+    return (
+        r.case,
+        r.axis,
+        "-" if r.paper_deg_per_hr is None else f"{r.paper_deg_per_hr:g}",
+        f"{r.formula_deg_per_hr:.5g}",
+        f"{r.simulated_deg_per_hr:.5g}",
+    )
+
+
 def format_table(rows: list[CaseResult]) -> str:
     """The reproduction table as aligned text."""
     head = ("case", "axis", "paper", "formula", "simulated")
-    body = [
-        (
-            r.case,
-            r.axis,
-            "-" if r.paper_deg_per_hr is None else f"{r.paper_deg_per_hr:g}",
-            f"{r.formula_deg_per_hr:.5g}",
-            f"{r.simulated_deg_per_hr:.5g}",
-        )
-        for r in rows
-    ]
+    body = [row_cells(r) for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
 
     def line(cells: tuple[str, ...]) -> str:
