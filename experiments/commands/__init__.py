@@ -1,11 +1,17 @@
-"""What every ``flexobs`` subcommand shares: the parser class and the user-error type.
+"""The ``flexobs`` commands, one module each, and what they share.
 
-A subcommand module exposes ``register(sub)``, which adds its parser to the
+A command module exposes ``register(sub)``, which adds its parser to the
 ``argparse`` subparsers ``sub`` and sets ``func`` to a function taking the
 parsed arguments and returning the exit status. User mistakes raise
 :class:`UsageError` (or :class:`flexobs.errors.DataError` for bad
 input files); ``flexobs.experiments.cli.main`` turns either into one line on
 stderr and exit status 2.
+
+The command line imports only the module of the command it runs, so a new
+command is a new module here plus its line in
+:data:`flexobs.experiments.cli.COMMANDS` (name, module, one-line summary, the
+same as its parser's ``help``; ``tests/test_cli.py`` checks that they agree).
+This package itself imports nothing beyond the standard library.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ from flexobs.experiments.reports.paper import write_paper_report
 
 
 def register(sub: Subparsers) -> None:
+    """Add the ``demo`` subcommand to the subparsers ``sub``."""
     p = sub.add_parser(
         "demo",
         help="run the main job on the built-in default and write the report",

@@ -23,6 +23,7 @@ from flexobs.tomlconfig import parse_override
 
 
 def register(sub: Subparsers) -> None:
+    """Add the ``estimate`` subcommand to the subparsers ``sub``."""
     p = sub.add_parser(
         "estimate",
         help="run a navigation filter (ESKF, optional RTS smoothing) on a data set",

@@ -17,6 +17,7 @@ from flexobs.models.rotations import dcm_to_euler, quat_to_dcm
 
 
 def register(sub: Subparsers) -> None:
+    """Add the ``export`` subcommand to the subparsers ``sub``."""
     e = sub.add_parser(
         "export",
         help="export a result's navigation solution as CSV",

@@ -22,6 +22,7 @@ def _case_option(cls: type[paper.PaperCase], field_name: str) -> str:
 
 
 def register(sub: Subparsers) -> None:
+    """Add the ``paper`` subcommand to the subparsers ``sub``."""
     p = sub.add_parser(
         "paper",
         help="reproduce the source paper's three flexure results",

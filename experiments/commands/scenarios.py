@@ -10,6 +10,7 @@ from flexobs.experiments.commands import Subparsers
 
 
 def register(sub: Subparsers) -> None:
+    """Add the ``scenarios`` subcommand to the subparsers ``sub``."""
     p = sub.add_parser(
         "scenarios",
         help="list the built-in scenarios, or print one as TOML",

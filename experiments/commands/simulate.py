@@ -19,6 +19,7 @@ from flexobs.experiments.commands import (
 
 
 def register(sub: Subparsers) -> None:
+    """Add the ``simulate`` subcommand to the subparsers ``sub``."""
     s = sub.add_parser(
         "simulate",
         help="simulate a scenario into an HDF5 data set",
