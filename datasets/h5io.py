@@ -34,6 +34,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -56,6 +57,8 @@ from flexobs.datasets.data import (
     FloatArray,
     GnssStream,
     ImuChunk,
+    SensorModel,
+    StatedInitialState,
     Truth,
     ZeroVelocityStream,
 )
@@ -96,8 +99,10 @@ _POSITION_UNITS: Final[dict[str, tuple[str, str]]] = {
     "flat": ("m", "ned"),
 }
 
-_JSON_FIELDS: Final = ("imu_model", "truth_parameters", "initial", "phases")
-_ROOT_TEXT: Final = ("scenario", "imu_model", "truth_parameters", "initial", "phases")
+_JSON_FIELDS: Final = ("imu_model", "truth_parameters", "phases")
+_ROOT_TEXT: Final = ("scenario", *_JSON_FIELDS)
+_ROOT_TEXT_V1: Final = (*_ROOT_TEXT, "initial")
+"""Schema 1 stored the initial state as the JSON object ``/initial``."""
 _ROOT_REQUIRED_ATTRS: Final = (
     "schema_version",
     "flexobs_version",
@@ -190,7 +195,66 @@ _TRUTH = _Group(
     ),
     aiding=False,
 )
-_GROUPS: Final = (_IMU, _GNSS, _ATTITUDE, _ZERO_VELOCITY, _FIXED_POSITION, _TRUTH)
+_INITIAL = _Group(
+    "initial_state",
+    (
+        _T,
+        _POSITION,
+        _Field("velocity_n", (3,), "m/s", _NED),
+        _Field("q_nb", (4,), "1", _QUAT, "quat", optional=True),
+        _Field("attitude_sigma", (3,), "rad", _NED, "sigma", optional=True),
+        _Field("velocity_sigma", (3,), "m/s", _NED, "sigma", optional=True),
+        _Field("position_sigma", (3,), "m", _NED, "sigma", optional=True),
+    ),
+    aiding=True,
+)
+"""The stated initial state: one row, at a time in the IMU span."""
+_GROUPS: Final = (_IMU, _GNSS, _ATTITUDE, _ZERO_VELOCITY, _FIXED_POSITION, _TRUTH, _INITIAL)
+
+
+@dataclass(frozen=True)
+class _InitialRow:
+    """A :class:`StatedInitialState` as the one-row stream the group stores."""
+
+    t: FloatArray
+    position: FloatArray
+    velocity_n: FloatArray
+    q_nb: FloatArray | None
+    attitude_sigma: FloatArray | None
+    velocity_sigma: FloatArray | None
+    position_sigma: FloatArray | None
+
+    @classmethod
+    def of(cls, s: StatedInitialState) -> _InitialRow:
+        def row(x: Any) -> Any:
+            return None if x is None else np.asarray(x)[None, ...]
+
+        return cls(
+            np.asarray([s.t]),
+            row(s.position),
+            row(s.velocity_n),
+            row(s.q_nb),
+            row(s.attitude_sigma),
+            row(s.velocity_sigma),
+            row(s.position_sigma),
+        )
+
+    @staticmethod
+    def state(cols: Mapping[str, FloatArray]) -> StatedInitialState:
+        def get(name: str) -> FloatArray | None:
+            return None if name not in cols else np.asarray(cols[name][0], dtype=np.float64)
+
+        pos, vel = get("position"), get("velocity_n")
+        assert pos is not None and vel is not None
+        return StatedInitialState(
+            t=float(cols["t"][0]),
+            position=pos,
+            velocity_n=vel,
+            q_nb=get("q_nb"),
+            attitude_sigma=get("attitude_sigma"),
+            velocity_sigma=get("velocity_sigma"),
+            position_sigma=get("position_sigma"),
+        )
 
 
 # --- checks shared by the writer and the reader -------------------------------------------------
@@ -518,12 +582,13 @@ class DatasetWriter:
             # track_order=False keeps version-1 object headers, which hold no timestamps.
             self._h5 = h5py.File(tmp, "w", track_order=False, rdcc_nbytes=_CACHE_BYTES)
             stack.callback(self._h5.close)
+            self._stack = stack
             self._write_info()
             self._appenders["imu"] = self._new_appender(_IMU)
-        except BaseException:
-            stack.close()
+        except BaseException as exc:
+            self._stack = None
+            stack.__exit__(type(exc), exc, exc.__traceback__)  # removes the temporary
             raise
-        self._stack = stack
         return self
 
     def __exit__(
@@ -652,8 +717,22 @@ class DatasetWriter:
             raise DataError(f"not an integer ({info.seed!r})", file=file, field="/@seed")
         if info.seed is not None and info.seed < 0:
             raise DataError(f"negative ({info.seed})", file=file, field="/@seed")
-        for name in _JSON_FIELDS:
-            _to_json(f"/{name}", getattr(info, name), file)
+        if not isinstance(info.sensor_model, SensorModel):
+            raise DataError(
+                f"not a SensorModel ({type(info.sensor_model).__name__})",
+                file=file,
+                field="/imu_model",
+            )
+        for name, value in self._json_values().items():
+            _to_json(f"/{name}", value, file)
+
+    def _json_values(self) -> dict[str, Any]:
+        info = self.info
+        return {
+            "imu_model": info.sensor_model.to_mapping(),
+            "truth_parameters": info.truth_parameters,
+            "phases": info.phases,
+        }
 
     def _write_info(self) -> None:
         info, h5 = self.info, self._h5
@@ -674,10 +753,12 @@ class DatasetWriter:
             "scenario", data=str(info.scenario_text), dtype=text, track_times=False
         )
         ds.attrs["encoding"] = "toml"
-        for name in _JSON_FIELDS:
-            encoded = _to_json(f"/{name}", getattr(info, name), self._file_name)
+        for name, value in self._json_values().items():
+            encoded = _to_json(f"/{name}", value, self._file_name)
             ds = h5.create_dataset(name, data=encoded, dtype=text, track_times=False)
             ds.attrs["encoding"] = "json"
+        if info.initial is not None:
+            self._write_stream(_INITIAL, _InitialRow.of(info.initial))
 
     def _finish(self) -> None:
         for app in self._appenders.values():
@@ -755,6 +836,10 @@ class DatasetReader:
                 self.info = self._read_info()
                 self._groups = self._check_members()
                 self.imu_count, self.gaps = self._validate()
+                if "initial_state" in self._groups:
+                    cols = self._stream(_INITIAL)
+                    assert cols is not None
+                    self.info = dataclasses.replace(self.info, initial=_InitialRow.state(cols))
         except BaseException:
             self._h5.close()
             raise
@@ -908,14 +993,14 @@ class DatasetReader:
             frame=frame,  # type: ignore[arg-type]  # checked above
             imu_rate_hz=rate,
             gravity=gravity,
-            imu_model=self._json("imu_model"),
+            sensor_model=self._sensor_model(),
             truth_parameters=self._json("truth_parameters"),
             scenario_name=self._str_attr("scenario_name"),
             scenario_text=self._text("scenario"),
             seed=seed,
             flexobs_version=self._str_attr("flexobs_version"),
             schema_version=int(schema),
-            initial=self._json("initial"),
+            initial=self._initial_v1() if schema == 1 else None,
             phases=self._json("phases"),
         )
 
@@ -957,13 +1042,42 @@ class DatasetReader:
             raise self._error(f"not a JSON object ({type(value).__name__})", f"/{name}")
         return value
 
+    def _sensor_model(self) -> SensorModel:
+        try:
+            return SensorModel.from_mapping(self._json("imu_model"), "/imu_model")
+        except DataError as exc:
+            raise self._error(exc.problem, exc.field) from None
+
+    def _initial_v1(self) -> StatedInitialState | None:
+        """The initial state of a schema-1 file (JSON ``/initial``: t, position, velocity_n,
+        q_nb, as simulations wrote it), or None when it states none."""
+        d = self._json("initial")
+        if not d:
+            return None
+        try:
+            t = float(d["t"])
+            pos, vel, q = (
+                np.asarray(d[k], dtype=np.float64) for k in ("position", "velocity_n", "q_nb")
+            )
+        except (KeyError, TypeError, ValueError):
+            raise self._error("expected t, position, velocity_n and q_nb", "/initial") from None
+        ok = pos.shape == (3,) and vel.shape == (3,) and q.shape == (4,)
+        if not ok or not all(np.isfinite(x).all() for x in (pos, vel, q)) or not math.isfinite(t):
+            raise self._error("wrong shapes or non-finite values", "/initial")
+        if abs(float(np.linalg.norm(q)) - 1.0) > QUAT_NORM_TOL:
+            raise self._error("q_nb not a unit quaternion", "/initial")
+        return StatedInitialState(t=t, position=pos, velocity_n=vel, q_nb=q)
+
     def _check_members(self) -> set[str]:
         """Check the root's members; return the names of the groups present."""
         h5 = self._h5
         known = {g.name: g for g in _GROUPS}
+        if self.info.schema_version < 2:
+            known.pop("initial_state")
+        text = _ROOT_TEXT if self.info.schema_version >= 2 else _ROOT_TEXT_V1
         present: set[str] = set()
         for name in h5:
-            if name in _ROOT_TEXT:
+            if name in text:
                 continue
             if name not in known:
                 raise self._error("unknown member", f"/{name}")
@@ -988,7 +1102,9 @@ class DatasetReader:
         for group in _GROUPS[1:]:
             if group.name not in self._groups:
                 continue
-            self._validate_group(group, _Checker(group, frame, self._file, rate))
+            rows = self._validate_group(group, _Checker(group, frame, self._file, rate))
+            if group is _INITIAL and rows != 1:
+                raise self._error(f"{rows} rows, expected 1", f"{group.path}/t")
             if group.aiding:
                 span = _Checker(group, frame, self._file, rate)
                 t = self._h5[group.name]["t"]

@@ -35,7 +35,14 @@ from typing import Any, BinaryIO, Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.datasets.data import DatasetInfo, FloatArray, Frame, GnssStream, ImuChunk
+from flexobs.datasets.data import (
+    DatasetInfo,
+    FloatArray,
+    Frame,
+    GnssStream,
+    ImuChunk,
+    SensorModel,
+)
 from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import GAP_STEPS, DatasetWriter
 from flexobs.models import units
@@ -58,9 +65,9 @@ __all__ = [
     "ImportOptions",
     "ImportSummary",
     "import_logs",
-    "imu_model",
     "nominal_rate_hz",
     "read_gnss_csv",
+    "stated_sensor_model",
 ]
 
 IntArray = NDArray[np.int64]
@@ -690,21 +697,19 @@ def _enu_to_ned(a: FloatArray) -> FloatArray:
 # --- sensor model and rate ----------------------------------------------------------------------
 
 
-def imu_model(
+def stated_sensor_model(
     grade: str = "navigation",
     *,
     gyro_arw_deg_per_sqrt_hr: float | None = None,
     gyro_bias_deg_per_hr: float | None = None,
     accel_vrw_micro_g_per_sqrt_hz: float | None = None,
     accel_bias_micro_g: float | None = None,
-) -> dict[str, Any]:
-    """The statistical sensor model stored as ``DatasetInfo.imu_model``.
+) -> SensorModel:
+    """The statistical sensor model stored as ``DatasetInfo.sensor_model``.
 
     The preset ``grade`` of :class:`~flexobs.models.sensors.ImuErrorSpec` with the
     gyro ARW and turn-on bias and the accelerometer VRW and turn-on bias replaced
-    where given (data-sheet units), in the form of
-    :meth:`~flexobs.models.sensors.ImuErrorSpec.model_dict` (the one simulated
-    data sets use), plus ``overrides``, the fields replaced.
+    where given (data-sheet units); ``overrides`` names the fields replaced.
     """
     given = {
         "gyro_arw": gyro_arw_deg_per_sqrt_hr,
@@ -718,9 +723,7 @@ def imu_model(
         accel_bias_micro_g=accel_bias_micro_g,
         accel_vrw_micro_g_per_sqrt_hz=accel_vrw_micro_g_per_sqrt_hz,
     )
-    model = spec.model_dict(grade)
-    model["overrides"] = [k for k, v in given.items() if v is not None]
-    return model
+    return SensorModel.from_spec(spec, grade, tuple(k for k, v in given.items() if v is not None))
 
 
 def nominal_rate_hz(median_step: float) -> float:
@@ -801,7 +804,7 @@ def _unit_warnings(
     layout: _ImuLayout,
     head: _Block,
     first_step: float,
-    spec: dict[str, Any],
+    spec: SensorModel,
 ) -> list[str]:
     """Warnings about the units, from the first second of the log (SI, in the chosen units)."""
     t = head.values[:, layout.t]
@@ -831,7 +834,7 @@ def _unit_warnings(
     # A resting gyro reads the Earth's rate (7.3e-5 rad/s) plus its bias; one in deg/s
     # read as rad/s shows 4.2e-3. Only when the grade's bias leaves the two apart.
     at_rest_max = OMEGA_IE + 3.0 * math.sqrt(3.0) * (
-        spec["gyro_bias_sigma"] + spec["gyro_bias_instability"]
+        spec.gyro.bias_sigma + spec.gyro.bias_instability
     )
     still = f_mean > 0.0 and float(f_norm.std()) <= 0.02 * f_mean
     w_mean = float(np.linalg.norm(g.mean(axis=0)))
@@ -936,7 +939,7 @@ def import_logs(
     frame: Frame = (
         gnss.frame if gnss is not None else ("flat" if options.gravity is not None else "wgs84")
     )
-    spec = imu_model(
+    spec = stated_sensor_model(
         options.imu_grade,
         gyro_arw_deg_per_sqrt_hr=options.gyro_arw_deg_per_sqrt_hr,
         gyro_bias_deg_per_hr=options.gyro_bias_deg_per_hr,
@@ -984,7 +987,7 @@ def import_logs(
             frame=frame,
             imu_rate_hz=rate_hz,
             gravity=0.0 if options.gravity is None else float(options.gravity),
-            imu_model=spec,
+            sensor_model=spec,
             scenario_name="import",
             scenario_text=_source_text(log, layout, options, rate_hz, rate_from, frame, gnss),
             seed=None,

@@ -27,6 +27,8 @@ from flexobs.datasets.data import (
     FixedPositionStream,
     GnssStream,
     ImuChunk,
+    SensorModel,
+    StatedInitialState,
     Truth,
     ZeroVelocityStream,
 )
@@ -278,7 +280,7 @@ def run(
         frame=scn.earth.model,
         imu_rate_hz=scn.imu.rate_hz,
         gravity=scn.earth.gravity_m_per_s2 if scn.earth.model == "flat" else 0.0,
-        imu_model=sim.spec.model_dict(scn.imu.grade),
+        sensor_model=SensorModel.from_spec(sim.spec, scn.imu.grade),
         truth_parameters={
             k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in errors.as_dict().items()
         },
@@ -286,12 +288,12 @@ def run(
         scenario_text=sim.text,
         seed=sim.seed,
         flexobs_version=__version__,
-        initial={
-            "t": 0.0,
-            "position": k0.position[0].tolist(),
-            "velocity_n": k0.v_n[0].tolist(),
-            "q_nb": truth.attitude_quat(t0)[0].tolist(),
-        },
+        initial=StatedInitialState(
+            t=0.0,
+            position=np.asarray(k0.position[0], dtype=float),
+            velocity_n=np.asarray(k0.v_n[0], dtype=float),
+            q_nb=np.asarray(truth.attitude_quat(t0)[0], dtype=float),
+        ),
         phases=windows,
     )
     streams = _Aiding(sim, windows)

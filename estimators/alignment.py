@@ -60,7 +60,7 @@ Technology*, 2nd ed., 2004, sec. 10.3):
     \psi_D = -\frac{b_{g,E}}{\Omega\cos L} - \psi_N \tan L .
 
 The static sigmas add, in quadrature, the modelled sensor errors of
-``imu_model`` (turn-on bias plus the current Gauss-Markov value; misalignment;
+the stated sensor model (turn-on bias plus the current Gauss-Markov value; misalignment;
 gyro g-sensitivity and scale factor), the white noise over the window (the
 larger of the model's and an empirical one: the spread of the slopes over
 sub-segments of the window, which also sees vibration and whatever the model
@@ -85,18 +85,24 @@ one converges a little later, which is the cheaper mistake.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Final, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexobs.datasets.data import GnssStream, ImuChunk
+from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, SensorModel
 from flexobs.datasets.errors import DataError
+from flexobs.estimators.compensation import SensorEstimates
+from flexobs.estimators.config import (
+    ATTITUDE_SIGMA_DEG,
+    POSITION_SIGMA_M,
+    VELOCITY_SIGMA_M_PER_S,
+    EskfConfig,
+)
 from flexobs.models import earth as em
 from flexobs.models import units
-from flexobs.models.earth import EarthModel
+from flexobs.models.earth import EarthModel, FlatEarth, Wgs84
 from flexobs.models.rotations import (
     dcm_to_quat,
     quat_conjugate,
@@ -105,7 +111,9 @@ from flexobs.models.rotations import (
     quat_rotate,
     quat_to_dcm,
     quat_to_rotvec,
+    rotvec_to_dcm,
     rotvec_to_quat,
+    skew,
 )
 from flexobs.models.strapdown import navigation_increments
 
@@ -182,25 +190,40 @@ IMU specific force is averaged over the same window. 1 Hz fixes of 0.05 m/s give
 acceleration of 0.016 m/s^2 (1.6 mrad of tilt): a longer window would average more
 noise but blur manoeuvres."""
 
-TRACK_FIT_HALF_S: Final = 5.0
-"""Half-width of the window of a position-only (track) alignment, s: a parabola is
-fitted to the positions; 1.5 m fixes at 1 Hz give 0.14 m/s of velocity."""
+TRACK_SPAN_S: Final = 30.0
+"""Span of the GNSS fixes a position-only (track) alignment fits, from the start of its
+window, s; sparser fixes take :data:`TRACK_MIN_FIXES` however long they span. 30 s of
+1.5-m fixes at 7 m/s give the heading to about 0.5 deg; the gyros and accelerometers of
+any grade above consumer add less than that over the span."""
+
+TRACK_MIN_FIXES: Final = 3
+"""Fewest fixes of a track alignment: nine unknowns, three equations per fix and two from
+the no-crab assumption leave two degrees of freedom over the fit."""
+
+TRACK_HEADING_SIGMA_MAX: Final = 30.0 * units.DEG
+"""A track alignment whose heading sigma exceeds this is refused: the track left it open."""
+
+CRAB_SPEED_FLOOR: Final = 1.0
+"""Speed below which the no-crab assumption's velocity sigma stops shrinking, m/s."""
+
+MAX_ITERATIONS: Final = 30
+"""Gauss-Newton iterations of a track alignment (it converges in three to five)."""
 
 SEGMENT_S: Final = 10.0
 """Length of the sub-segments whose spread gives the empirical noise of a static window, s."""
 
 
 @dataclass(frozen=True)
-class Alignment:
-    """An initial navigation state and its uncertainty.
+class InitialState:
+    """Where a filter starts: a navigation state at an IMU sample boundary and its 1-sigma.
 
     Attributes
     ----------
     index : int
-        Navigation starts after IMU sample ``index``: the state is valid at
-        ``imu.t[index]``, and the first sample to integrate is ``index + 1``.
+        The first IMU sample the filter integrates (0: the whole log); the state is
+        valid at the start of its interval, after sample ``index - 1``.
     t : float
-        ``imu.t[index]``, s.
+        That time, s: ``imu.t[index - 1]``, or ``imu.t[0] - h`` for ``index = 0``.
     position : ndarray, shape (3,)
         Position of the IMU in the model's coordinates (``(lat, lon, h)`` in
         rad, rad, m for ``"wgs84"``, north-east-down m for ``"flat"``).
@@ -215,9 +238,13 @@ class Alignment:
     position_sigma : ndarray, shape (3,)
         1-sigma of the position, NED, m.
     method : str
-        ``"static"``, ``"gnss-velocity"`` or ``"gnss-track"``.
-    detail : str
-        One line for a user: what was done and, for a GNSS alignment, why not static.
+        How it was found: ``"static"``, ``"gnss-velocity"``, ``"gnss-track"``
+        (coarse alignments), ``"stated"`` (given by the data set or the
+        configuration), or a caller's own word.
+    description : str
+        One line for a user: what was done and why (empty: ``method`` says it).
+    sensors : SensorEstimates, optional
+        Starting sensor estimates; None starts them at zero.
     """
 
     index: int
@@ -229,75 +256,46 @@ class Alignment:
     velocity_sigma: FloatArray
     position_sigma: FloatArray
     method: str
-    detail: str
+    description: str = ""
+    sensors: SensorEstimates | None = None
+
+    @property
+    def summary(self) -> str:
+        """The one line a result records."""
+        return self.description or self.method
 
 
-@dataclass(frozen=True)
-class _SensorModel:
-    """The parts of a data set's ``imu_model`` that bound an alignment (SI, missing = 0)."""
+# --- the parts of the stated sensor model that bound an alignment ----------------------------
 
-    gyro_bias: float
-    gyro_arw: float
-    gyro_quantization: float
-    gyro_scale_factor: float
-    gyro_misalignment: float
-    gyro_g_sensitivity: float
-    accel_bias: float
-    accel_vrw: float
-    accel_quantization: float
-    accel_misalignment: float
 
-    @classmethod
-    def from_mapping(cls, m: Mapping[str, Any]) -> _SensorModel:
-        def get(key: str) -> float:
-            value = m.get(key, 0.0)
-            try:
-                out = float(value)
-            except (TypeError, ValueError):
-                raise DataError(f"not a number ({value!r})", field=f"imu_model.{key}") from None
-            if not math.isfinite(out) or out < 0.0:
-                raise DataError(f"must be finite and >= 0 ({out!r})", field=f"imu_model.{key}")
-            return out
+def _accel_error(model: SensorModel, g: float) -> float:
+    """Constant horizontal specific-force error at rest, m/s^2 (a misalignment tilts g)."""
+    return math.hypot(model.accel_bias_total, model.accel.misalignment_sigma * g)
 
-        # The bias a window of a minute cannot tell from the signal is the turn-on bias
-        # plus the current value of the Gauss-Markov part.
-        return cls(
-            gyro_bias=math.hypot(get("gyro_bias_sigma"), get("gyro_bias_instability")),
-            gyro_arw=get("gyro_arw"),
-            gyro_quantization=get("gyro_quantization"),
-            gyro_scale_factor=get("gyro_scale_factor_sigma"),
-            gyro_misalignment=get("gyro_misalignment_sigma"),
-            gyro_g_sensitivity=get("gyro_g_sensitivity_sigma"),
-            accel_bias=math.hypot(get("accel_bias_sigma"), get("accel_bias_instability")),
-            accel_vrw=get("accel_vrw"),
-            accel_quantization=get("accel_quantization"),
-            accel_misalignment=get("accel_misalignment_sigma"),
+
+def _gyro_error(model: SensorModel, g: float, earth_rate: float) -> float:
+    """Constant rate error at rest, rad/s."""
+    gyro = model.gyro
+    return float(
+        np.linalg.norm(
+            [
+                model.gyro_bias_total,
+                gyro.g_sensitivity_sigma * g,
+                gyro.misalignment_sigma * earth_rate,
+                gyro.scale_factor_sigma * earth_rate,
+            ]
         )
+    )
 
-    def accel_error(self, g: float) -> float:
-        """Constant horizontal specific-force error at rest, m/s^2 (a misalignment tilts g)."""
-        return math.hypot(self.accel_bias, self.accel_misalignment * g)
 
-    def gyro_error(self, g: float, earth_rate: float) -> float:
-        """Constant rate error at rest, rad/s."""
-        return float(
-            np.linalg.norm(
-                [
-                    self.gyro_bias,
-                    self.gyro_g_sensitivity * g,
-                    self.gyro_misalignment * earth_rate,
-                    self.gyro_scale_factor * earth_rate,
-                ]
-            )
-        )
+def _rate_noise(model: SensorModel, T: float) -> float:
+    """White noise of a mean rate over ``T`` s (ARW and the two quantization ends), rad/s."""
+    return math.sqrt(model.gyro.arw**2 / T + model.gyro.quantization**2 / (6.0 * T * T))
 
-    def rate_noise(self, T: float) -> float:
-        """White noise of a mean rate over ``T`` s (ARW and the two quantization ends), rad/s."""
-        return math.sqrt(self.gyro_arw**2 / T + self.gyro_quantization**2 / (6.0 * T * T))
 
-    def force_noise(self, T: float) -> float:
-        """White noise of a mean specific force over ``T`` s, m/s^2."""
-        return math.sqrt(self.accel_vrw**2 / T + self.accel_quantization**2 / (6.0 * T * T))
+def _force_noise(model: SensorModel, T: float) -> float:
+    """White noise of a mean specific force over ``T`` s, m/s^2."""
+    return math.sqrt(model.accel.vrw**2 / T + model.accel.quantization**2 / (6.0 * T * T))
 
 
 # --- small helpers ---------------------------------------------------------------------------
@@ -424,13 +422,13 @@ def coarse_alignment(
     gnss: GnssStream | None,
     frame: str,
     earth: EarthModel,
-    imu_model: Mapping[str, Any],
+    model: SensorModel,
     *,
     static_s: float = 60.0,
     min_speed_m_per_s: float = 3.0,
     position: ArrayLike | None = None,
     position_sigma_m: ArrayLike = 10.0,
-) -> Alignment:
+) -> InitialState:
     """Initial attitude, velocity and position from the start of a log.
 
     Static if the vehicle is at rest over the first ``static_s`` seconds and the
@@ -450,12 +448,10 @@ def coarse_alignment(
         Coordinates of the positions.
     earth : EarthModel
         Gravity, Earth and transport rate, position arithmetic.
-    imu_model : mapping
-        The data set's statistical IMU description (``gyro_bias_sigma`` rad/s,
-        ``gyro_arw`` rad/sqrt(s), ``accel_bias_sigma`` m/s^2, ``accel_vrw``
-        m/s/sqrt(s), ...; :meth:`~flexobs.models.sensors.ImuErrorSpec.model_dict`);
-        missing keys count as 0. Used to state the sigmas and to widen the
-        steadiness tolerances for noisy sensors.
+    model : SensorModel
+        The data set's stated sensor model (biases, noise, misalignment, ...).
+        Used to state the sigmas and to widen the steadiness tolerances for
+        noisy sensors.
     static_s : float
         Length of the static window at the start, s (at least 3 s).
     min_speed_m_per_s : float
@@ -467,7 +463,8 @@ def coarse_alignment(
 
     Returns
     -------
-    Alignment
+    InitialState
+        With ``method`` ``"static"``, ``"gnss-velocity"`` or ``"gnss-track"``.
 
     Raises
     ------
@@ -490,7 +487,6 @@ def coarse_alignment(
         raise DataError(f"alignment needs a static start or GNSS velocity: {n} IMU samples")
     h = float(np.median(np.diff(imu.t)))
     t_start = float(imu.t[0]) - h
-    model = _SensorModel.from_mapping(imu_model)
     known = None if position is None else np.asarray(position, dtype=float).reshape(3)
     known_sigma = np.broadcast_to(np.asarray(position_sigma_m, dtype=float), (3,)).copy()
 
@@ -572,7 +568,7 @@ def _not_static(
     gnss: GnssStream | None,
     frame: str,
     earth: EarthModel,
-    model: _SensorModel,
+    model: SensorModel,
     ref: FloatArray | None,
 ) -> str | None:
     """Why the first ``n_w`` samples are not at rest, or None if they are."""
@@ -581,8 +577,8 @@ def _not_static(
     f_k = imu.dv[:n_w].reshape(-1, n1, 3).sum(axis=1) / T1
     w_k = imu.dtheta[:n_w].reshape(-1, n1, 3).sum(axis=1) / T1
     f_mean, w_mean = f_k.mean(axis=0), w_k.mean(axis=0)
-    tol_f = max(STEADY_SPECIFIC_FORCE, 6.0 * model.force_noise(T1))
-    tol_w = max(STEADY_RATE, 6.0 * model.rate_noise(T1))
+    tol_f = max(STEADY_SPECIFIC_FORCE, 6.0 * _force_noise(model, T1))
+    tol_w = max(STEADY_RATE, 6.0 * _rate_noise(model, T1))
     dev_f = float(np.linalg.norm(f_k - f_mean, axis=1).max())
     dev_w = float(np.linalg.norm(w_k - w_mean, axis=1).max())
     t0 = float(imu.t[0]) - h
@@ -606,7 +602,7 @@ def _not_static(
                 f"gravity {g:.3f} m/s^2"
             )
         rate = _norm(earth.earth_rate_n(lat))
-        tol = max(EARTH_RATE_TOLERANCE, 5.0 * model.gyro_error(g, rate))
+        tol = max(EARTH_RATE_TOLERANCE, 5.0 * _gyro_error(model, g, rate))
         if abs(_norm(w_mean) - rate) > tol:
             return (
                 f"not at rest {span}: the mean body rate is {_norm(w_mean):.3g} rad/s, "
@@ -650,8 +646,8 @@ def _static(
     known: FloatArray | None,
     known_sigma: FloatArray,
     earth: EarthModel,
-    model: _SensorModel,
-) -> Alignment:
+    model: SensorModel,
+) -> InitialState:
     """Levelling and gyrocompassing over the first ``n_w`` samples (at rest)."""
     nav = navigation_increments(imu.dtheta[:n_w], imu.dv[:n_w], per)
     tau = np.concatenate([[t_start], imu.t[per - 1 : n_w : per]]) - t_start
@@ -698,15 +694,15 @@ def _static(
     tan_lat = abs(float(w_ie_n[2])) / rate_h
     segments = min(12, max(3, round(T / SEGMENT_S)))
     # slope of a random walk: variance (6/5) q / T
-    white_f = max(math.sqrt(1.2) * model.force_noise(T), _segment_spread(tau, v_m, segments))
-    white_w = max(math.sqrt(1.2) * model.rate_noise(T), _segment_spread(tau, phi, segments))
+    white_f = max(math.sqrt(1.2) * _force_noise(model, T), _segment_spread(tau, v_m, segments))
+    white_w = max(math.sqrt(1.2) * _rate_noise(model, T), _segment_spread(tau, phi, segments))
     # the gyro random walk's departure from the fitted line at the end, which the rocking
     # correction takes for rocking: variance 2 q T / 15 (per axis, body or n frame)
-    walk = math.sqrt(2.0 * T / 15.0) * model.gyro_arw
-    tilt = math.hypot(model.accel_error(g) / g, white_f / g)
+    walk = math.sqrt(2.0 * T / 15.0) * model.gyro.arw
+    tilt = math.hypot(_accel_error(model, g) / g, white_f / g)
     heading = float(
         np.linalg.norm(
-            [math.hypot(model.gyro_error(g, rate), white_w) / rate_h, tilt * tan_lat, walk]
+            [math.hypot(_gyro_error(model, g, rate), white_w) / rate_h, tilt * tan_lat, walk]
         )
     )
     tilt = math.hypot(tilt, walk)
@@ -716,10 +712,9 @@ def _static(
     lever_n = C_nb @ lever
     pos = earth.displace(p_ant, -lever_n)
     pos_sigma = np.maximum(np.hypot(p_sigma, _norm(lever) * heading), POSITION_SIGMA_FLOOR)
-    index = n_w - 1
-    return Alignment(
-        index=index,
-        t=float(imu.t[index]),
+    return InitialState(
+        index=n_w,
+        t=float(imu.t[n_w - 1]),
         position=np.asarray(pos, dtype=float),
         v_n=np.zeros(3),
         q_nb=dcm_to_quat(C_nb),
@@ -727,7 +722,10 @@ def _static(
         velocity_sigma=np.full(3, STATIC_VELOCITY_SIGMA),
         position_sigma=pos_sigma,
         method="static",
-        detail=f"static {T:.1f} s from t={_seconds(t_start)}: levelling and gyrocompassing",
+        description=(
+            f"coarse alignment: static {T:.1f} s from t={_seconds(t_start)}: levelling and "
+            "gyrocompassing"
+        ),
     )
 
 
@@ -738,43 +736,34 @@ def _moving(
     gnss: GnssStream,
     frame: str,
     earth: EarthModel,
-    model: _SensorModel,
+    model: SensorModel,
     min_speed: float,
     why: str,
-) -> Alignment:
-    """Heading from the GNSS velocity or track, levelling against ``f - a``."""
-    has_velocity = gnss.velocity is not None
-    if has_velocity and gnss.velocity_sigma is None:
+) -> InitialState:
+    """A moving alignment: from the GNSS velocity when it is logged, else from the track."""
+    if gnss.velocity is None:
+        return _track(imu, h, t_start, gnss, frame, earth, model, min_speed, why)
+    if gnss.velocity_sigma is None:
         raise DataError("GNSS velocity without its sigma", field="gnss.velocity_sigma")
-    half = VELOCITY_FIT_HALF_S if has_velocity else TRACK_FIT_HALF_S
+    half = VELOCITY_FIT_HALF_S
     eps = 1e-6 * h
     t_imu_end = float(imu.t[-1])
-    found: tuple[int, float, NDArray[np.bool_], tuple[FloatArray, FloatArray] | None] | None
-    found = None
+    found: tuple[int, float, NDArray[np.bool_]] | None = None
     for k in range(gnss.t.size):
         t_g = float(gnss.t[k])
         if t_g - half < t_start - eps or t_g + half > t_imu_end + eps:
             continue
         near = np.abs(gnss.t - t_g) <= half + eps
-        if has_velocity:
-            assert gnss.velocity is not None
-            if math.hypot(*gnss.velocity[k, :2]) > min_speed and np.count_nonzero(near) >= 2:
-                found = (k, t_g, near, None)
-                break
-        elif np.count_nonzero(near) >= 4:
-            # a parabola through the track: velocity and acceleration at t_g
-            p_n = _local_ned(gnss.position[near], gnss.position[k], frame)
-            fit = _poly_fit(gnss.t[near] - t_g, p_n, gnss.position_sigma[near], 2)
-            if math.hypot(fit[0][1, 0], fit[0][1, 1]) > min_speed:
-                found = (k, t_g, near, fit)
-                break
+        if math.hypot(*gnss.velocity[k, :2]) > min_speed and np.count_nonzero(near) >= 2:
+            found = (k, t_g, near)
+            break
     if found is None:
         raise DataError(
-            f"alignment needs a static start or GNSS velocity: {why}, and the GNSS "
-            f"horizontal speed never exceeds {min_speed:.1f} m/s with {2 * half:.0f} s of "
-            "IMU data around it"
+            f"alignment needs a static start, GNSS velocity or a stated attitude: {why}, and "
+            f"the GNSS horizontal speed never exceeds {min_speed:.1f} m/s with {2 * half:.0f} s "
+            "of IMU data around it"
         )
-    k, t_g, near, track_fit = found
+    k, t_g, near = found
 
     # IMU samples whose intervals lie in the window; the state is at the sample nearest t_g
     j0 = int(np.searchsorted(imu.t, t_g - half + h - eps, side="left"))
@@ -800,14 +789,9 @@ def _moving(
     rate_rms = float(np.sqrt(np.mean(np.sum(imu.dtheta[j0:j1] ** 2, axis=1)))) / h
     lever = gnss.lever_arm_b
     lever_velocity = rate_rms * _norm(lever)
-    if track_fit is None:
-        assert gnss.velocity is not None and gnss.velocity_sigma is not None
-        sigma_fix = np.hypot(gnss.velocity_sigma[near], lever_velocity)
-        coef, var = _poly_fit(gnss.t[near] - t_g, gnss.velocity[near], sigma_fix, 1)
-        v0, acc, var_v, var_a = coef[0], coef[1], var[0], var[1]
-    else:
-        coef, var = track_fit
-        v0, acc, var_v, var_a = coef[1], 2.0 * coef[2], var[1], 4.0 * var[2]
+    sigma_fix = np.hypot(gnss.velocity_sigma[near], lever_velocity)
+    coef, var = _poly_fit(gnss.t[near] - t_g, gnss.velocity[near], sigma_fix, 1)
+    v0, acc, var_v, var_a = coef[0], coef[1], var[0], var[1]
 
     p_ant = gnss.position[k]
     lat, hgt = earth.lat_h(p_ant)
@@ -833,7 +817,7 @@ def _moving(
     speed = math.hypot(v0[0], v0[1])
     track = math.sqrt(v0[1] ** 2 * var_v[0] + v0[0] ** 2 * var_v[1]) / speed**2
     heading = math.hypot(SIGMA_INFLATION * track, CRAB_SIGMA)
-    common = model.accel_error(g) ** 2 + 1.2 * model.force_noise(T_w) ** 2  # slope: (6/5) q/T
+    common = _accel_error(model, g) ** 2 + 1.2 * _force_noise(model, T_w) ** 2  # slope: (6/5) q/T
     # tilt about N from east errors, about E from north errors; a heading error turns k_n
     tilt_n = math.sqrt(common + var_a[1] + (k_n[0] * heading) ** 2) / g
     tilt_e = math.sqrt(common + var_a[0] + (k_n[1] * heading) ** 2) / g
@@ -842,24 +826,18 @@ def _moving(
     dt = float(imu.t[index]) - t_g
     pos = earth.displace(earth.displace(p_ant, -(C_nb @ lever)), v0 * dt)
     v_n = v0 + acc * dt
-    if has_velocity:
-        assert gnss.velocity_sigma is not None
-        v_sig = gnss.velocity_sigma[k]
-        method, source = "gnss-velocity", "velocity"
-    else:
-        v_sig = SIGMA_INFLATION * np.sqrt(var_v)
-        method, source = "gnss-track", "track (positions)"
-    v_sigma = np.sqrt(v_sig**2 + lever_velocity**2 + VELOCITY_MARGIN**2)
+    v_sigma = np.sqrt(gnss.velocity_sigma[k] ** 2 + lever_velocity**2 + VELOCITY_MARGIN**2)
+    method = "gnss-velocity"
     p_sigma = np.maximum(
         np.hypot(gnss.position_sigma[k], _norm(lever) * heading), POSITION_SIGMA_FLOOR
     )
     detail = (
         f"{method} at t={_seconds(float(imu.t[index]))} s, {speed:.1f} m/s: heading from the GNSS "
-        f"{source} with the body x axis assumed along the horizontal velocity, levelled "
+        f"velocity with the body x axis assumed along the horizontal velocity, levelled "
         f"against f - a over {T_w:.1f} s ({why})"
     )
-    return Alignment(
-        index=index,
+    return InitialState(
+        index=index + 1,
         t=float(imu.t[index]),
         position=np.asarray(pos, dtype=float),
         v_n=np.asarray(v_n, dtype=float),
@@ -868,5 +846,451 @@ def _moving(
         velocity_sigma=v_sigma,
         position_sigma=p_sigma,
         method=method,
-        detail=detail,
+        description=f"coarse alignment: {detail}",
+    )
+
+
+def _track(
+    imu: ImuChunk,
+    h: float,
+    t_start: float,
+    gnss: GnssStream,
+    frame: str,
+    earth: EarthModel,
+    model: SensorModel,
+    min_speed: float,
+    why: str,
+) -> InitialState:
+    """The state at the start of a window from the track of its first GNSS position fixes.
+
+    The window starts at the start of the log or, while the track there is slower
+    than ``min_speed``, at a later fix; it spans at least :data:`TRACK_MIN_FIXES`
+    fixes and :data:`TRACK_SPAN_S` s of them when they are denser
+    (:func:`_fit_track` does the fit).
+    """
+    eps = 1e-6 * h
+    t_end = float(imu.t[-1])
+    usable = np.flatnonzero((gnss.t >= t_start - eps) & (gnss.t <= t_end + eps))
+    fastest = 0.0
+    for c in range(usable.size - TRACK_MIN_FIXES + 1):
+        if c == 0:
+            j0, t_a = 0, t_start
+        else:
+            # the IMU sample boundary at or just before the fix
+            j0 = int(np.searchsorted(imu.t, gnss.t[usable[c]] + eps, side="right"))
+            t_a = float(imu.t[j0 - 1]) if j0 > 0 else t_start
+        rest = usable[c:]
+        within = int(np.count_nonzero(gnss.t[rest] <= t_a + TRACK_SPAN_S + eps))
+        fixes = rest[: max(TRACK_MIN_FIXES, within)]
+        p_n = _local_ned(gnss.position[fixes], gnss.position[fixes[0]], frame)
+        path = float(np.sum(np.linalg.norm(np.diff(p_n[:, :2], axis=0), axis=1)))
+        speed = path / float(gnss.t[fixes[-1]] - gnss.t[fixes[0]])
+        fastest = max(fastest, speed)
+        if speed > min_speed:
+            return _fit_track(imu, h, j0, t_a, gnss, fixes, frame, earth, model, why)
+    raise DataError(
+        f"alignment needs a static start, GNSS velocity or a stated attitude: {why}, and the "
+        f"GNSS track (positions only, {usable.size} fixes in the IMU span) never averages more "
+        f"than {min_speed:.1f} m/s over {TRACK_MIN_FIXES} fixes or {TRACK_SPAN_S:.0f} s "
+        f"(fastest {fastest:.2f} m/s)"
+    )
+
+
+def _fit_track(
+    imu: ImuChunk,
+    h: float,
+    j0: int,
+    t_a: float,
+    gnss: GnssStream,
+    fixes: NDArray[np.intp],
+    frame: str,
+    earth: EarthModel,
+    model: SensorModel,
+    why: str,
+) -> InitialState:
+    r"""Fit the attitude, velocity and position at ``t_a`` to the fixes ``fixes``.
+
+    The IMU, integrated from ``t_a`` in the body axes ``b0`` of that instant, gives the
+    body's rotation ``B(t) = C_{b0 b}(t)`` and the double integral ``P(t)`` of the
+    specific force in ``b0``. In a local-level frame fixed to the Earth at the first
+    fix (gravity ``g`` and Earth rate ``Omega`` constant over the window, transport
+    rate neglected: 4e-5 rad over 300 m) the antenna is at
+
+    .. math::
+        p(t) = p_0 + C (u t + P(t) + B(t) l) - [\Omega\times] C P_1(t)
+               + g t^2 / 2 - 2 [\Omega\times] \textstyle\iint v
+
+    with ``C = C_{n b0}``, the velocity ``v_0 = C u`` (``u`` in body axes), the lever
+    arm ``l``, and ``P_1`` the double integral of ``t f``: the local frame turns
+    against the gyros' inertial frame by ``-Omega t``. Unknowns: ``p_0``, the three
+    angles of ``C`` and ``u``, nine in all; the fixes give three equations each, and
+    the assumption that **the body x axis points along the velocity** at ``t_a`` (no
+    sideslip or crab) two more, ``u_y = u_z = 0`` with the 1-sigma
+    :data:`CRAB_SIGMA` ``|u|``. Gravity in ``P`` sets roll and pitch (the
+    accelerometers less the vehicle's acceleration, which the fit carries); the
+    displacement along the body x axis, turned by the gyros' heading changes between
+    the fixes, sets the heading, and the lateral acceleration of turns sets it
+    independently of the crab assumption. Gauss-Newton on the rotation, starting
+    from levelling and the heading of the first chord carried back by the gyros'
+    heading change, converges in a few iterations.
+
+    The 1-sigma is the fit's covariance, from the GNSS position sigmas (with the
+    accelerometers' white noise over the window added to each fix), so it carries
+    the fix interval, the span and the curvature of the path; the modelled
+    accelerometer error (tilt, ``b / g``) and gyro error over half the window
+    (attitude) are added, and the whole is inflated by :data:`SIGMA_INFLATION`.
+    """
+    eps = 1e-6 * h
+    t_fix = gnss.t[fixes] - t_a
+    t_last = float(t_fix[-1])
+    j1 = min(len(imu), int(np.searchsorted(imu.t, t_a + t_last - eps, side="left")) + 1)
+    previous = None if j0 == 0 else (imu.dtheta[j0 - 1], imu.dv[j0 - 1])
+    nav = navigation_increments(imu.dtheta[j0:j1], imu.dv[j0:j1], 1, previous)
+    m = j1 - j0
+    ident = np.array([[0.0, 0.0, 0.0, 1.0]])
+    q = np.concatenate([ident, quat_cumprod(rotvec_to_quat(nav.phi))])  # B at the nodes
+    tau = np.concatenate([[0.0], imu.t[j0:j1] - t_a])  # nodes (m + 1,)
+    dv_0 = quat_rotate(q[:-1], nav.dv_b)  # increments in b0 axes
+    mid = 0.5 * (tau[1:] + tau[:-1])
+
+    def double(dv: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Running single and double integrals at the nodes (trapezoid between them)."""
+        V = np.vstack([np.zeros(3), np.cumsum(dv, axis=0)])
+        dt = np.diff(tau)[:, None]
+        P = np.vstack([np.zeros(3), np.cumsum(0.5 * (V[1:] + V[:-1]) * dt, axis=0)])
+        return V, P
+
+    V, P = double(dv_0)
+    _, P1 = double(mid[:, None] * dv_0)
+    dt_n = np.diff(tau)[:, None]
+    PP = np.vstack([np.zeros(3), np.cumsum(0.5 * (P[1:] + P[:-1]) * dt_n, axis=0)])
+
+    def at_fixes(y: FloatArray) -> FloatArray:
+        return np.stack([np.interp(t_fix, tau, y[:, a]) for a in range(3)], axis=1)
+
+    P_k, P1_k, PP_k = at_fixes(P), at_fixes(P1), at_fixes(PP)
+    node = np.clip(np.searchsorted(tau, t_fix - eps), 0, m)
+    B_k = quat_to_dcm(q[node])  # (K, 3, 3)
+    lever = np.asarray(gnss.lever_arm_b, dtype=float)
+    L_k = B_k @ lever
+
+    p_ref = gnss.position[fixes[0]]
+    y = _local_ned(gnss.position[fixes], p_ref, frame)
+    lat, hgt = earth.lat_h(p_ref)
+    g_n = earth.gravity_n(lat, hgt)
+    g = _norm(g_n)
+    W = earth.earth_rate_n(lat)
+    Wx = skew(W)
+    # accelerometer white noise, double-integrated over t: variance q t^3 / 3 per axis
+    sig_fix = np.sqrt(
+        gnss.position_sigma[fixes] ** 2 + (model.accel.vrw**2 * t_fix**3 / 3.0)[:, None]
+    )
+    w_fix = 1.0 / sig_fix**2
+
+    # start: levelling on the first second (or the window), the first chord's heading
+    n1 = max(1, min(m, round(SUBWINDOW_S / h)))
+    roll, pitch = level(V[n1] / tau[n1])
+    chord = y[1] - y[0]
+    t_mid = 0.5 * (t_fix[0] + t_fix[1])
+    x_mid = euler_to_dcm(roll, pitch, 0.0) @ quat_to_dcm(q[int(np.searchsorted(tau, t_mid))])[:, 0]
+    yaw = math.atan2(chord[1], chord[0]) - math.atan2(x_mid[1], x_mid[0])
+    C = euler_to_dcm(roll, pitch, yaw)
+    u = np.array([_norm(chord[:2]) / float(t_fix[1] - t_fix[0]), 0.0, 0.0])
+    p0 = y[0] - C @ (u * t_fix[0] + P_k[0]) - 0.5 * g_n * t_fix[0] ** 2
+
+    K = t_fix.size
+    for _ in range(MAX_ITERATIONS):
+        v0 = C @ u
+        cor = -2.0 * (
+            np.outer(0.5 * t_fix**2, Wx @ v0)
+            + PP_k @ (Wx @ C).T
+            + np.outer(t_fix**3 / 6.0, Wx @ g_n)
+        )
+        w = u[None, :] * t_fix[:, None] + P_k + L_k
+        Cw = w @ C.T
+        pred = p0 + Cw - P1_k @ (Wx @ C).T + np.outer(0.5 * t_fix**2, g_n) + cor
+        r = (y - pred).reshape(-1)
+        J = np.zeros((3 * K + 2, 9))
+        for k in range(K):
+            rows = slice(3 * k, 3 * k + 3)
+            J[rows, 0:3] = np.eye(3)
+            J[rows, 3:6] = -skew(Cw[k])
+            J[rows, 6:9] = C * t_fix[k]
+        crab = CRAB_SIGMA * max(abs(float(u[0])), CRAB_SPEED_FLOOR)
+        J[3 * K, 7] = J[3 * K + 1, 8] = 1.0
+        r = np.concatenate([r, [-u[1], -u[2]]])
+        wt = np.concatenate([w_fix.reshape(-1), [crab**-2, crab**-2]])
+        N = J.T @ (wt[:, None] * J)
+        dx = np.linalg.solve(N, J.T @ (wt * r))
+        p0 = p0 + dx[0:3]
+        C = rotvec_to_dcm(dx[3:6]) @ C
+        u = u + dx[6:9]
+        if _norm(dx[3:6]) < 1e-12 and _norm(dx[6:9]) < 1e-9:
+            break
+    cov = np.linalg.inv(N)
+    v0 = C @ u
+    Jv = np.hstack([-skew(v0), C])
+    cov_v = Jv @ cov[3:9, 3:9] @ Jv.T
+
+    T = t_last
+    att = np.sqrt(np.diag(cov[3:6, 3:6]))
+    tilt_imu = _accel_error(model, g) / g
+    drift = _gyro_error(model, g, _norm(W)) * 0.5 * T
+    attitude_sigma = np.array(
+        [
+            math.hypot(att[0], math.hypot(tilt_imu, drift)),
+            math.hypot(att[1], math.hypot(tilt_imu, drift)),
+            math.hypot(att[2], drift),
+        ]
+    )
+    attitude_sigma = SIGMA_INFLATION * attitude_sigma
+    attitude_sigma[:2] = np.maximum(attitude_sigma[:2], TILT_SIGMA_FLOOR)
+    attitude_sigma[2] = min(max(attitude_sigma[2], HEADING_SIGMA_FLOOR), math.pi)
+    if attitude_sigma[2] > TRACK_HEADING_SIGMA_MAX:
+        raise DataError(
+            f"alignment from the GNSS track: {why}, and the heading from {K} fixes over "
+            f"{T:.0f} s is uncertain by {math.degrees(attitude_sigma[2]):.0f} deg"
+        )
+    velocity_sigma = np.sqrt(SIGMA_INFLATION**2 * np.diag(cov_v) + VELOCITY_MARGIN**2)
+    position_sigma = np.maximum(
+        SIGMA_INFLATION * np.sqrt(np.diag(cov[0:3, 0:3])), POSITION_SIGMA_FLOOR
+    )
+    speed = math.hypot(v0[0], v0[1])
+    interval = float(np.mean(np.diff(t_fix)))
+    description = (
+        f"coarse alignment: gnss-track at t={_seconds(t_a)} s, {speed:.1f} m/s: {K} GNSS "
+        f"fixes over {T:.0f} s (about {interval:.1f} s apart) fitted with the IMU's motion "
+        f"between them, the body x axis assumed along the velocity ({why})"
+    )
+    return InitialState(
+        index=j0,
+        t=t_a,
+        position=np.asarray(earth.displace(p_ref, p0), dtype=float),
+        v_n=np.asarray(v0, dtype=float),
+        q_nb=dcm_to_quat(C),
+        attitude_sigma=attitude_sigma,
+        velocity_sigma=velocity_sigma,
+        position_sigma=position_sigma,
+        method="gnss-track",
+        description=description,
+    )
+
+
+# --- where a filter starts ------------------------------------------------------------------
+
+ALIGNMENT_MARGIN_S: Final = 240.0
+"""IMU data read for an alignment beyond the static window, s: room for a moving one."""
+
+POSITION_LIMITS: Final = {
+    "wgs84": ((-90.0, -180.0, -1.0e4), (90.0, 360.0, 1.0e5), "lat deg, lon deg, height m"),
+    "flat": ((-1.0e7, -1.0e7, -1.0e7), (1.0e7, 1.0e7, 1.0e7), "north, east, down m"),
+}
+"""Accepted stated positions per frame: (lows, highs, what they are)."""
+
+
+class AlignmentSource(Protocol):
+    """What :func:`initial_state` reads of a data set."""
+
+    @property
+    def info(self) -> DatasetInfo: ...
+    @property
+    def imu_count(self) -> int: ...
+    def read_imu(self, start: int = 0, stop: int | None = None) -> ImuChunk: ...
+    @property
+    def gnss(self) -> GnssStream | None: ...
+
+
+def stated_position(values: ArrayLike, frame: str, field: str) -> FloatArray:
+    """A position as a user states it (lat deg, lon deg, height m, or NED m) in the
+    data set's coordinates (rad, rad, m, or NED m); DataError naming ``field`` when out of
+    range."""
+    p = np.asarray(values, dtype=float).reshape(3)
+    lows, highs, what = POSITION_LIMITS[frame]
+    for x, lo, hi, name in zip(p, lows, highs, what.split(", "), strict=True):
+        if not (math.isfinite(x) and lo <= x <= hi):
+            raise DataError(f"{name} {x:g} outside [{lo:g}, {hi:g}] ({what})", field=field)
+    if frame == "wgs84":
+        return np.array([math.radians(p[0]), math.radians(p[1]), p[2]])
+    return p
+
+
+def _earth_of(info: DatasetInfo) -> EarthModel:
+    return FlatEarth(info.gravity) if info.frame == "flat" else Wgs84()
+
+
+def initial_state(src: AlignmentSource, config: EskfConfig, h: float) -> InitialState:
+    """Where the filter starts: a stated initial state, or a coarse alignment.
+
+    ``config.initial`` decides (``docs/estimation.md``, Initialization). A stated
+    state takes each part from the first of: the configuration
+    (``attitude_deg``, ``velocity_m_per_s``, ``position``), the data set's stated
+    initial state, and the defaults (velocity zero; position the first GNSS fix, moved
+    to the IMU by the lever arm and back to the start with the velocity, else the
+    origin of a flat frame); each sigma likewise from the configuration, the data
+    set, and the defaults of :mod:`flexobs.estimators.config`. With
+    ``source = "auto"`` a state is stated when an attitude is (by the configuration
+    or the data set); otherwise the log is aligned (:func:`coarse_alignment`), a
+    stated position helping a static alignment without GNSS.
+
+    Parameters
+    ----------
+    src : AlignmentSource
+        The data set.
+    config : EskfConfig
+    h : float
+        Nominal IMU sample interval, s.
+
+    Returns
+    -------
+    InitialState
+
+    Raises
+    ------
+    DataError
+        For a stated state that cannot be completed (no attitude for ``source =
+        "file"``, a WGS-84 position with neither GNSS nor a stated one, a time off
+        the IMU's sample boundaries, a position out of range), or a log that allows
+        no alignment.
+    """
+    ini = config.initial
+    info = src.info
+    stated = info.initial
+    t_first = float(src.read_imu(0, 1).t[0])
+    given_position = (
+        None
+        if ini.position is None
+        else stated_position(ini.position, info.frame, "initial.position")
+    )
+    q = None
+    attitude_from = ""
+    if ini.attitude_deg is not None:
+        roll, pitch, yaw = np.radians(ini.attitude_deg)
+        q, attitude_from = dcm_to_quat(euler_to_dcm(roll, pitch, yaw)), "the configuration"
+    elif stated is not None and stated.q_nb is not None:
+        q, attitude_from = stated.q_nb / np.linalg.norm(stated.q_nb), "the data set"
+    source = ini.source
+    if source == "file" and (stated is None or q is None):
+        raise DataError(
+            "the data set states no initial "
+            + ("state" if stated is None else "attitude")
+            + ": set initial.attitude_deg, or initial.source = 'auto' or 'align'",
+            field="initial.source",
+        )
+    if source == "align" or q is None:
+        if ini.velocity_m_per_s is not None:
+            raise DataError(
+                "a stated velocity needs a stated attitude: set initial.attitude_deg too "
+                "(or import with --initial-attitude-deg)",
+                field="initial.velocity_m_per_s",
+            )
+        known = given_position
+        if known is None and stated is not None:
+            known = stated.position
+        imu = src.read_imu(
+            0, min(src.imu_count, round((ini.align_static_s + ALIGNMENT_MARGIN_S) / h))
+        )
+        return coarse_alignment(
+            imu,
+            src.gnss,
+            info.frame,
+            _earth_of(info),
+            info.sensor_model,
+            static_s=ini.align_static_s,
+            position=known,
+        )
+    return _stated(src, config, h, t_first, q, attitude_from, given_position)
+
+
+def _stated(
+    src: AlignmentSource,
+    config: EskfConfig,
+    h: float,
+    t_first: float,
+    q: FloatArray,
+    attitude_from: str,
+    given_position: FloatArray | None,
+) -> InitialState:
+    """The stated initial state, completed part by part (see :func:`initial_state`)."""
+    ini = config.initial
+    info = src.info
+    stated = info.initial
+    earth = _earth_of(info)
+    t = t_first - h if stated is None else float(stated.t)
+    index = round((t - (t_first - h)) / h)
+    if index < 0 or abs(t - (t_first - h + index * h)) > 0.5 * h:
+        raise DataError(
+            f"initial time {t} s is not at an IMU sample boundary", field="/initial_state/t"
+        )
+    if ini.velocity_m_per_s is not None:
+        v_n, velocity_from = np.asarray(ini.velocity_m_per_s, dtype=float), "the configuration"
+    elif stated is not None:
+        v_n, velocity_from = np.asarray(stated.velocity_n, dtype=float), "the data set"
+    else:
+        v_n, velocity_from = np.zeros(3), "zero"
+
+    def sigma(
+        configured: tuple[float, float, float] | None,
+        in_data: FloatArray | None,
+        default: tuple[float, float, float],
+        scale: float,
+    ) -> FloatArray:
+        if configured is not None:
+            return np.asarray(configured, dtype=float) * scale
+        if in_data is not None:
+            return np.asarray(in_data, dtype=float)
+        return np.asarray(default, dtype=float) * scale
+
+    attitude_sigma = sigma(
+        ini.attitude_sigma_deg,
+        None if stated is None else stated.attitude_sigma,
+        ATTITUDE_SIGMA_DEG,
+        units.DEG,
+    )
+    velocity_sigma = sigma(
+        ini.velocity_sigma_m_per_s,
+        None if stated is None else stated.velocity_sigma,
+        VELOCITY_SIGMA_M_PER_S,
+        1.0,
+    )
+    position_sigma = sigma(
+        ini.position_sigma_m,
+        None if stated is None else stated.position_sigma,
+        POSITION_SIGMA_M,
+        1.0,
+    )
+    gnss = src.gnss
+    if given_position is not None:
+        position, position_from = given_position, "the configuration"
+    elif stated is not None:
+        position, position_from = np.asarray(stated.position, dtype=float), "the data set"
+    elif gnss is not None and gnss.t.size:
+        # the first fix, moved from the antenna to the IMU and back to t with the velocity
+        C_nb = quat_to_dcm(q)
+        dt = float(gnss.t[0]) - t
+        position = earth.displace(gnss.position[0], -(C_nb @ gnss.lever_arm_b) - v_n * dt)
+        position_from = f"the first GNSS fix (t={_seconds(float(gnss.t[0]))} s)"
+        if ini.position_sigma_m is None:
+            position_sigma = np.hypot(gnss.position_sigma[0], velocity_sigma * abs(dt))
+    elif info.frame == "flat":
+        position, position_from = np.zeros(3), "the origin"
+    else:
+        raise DataError(
+            "a stated initial state on WGS-84 needs its position: set initial.position "
+            "(lat deg, lon deg, height m) or import with --initial-position; there is no GNSS",
+            field="initial.position",
+        )
+    return InitialState(
+        index=index,
+        t=t,
+        position=np.asarray(position, dtype=float),
+        v_n=v_n,
+        q_nb=np.asarray(q, dtype=float),
+        attitude_sigma=attitude_sigma,
+        velocity_sigma=velocity_sigma,
+        position_sigma=position_sigma,
+        method="stated",
+        description=(
+            f"stated initial state at t={_seconds(t)} s: attitude from {attitude_from}, "
+            f"velocity from {velocity_from}, position from {position_from}"
+        ),
     )

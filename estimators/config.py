@@ -1,7 +1,7 @@
 """Configuration of the error-state filter: validated TOML with defaults from the sensor grade.
 
 Every key carries its unit. A noise key left out takes its value from the
-sensor grade recorded in the data set (``DatasetInfo.imu_model``), so a
+sensor model stated by the data set (``DatasetInfo.sensor_model``), so a
 filter starts from the model the data were made with or that the importer
 was told. ``docs/estimation.md`` lists every key.
 """
@@ -17,16 +17,21 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from flexobs.datasets.data import SensorModel
 from flexobs.datasets.errors import DataError
 from flexobs.datasets.tomlconfig import read_toml, validate
 from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
+from flexobs.models.sensors import AccelSpec, GyroSpec
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 Prob = Annotated[float, Field(gt=0.0, lt=1.0)]
 PosVec3 = tuple[Pos, Pos, Pos]
+
+MAX_SPEED = 3000.0
+"""Largest stated initial velocity component, m/s (beyond any vehicle that carries an INS)."""
 
 
 class _Model(BaseModel):
@@ -78,12 +83,64 @@ class NoiseSection(_Model):
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
 
 
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = tuple[Finite, Finite, Finite]
+
+ATTITUDE_SIGMA_DEG: tuple[float, float, float] = (0.005, 0.005, 0.02)
+"""Default 1-sigma of a stated initial attitude about north, east and down, deg."""
+VELOCITY_SIGMA_M_PER_S: tuple[float, float, float] = (0.02, 0.02, 0.02)
+"""Default 1-sigma of a stated initial velocity, NED, m/s."""
+POSITION_SIGMA_M: tuple[float, float, float] = (1.0, 1.0, 1.0)
+"""Default 1-sigma of a stated initial position, NED, m."""
+
+
 class InitialSection(_Model):
+    """Where the filter starts (``docs/estimation.md``, Initialization).
+
+    ``attitude_deg``, ``velocity_m_per_s`` and ``position`` state the initial state
+    (or parts of it) and override the data set's; the sigmas, where given, override
+    the data set's stated ones, which override the defaults above.
+    """
+
     source: Literal["auto", "file", "align"] = "auto"
-    attitude_sigma_deg: PosVec3 = (0.005, 0.005, 0.02)
-    velocity_sigma_m_per_s: PosVec3 = (0.02, 0.02, 0.02)
-    position_sigma_m: PosVec3 = (1.0, 1.0, 1.0)
+    attitude_deg: Vec3 | None = None
+    """Roll, pitch, yaw (z-y-x Euler angles of the body in the navigation frame), deg."""
+    velocity_m_per_s: Vec3 | None = None
+    """North, east, down velocity, m/s."""
+    position: Vec3 | None = None
+    """Latitude deg, longitude deg, height m (wgs84) or north, east, down m (flat)."""
+    attitude_sigma_deg: PosVec3 | None = None
+    velocity_sigma_m_per_s: PosVec3 | None = None
+    position_sigma_m: PosVec3 | None = None
     align_static_s: Annotated[float, Field(ge=5.0, le=3600.0)] = 60.0
+
+    @field_validator("attitude_deg")
+    @classmethod
+    def _attitude(cls, v: Vec3 | None) -> Vec3 | None:
+        if v is not None:
+            for name, x, lo, hi in zip(
+                ("roll", "pitch", "yaw"),
+                v,
+                (-180.0, -90.0, -180.0),
+                (180.0, 90.0, 360.0),
+                strict=True,
+            ):
+                if not lo <= x <= hi:
+                    raise ValueError(f"{name} {x} deg outside [{lo:g}, {hi:g}]")
+        return v
+
+    @field_validator("velocity_m_per_s")
+    @classmethod
+    def _velocity(cls, v: Vec3 | None) -> Vec3 | None:
+        if v is not None and max(abs(x) for x in v) > MAX_SPEED:
+            raise ValueError(f"a component beyond {MAX_SPEED:g} m/s")
+        return v
+
+    @model_validator(mode="after")
+    def _stated_or_aligned(self) -> InitialSection:
+        if self.source == "align" and self.attitude_deg is not None:
+            raise ValueError("attitude_deg is given but source = 'align' would ignore it")
+        return self
 
 
 class GatingSection(_Model):
@@ -172,45 +229,41 @@ class FilterModel:
     random_walk: Any
 
 
-def _pick(value: float | None, grade: Mapping[str, Any], key: str, scale: float) -> float:
-    """A configured value in user units, else the grade's SI value."""
-    if value is not None:
-        return float(value) * scale
-    got = grade.get(key, 0.0)
-    try:
-        out = float(got)
-    except (TypeError, ValueError):
-        raise DataError(f"sensor grade value {got!r} is not a number", field=key) from None
-    if not math.isfinite(out) or out < 0.0:
-        raise DataError(f"sensor grade value {out!r} must be finite and >= 0", field=key)
-    return out
+def _pick(value: float | None, stated: float, scale: float) -> float:
+    """A configured value in user units, else the stated model's SI value."""
+    return stated if value is None else float(value) * scale
 
 
-def resolve_model(config: EskfConfig, grade: Mapping[str, Any]) -> FilterModel:
-    """Resolve the noise of ``config`` against a data set's sensor grade (``imu_model``)."""
+def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
+    """Resolve the noise of ``config`` against a data set's stated sensor model."""
     n = config.noise
     layout = config.layout()
-    arw = _pick(n.gyro_arw_deg_per_sqrt_hr, grade, "gyro_arw", units.DEG_PER_SQRT_HR)
-    vrw = _pick(n.accel_vrw_micro_g_per_sqrt_hz, grade, "accel_vrw", units.MICRO_G_PER_SQRT_HZ)
+    gyro, accel = stated.gyro, stated.accel
+    arw = _pick(n.gyro_arw_deg_per_sqrt_hr, gyro.arw, units.DEG_PER_SQRT_HR)
+    vrw = _pick(n.accel_vrw_micro_g_per_sqrt_hz, accel.vrw, units.MICRO_G_PER_SQRT_HZ)
 
     def bias(
-        sensor: str, scale: float, sigma: float | None, inst: float | None, tau: float | None
+        spec: GyroSpec | AccelSpec,
+        scale: float,
+        sigma: float | None,
+        inst: float | None,
+        tau: float | None,
     ) -> tuple[float, float]:
-        s = _pick(sigma, grade, f"{sensor}_bias_sigma", scale)
-        i = _pick(inst, grade, f"{sensor}_bias_instability", scale)
-        t = _pick(tau, grade, f"{sensor}_bias_correlation_time", 1.0)
+        s = _pick(sigma, spec.bias_sigma, scale)
+        i = _pick(inst, spec.bias_instability, scale)
+        t = _pick(tau, spec.bias_correlation_time, 1.0)
         # constant plus Gauss-Markov, carried as one random walk: exact growth for t << tau
         return math.hypot(s, i), (2.0 * i * i / t if i > 0.0 and t > 0.0 else 0.0)
 
     g_sig, g_rw = bias(
-        "gyro",
+        gyro,
         units.DEG_PER_HR,
         n.gyro_bias_deg_per_hr,
         n.gyro_bias_instability_deg_per_hr,
         n.gyro_bias_correlation_time_s,
     )
     a_sig, a_rw = bias(
-        "accel",
+        accel,
         units.MICRO_G,
         n.accel_bias_micro_g,
         n.accel_bias_instability_micro_g,
@@ -221,18 +274,17 @@ def resolve_model(config: EskfConfig, grade: Mapping[str, Any]) -> FilterModel:
         "accel_bias": (a_sig, a_rw),
         "beta": (n.beta_arcsec_per_g * units.ARCSEC_PER_G, 0.0),
         "gyro_scale_factor": (
-            _pick(n.gyro_scale_factor_ppm, grade, "gyro_scale_factor_sigma", units.PPM),
+            _pick(n.gyro_scale_factor_ppm, gyro.scale_factor_sigma, units.PPM),
             0.0,
         ),
         "accel_scale_factor": (
-            _pick(n.accel_scale_factor_ppm, grade, "accel_scale_factor_sigma", units.PPM),
+            _pick(n.accel_scale_factor_ppm, accel.scale_factor_sigma, units.PPM),
             0.0,
         ),
         "gyro_g_sensitivity": (
             _pick(
                 n.gyro_g_sensitivity_deg_per_hr_per_g,
-                grade,
-                "gyro_g_sensitivity_sigma",
+                gyro.g_sensitivity_sigma,
                 units.DEG_PER_HR / units.G0,
             ),
             0.0,

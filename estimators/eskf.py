@@ -1,6 +1,6 @@
 r"""Error-state Kalman filter of a strapdown INS augmented with the flexure coefficients.
 
-Two rates. The kHz stage (:func:`~flexobs.estimators.imu_model.compensate`,
+Two rates. The kHz stage (:func:`~flexobs.estimators.compensation.compensate`,
 array code) applies the current sensor estimates to the raw samples and forms
 the navigation-rate increments and the flexure regressors ``Phi_i``. The
 navigation rate (:mod:`flexobs.estimators._kernel`, compiled) advances the
@@ -42,9 +42,9 @@ from flexobs.datasets.data import (
 )
 from flexobs.datasets.errors import DataError
 from flexobs.estimators import measurements as meas
-from flexobs.estimators.alignment import coarse_alignment
+from flexobs.estimators.alignment import InitialState, initial_state
+from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
-from flexobs.estimators.imu_model import SensorEstimates, compensate
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
 from flexobs.estimators.state import StateLayout
 from flexobs.models import units
@@ -78,26 +78,6 @@ class DataSource(Protocol):
     def fixed_position(self) -> FixedPositionStream | None: ...
     @property
     def truth(self) -> Truth | None: ...
-
-
-@dataclass(frozen=True)
-class InitialState:
-    """Where the filter starts: the state after IMU sample ``index - 1`` and its 1-sigma.
-
-    ``index`` is the first IMU sample the filter uses (0: the whole log).
-    Sensor estimates start at zero unless ``sensors`` gives them.
-    """
-
-    index: int
-    t: float
-    position: FloatArray
-    v_n: FloatArray
-    q_nb: FloatArray
-    attitude_sigma: FloatArray
-    velocity_sigma: FloatArray
-    position_sigma: FloatArray
-    method: str
-    sensors: SensorEstimates | None = None
 
 
 @dataclass
@@ -286,77 +266,8 @@ def _schedule(
     return out, skipped, withheld
 
 
-def initial_from_file(
-    info: DatasetInfo, config: EskfConfig, h: float, t_first: float
-) -> InitialState:
-    """The data set's stated initial state, with the configured 1-sigma."""
-    ini = info.initial
-    try:
-        t = float(ini["t"])
-        pos = np.asarray(ini["position"], dtype=float)
-        vel = np.asarray(ini["velocity_n"], dtype=float)
-        q = np.asarray(ini["q_nb"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise DataError(
-            "initial state needs t, position, velocity_n and q_nb", field="initial"
-        ) from None
-    if (
-        pos.shape != (3,)
-        or vel.shape != (3,)
-        or q.shape != (4,)
-        or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(q)))
-    ):
-        raise DataError("initial state has wrong shapes or non-finite values", field="initial")
-    index = round((t - (t_first - h)) / h)
-    if index < 0 or abs(t - (t_first - h + index * h)) > 0.5 * h:
-        raise DataError(f"initial time {t} s is not at an IMU sample boundary", field="initial.t")
-    i = config.initial
-    return InitialState(
-        index,
-        t,
-        pos,
-        vel,
-        q / np.linalg.norm(q),
-        np.asarray(i.attitude_sigma_deg) * units.DEG,
-        np.asarray(i.velocity_sigma_m_per_s, dtype=float),
-        np.asarray(i.position_sigma_m, dtype=float),
-        "initial state of the data set",
-    )
-
-
 def _initial(src: DataSource, config: EskfConfig, h: float) -> InitialState:
-    t_first = float(src.read_imu(0, 1).t[0])
-    source = config.initial.source
-    if source == "auto":
-        source = "file" if src.info.initial else "align"
-    if source == "file":
-        if not src.info.initial:
-            raise DataError("the data set states no initial state; use initial.source = 'align'")
-        return initial_from_file(src.info, config, h, t_first)
-    earth = _earth(src.info)
-    n = min(src.imu_count, round((config.initial.align_static_s + 240.0) / h))
-    # a stated start position helps a static alignment without GNSS
-    stated = src.info.initial.get("position") if src.info.initial else None
-    al = coarse_alignment(
-        src.read_imu(0, n),
-        src.gnss,
-        src.info.frame,
-        earth,
-        src.info.imu_model,
-        static_s=config.initial.align_static_s,
-        position=None if stated is None else np.asarray(stated, dtype=float),
-    )
-    return InitialState(
-        al.index + 1,
-        al.t,
-        al.position,
-        al.v_n,
-        al.q_nb,
-        al.attitude_sigma,
-        al.velocity_sigma,
-        al.position_sigma,
-        f"coarse alignment: {al.detail}",
-    )
+    return initial_state(src, config, h)
 
 
 def _earth(info: DatasetInfo) -> Wgs84 | FlatEarth:
@@ -560,7 +471,7 @@ def run_eskf(
             field="filter.nav_rate_hz",
         )
     T = N * h
-    model = resolve_model(config, info.imu_model)
+    model = resolve_model(config, info.sensor_model)
     L = model.layout
     init = initial if initial is not None else _initial(src, config, h)
     feed = _Feed(src, init.index, h)
@@ -669,7 +580,7 @@ def run_eskf(
         innovations={name: log.arrays() for name, log in logs.items()},
         status=status,
         reason=reason,
-        initialization=init.method,
+        initialization=init.summary,
         counts={
             "rejected": rejected,
             "outside_navigated_span": {k: v for k, v in skipped.items() if v},

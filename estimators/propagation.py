@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexobs.estimators import _kernel
-from flexobs.estimators.imu_model import Compensated
+from flexobs.estimators.compensation import Compensated
 from flexobs.estimators.state import StateLayout
 from flexobs.models.earth import EarthModel
 from flexobs.models.rotations import quat_multiply, rotvec_to_quat

@@ -30,9 +30,6 @@ __all__ = ["format_summary", "register", "run_info", "run_plot", "summarize"]
 FLEXURE_PREFIX: Final = "flexure_beta_"
 """Keys of ``truth_parameters`` holding the true ``beta_ij``, rad/(m/s^2)."""
 
-GRADE_KEYS: Final = ("grade", "preset", "name")
-"""Keys of ``imu_model`` that may name the IMU grade, first found wins."""
-
 _DPI_RANGE: Final = (20.0, 600.0)
 
 
@@ -84,10 +81,7 @@ def summarize(reader: DatasetReader) -> dict[str, Any]:
         for k, v in sorted(info.truth_parameters.items())
         if k.startswith(FLEXURE_PREFIX) and isinstance(v, int | float) and not isinstance(v, bool)
     }
-    grade = next(
-        (str(info.imu_model[k]) for k in GRADE_KEYS if isinstance(info.imu_model.get(k), str)),
-        None,
-    )
+    grade = info.sensor_model.grade or None
     phases = {
         name: {"windows": [list(w) for w in ws], "total_s": sum(e - s for s, e in ws)}
         for name, ws in quicklook.phase_windows(reader).items()

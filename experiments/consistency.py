@@ -31,7 +31,8 @@ from flexobs.datasets import simulate as sm
 from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, load_config
-from flexobs.estimators.eskf import InitialState, initial_from_file, run_eskf
+from flexobs.estimators.alignment import InitialState, initial_state
+from flexobs.estimators.eskf import run_eskf
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.flexure import BETA_NAMES
 from flexobs.models.rotations import quat_multiply, rotvec_to_quat
@@ -75,8 +76,7 @@ def run_one(case: Case, root_seed: int, run: int, folder: str | None = None) -> 
         with open_dataset(path) as src:
             info, truth = src.info, src.truth
             h = 1.0 / info.imu_rate_hz
-            t_first = float(src.read_imu(0, 1).t[0])
-            exact = initial_from_file(info, config, h, t_first)
+            exact = initial_state(src, config, h)
             init = _perturbed(exact, info.frame, rng)
             result = run_eskf(src, config, initial=init)
     out: dict[str, Any] = {"run": run, "seed": sim_seed, "status": result.status}

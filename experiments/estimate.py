@@ -18,7 +18,8 @@ from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, resolve_model
-from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf
+from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.estimators.rts import rts_smooth
 from flexobs.experiments.results import ResultFile
 
@@ -66,7 +67,7 @@ def estimate(
     """
     with open_dataset(data) as src:
         try:
-            resolve_model(config, src.info.imu_model)  # configuration against the grade
+            resolve_model(config, src.info.sensor_model)  # configuration against the grade
             if on_start is not None:
                 on_start(src.imu_count)
             result = run_eskf(src, config, initial=initial, progress=progress)

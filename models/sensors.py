@@ -628,20 +628,6 @@ class ImuErrorSpec:
             accel=replace(self.accel, **parts["accel"]),
         )
 
-    def model_dict(self, grade: str) -> dict[str, Any]:
-        """The statistical model by name, SI, as a data set stores it (``imu_model``).
-
-        Keys: ``grade``, ``gyro_<field>`` and ``accel_<field>`` of :class:`GyroSpec`
-        and :class:`AccelSpec`, and ``flexure_beta_<ij>`` in rad/(m/s^2).
-        """
-        out: dict[str, Any] = {"grade": grade}
-        for name, part in (("gyro", self.gyro), ("accel", self.accel)):
-            for f in fields(part):
-                out[f"{name}_{f.name}"] = float(getattr(part, f.name))
-        for f in fields(self.flexure):
-            out[f"flexure_{f.name}"] = float(getattr(self.flexure, f.name))
-        return out
-
     def draw(self, rng: np.random.Generator) -> ImuErrorTruth:
         """Draw the constant errors of one IMU.
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexobs.estimators.imu_model import SensorEstimates, compensate
+from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
 from flexobs.estimators.state import StateLayout
 from flexobs.models import units

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from flexobs.estimators import measurements as meas
-from flexobs.estimators.imu_model import SensorEstimates, compensate
+from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
 from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units

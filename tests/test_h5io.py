@@ -10,6 +10,8 @@ import dataclasses
 import filecmp
 import hashlib
 import itertools
+import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,11 +29,14 @@ from flexobs.datasets.data import (
     FixedPositionStream,
     GnssStream,
     ImuChunk,
+    SensorModel,
+    StatedInitialState,
     Truth,
     ZeroVelocityStream,
 )
 from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import CHUNK_ROWS, DatasetWriter, open_dataset
+from flexobs.models.sensors import ImuErrorSpec
 
 RATE_HZ = 2000.0
 N = 20_000  # 10 s at 2 kHz: IMU span [0.0, 10.0] s
@@ -95,12 +100,20 @@ def make_info(frame: str, seed: int | None = 42) -> DatasetInfo:
         frame=frame,  # type: ignore[arg-type]
         imu_rate_hz=RATE_HZ,
         gravity=9.80665 if frame == "flat" else 0.0,
-        imu_model={"arw": 1.7e-7, "bias_sigma": np.array([1e-9, 2e-9, 3e-9]), "name": "nav"},
+        sensor_model=SensorModel.from_spec(
+            ImuErrorSpec.preset("tactical"), "tactical", ("gyro_arw",)
+        ),
         truth_parameters={"beta": np.arange(6) * 1e-7, "seeded": True, "nested": {"a": [1, 2]}},
         scenario_name="static_1h",
         scenario_text='[scenario]\nname = "static_1h"\nduration_s = 10.0\n# ünïcode\n',
         seed=seed,
-        initial={"position": [0.65, 2.2, 120.0], "sigma_attitude": 1e-3},
+        initial=StatedInitialState(
+            t=0.0,
+            position=np.array([0.65, 2.2, 120.0]) if frame == "wgs84" else np.array([1.0, 2, 3]),
+            velocity_n=np.array([0.5, -0.25, 0.0]),
+            q_nb=np.array([0.0, 0.0, math.sin(0.3), math.cos(0.3)]),
+            attitude_sigma=np.array([1e-4, 1e-4, 1e-3]),
+        ),
     )
 
 
@@ -161,7 +174,6 @@ def test_round_trip_every_stream(tmp_path: Path, frame: str, seed: int | None) -
         expected = dataclasses.replace(
             info,
             flexobs_version=__version__,
-            imu_model=jsonable(info.imu_model),
             truth_parameters=jsonable(info.truth_parameters),
         )
         assert ds.info == expected
@@ -187,8 +199,10 @@ def test_round_trip_every_stream(tmp_path: Path, frame: str, seed: int | None) -
 def test_absent_streams_are_absent(tmp_path: Path) -> None:
     path = tmp_path / "imu_only.h5"
     gnss = dataclasses.replace(make_streams("flat")["gnss"], velocity=None, velocity_sigma=None)
-    write(path, make_info("flat"), make_imu(), {"gnss": gnss})
+    info = dataclasses.replace(make_info("flat"), initial=None)
+    write(path, info, make_imu(), {"gnss": gnss})
     with open_dataset(path) as ds:
+        assert ds.info.initial is None
         assert ds.attitude_reference is None
         assert ds.zero_velocity is None
         assert ds.fixed_position is None
@@ -333,10 +347,28 @@ def test_writer_checks_time_across_chunks(tmp_path: Path) -> None:
 def test_writer_rejects_bad_info(tmp_path: Path) -> None:
     with pytest.raises(DataError, match="/@gravity"):
         DatasetWriter(tmp_path / "run.h5", dataclasses.replace(make_info("flat"), gravity=0.0))
-    with pytest.raises(DataError, match="/imu_model: not JSON-encodable"):
+    with pytest.raises(DataError, match="/imu_model: not a SensorModel"):
         DatasetWriter(
-            tmp_path / "run.h5", dataclasses.replace(make_info("flat"), imu_model={"x": object()})
+            tmp_path / "run.h5",
+            dataclasses.replace(make_info("flat"), sensor_model={"x": 1.0}),  # type: ignore[arg-type]
         )
+    bad_initial = dataclasses.replace(
+        make_info("flat"),
+        initial=StatedInitialState(
+            t=0.0, position=np.zeros(3), velocity_n=np.zeros(3), q_nb=np.array([0.0, 0.0, 0.0, 2.0])
+        ),
+    )
+    with pytest.raises(DataError, match="/initial_state/q_nb: index 0 .*quaternion not unit"):
+        with DatasetWriter(tmp_path / "run.h5", bad_initial) as w:
+            w.append_imu(make_imu())
+    late = dataclasses.replace(
+        make_info("flat"),
+        initial=StatedInitialState(t=11.0, position=np.zeros(3), velocity_n=np.zeros(3)),
+    )
+    with pytest.raises(DataError, match=r"/initial_state/t: index 0 .*outside the IMU span"):
+        with DatasetWriter(tmp_path / "run.h5", late) as w:
+            w.append_imu(make_imu())
+    assert only_files(tmp_path) == []
 
 
 # --- bad files ------------------------------------------------------------------------------
@@ -378,6 +410,14 @@ def _del_attr(obj: str, name: str) -> Callable[[h5py.File], None]:
 def _delete(obj: str) -> Callable[[h5py.File], None]:
     def edit(f: h5py.File) -> None:
         del f[obj]
+
+    return edit
+
+
+def _json(name: str, value: dict[str, Any]) -> Callable[[h5py.File], None]:
+    def edit(f: h5py.File) -> None:
+        del f[name]
+        f.create_dataset(name, data=json.dumps(value), dtype=h5py.string_dtype())
 
     return edit
 
@@ -464,10 +504,50 @@ BAD_FILES: dict[str, tuple[Callable[[h5py.File], None], list[str]]] = {
     "unknown_group": (lambda f: f.create_group("extra"), ["/extra", "unknown member"]),
     "bad_json": (
         lambda f: (
-            f.__delitem__("initial"),
-            f.create_dataset("initial", data="{oops", dtype=h5py.string_dtype()),
+            f.__delitem__("imu_model"),
+            f.create_dataset("imu_model", data="{oops", dtype=h5py.string_dtype()),
         ),
-        ["/initial", "not valid JSON"],
+        ["/imu_model", "not valid JSON"],
+    ),
+    "sensor_model_unknown_key": (
+        _json("imu_model", {"gyro_arw": 1e-6, "gyro_drift": 1.0}),
+        ["/imu_model.gyro_drift", "unknown key"],
+    ),
+    "sensor_model_negative": (
+        _json("imu_model", {"accel_vrw": -1e-3}),
+        ["/imu_model.accel_vrw", "must be finite and >= 0 (-0.001)"],
+    ),
+    "sensor_model_text": (
+        _json("imu_model", {"gyro_arw": "fast"}),
+        ["/imu_model.gyro_arw", "not a number ('fast')"],
+    ),
+    "sensor_model_instability_without_time": (
+        _json("imu_model", {"gyro_bias_instability": 1e-7}),
+        ["/imu_model", "bias_correlation_time must be > 0"],
+    ),
+    "initial_two_rows": (
+        _replace("initial_state/t", lambda a: np.array([0.0, 1.0])),
+        ["/initial_state/position", "length 1, expected 2"],
+    ),
+    "initial_velocity_nan": (
+        _set("initial_state/velocity_n", (0, 1), np.nan),
+        ["/initial_state/velocity_n", "index 0 (t = 0.0 s)", "not finite (nan)"],
+    ),
+    "initial_sigma_negative": (
+        _set("initial_state/attitude_sigma", (0, 2), -1e-3),
+        ["/initial_state/attitude_sigma", "sigma not positive"],
+    ),
+    "initial_latitude_degrees": (
+        _set("initial_state/position", (0, 0), 37.5),
+        ["/initial_state/position", "latitude 37.5"],
+    ),
+    "initial_late": (
+        _set("initial_state/t", 0, 12.0),
+        ["/initial_state/t", "outside the IMU span"],
+    ),
+    "initial_without_velocity": (
+        _delete("initial_state/velocity_n"),
+        ["/initial_state/velocity_n", "missing data set"],
     ),
 }
 
@@ -545,3 +625,34 @@ def test_closed_reader_and_reused_writer(tmp_path: Path) -> None:
         pass
     with pytest.raises(RuntimeError, match="closed"):
         ds.read_imu()
+
+
+def test_schema_1_initial_state_reads_as_the_stated_one(tmp_path: Path) -> None:
+    """Files of schema 1 stored the initial state as the JSON object /initial."""
+    path = tmp_path / "v1.h5"
+    info = make_info("wgs84")
+    write(path, info, make_imu())
+    assert info.initial is not None
+    with h5py.File(path, "r+") as f:
+        assert f.attrs["schema_version"] == SCHEMA_VERSION == 2
+        f.attrs["schema_version"] = np.int64(1)
+        del f["initial_state"]
+        s = info.initial
+        v1 = {"t": s.t, "position": s.position.tolist(), "velocity_n": s.velocity_n.tolist()}
+        assert s.q_nb is not None
+        v1["q_nb"] = s.q_nb.tolist()
+        f.create_dataset("initial", data=json.dumps(v1), dtype=h5py.string_dtype())
+    with open_dataset(path) as ds:
+        assert ds.info.schema_version == 1
+        assert ds.info.initial == dataclasses.replace(s, attitude_sigma=None)
+    with h5py.File(path, "r+") as f:
+        del f["initial"]
+        f.create_dataset("initial", data='{"t": 0.0}', dtype=h5py.string_dtype())
+    with pytest.raises(DataError, match=r"/initial: expected t, position, velocity_n and q_nb"):
+        open_dataset(path)
+    with h5py.File(path, "r+") as f:
+        del f["initial"]
+        f.create_dataset("initial", data="{}", dtype=h5py.string_dtype())
+        f.create_group("initial_state")
+    with pytest.raises(DataError, match=r"/initial_state: unknown member"):
+        open_dataset(path)
