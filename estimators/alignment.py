@@ -416,6 +416,11 @@ def _norm(x: ArrayLike) -> float:
 
 # --- the alignment ---------------------------------------------------------------------------
 
+_STATE_IT: Final = (
+    "state the initial attitude: flexobs import --initial-attitude-deg ROLL PITCH YAW, or "
+    "initial.attitude_deg"
+)
+
 
 def coarse_alignment(
     imu: ImuChunk,
@@ -484,7 +489,7 @@ def coarse_alignment(
         raise ValueError(f"min_speed_m_per_s must be > 0, not {min_speed_m_per_s}")
     n = len(imu)
     if n < 2:
-        raise DataError(f"alignment needs a static start or GNSS velocity: {n} IMU samples")
+        raise DataError(f"alignment needs a static start or GNSS: {n} IMU samples")
     h = float(np.median(np.diff(imu.t)))
     t_start = float(imu.t[0]) - h
     known = None if position is None else np.asarray(position, dtype=float).reshape(3)
@@ -506,7 +511,8 @@ def coarse_alignment(
     if reason is not None:
         if gnss is None:
             raise DataError(
-                f"alignment needs a static start or GNSS velocity: {reason}, and there is no GNSS"
+                f"alignment needs a static start, GNSS or a stated attitude: {reason}, and there "
+                f"is no GNSS ({_STATE_IT})"
             )
         return _moving(imu, h, t_start, gnss, frame, earth, model, min_speed_m_per_s, reason)
 
@@ -520,7 +526,10 @@ def coarse_alignment(
         # no Earth rate (flat frame), or a pole: levelling alone leaves the heading open
         why = "at rest, but without horizontal Earth rate there is no heading to gyrocompass"
         if gnss is None:
-            raise DataError(f"alignment needs GNSS velocity: {why} (flat frame), and no GNSS")
+            raise DataError(
+                f"alignment needs GNSS or a stated attitude: {why} (flat frame), and there is no "
+                f"GNSS ({_STATE_IT})"
+            )
         return _moving(imu, h, t_start, gnss, frame, earth, model, min_speed_m_per_s, why)
     static = _static(
         imu,

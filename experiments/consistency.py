@@ -30,8 +30,8 @@ from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
 from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
-from flexobs.estimators.config import EskfConfig, load_config
 from flexobs.estimators.alignment import InitialState, initial_state
+from flexobs.estimators.config import EskfConfig, load_config
 from flexobs.estimators.eskf import run_eskf
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.flexure import BETA_NAMES

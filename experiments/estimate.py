@@ -17,8 +17,8 @@ import numpy as np
 from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
-from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.estimators.rts import rts_smooth
 from flexobs.experiments.results import ResultFile

@@ -33,18 +33,18 @@ noise of ``sqrt(6/5) ARW / sqrt(T) / (Omega cos L)`` = 0.08 deg.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from flexobs.datasets.data import GnssStream, ImuChunk
+from flexobs.datasets.data import GnssStream, ImuChunk, SensorModel
 from flexobs.datasets.errors import DataError
 from flexobs.estimators.alignment import (
-    Alignment,
+    InitialState,
     coarse_alignment,
     euler_to_dcm,
     gyrocompass,
@@ -54,6 +54,7 @@ from flexobs.models import earth as em
 from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.rotations import dcm_to_rotvec, quat_to_dcm, rotvec_to_dcm
+from flexobs.models.sensors import AccelSpec, GyroSpec
 
 RATE = 2000.0
 H = 1.0 / RATE
@@ -61,13 +62,11 @@ LAT, LON, ALT = 37.4602 * units.DEG, 126.4407 * units.DEG, 7.0
 TONES_HZ = np.array([53.7, 121.3, 287.9])
 ARW = 0.002 * units.DEG_PER_SQRT_HR
 VRW = 10.0 * units.MICRO_G_PER_SQRT_HZ
-NAV_MODEL: dict[str, Any] = {
-    "grade": "navigation",
-    "gyro_bias_sigma": 0.005 * units.DEG_PER_HR,
-    "gyro_arw": ARW,
-    "accel_bias_sigma": 30.0 * units.MICRO_G,
-    "accel_vrw": VRW,
-}
+NAV_MODEL = SensorModel(
+    "navigation",
+    GyroSpec(bias_sigma=0.005 * units.DEG_PER_HR, arw=ARW),
+    AccelSpec(bias_sigma=30.0 * units.MICRO_G, vrw=VRW),
+)
 
 
 def _tones(t_end: np.ndarray, amplitude: np.ndarray, phase: np.ndarray) -> np.ndarray:
@@ -182,7 +181,7 @@ class StaticRun:
         return np.array([e_n, e_e, e_d])
 
 
-def _attitude_error(a: Alignment, C_true: np.ndarray) -> np.ndarray:
+def _attitude_error(a: InitialState, C_true: np.ndarray) -> np.ndarray:
     """Rotation vector of ``C_est C_true^T`` (n frame), rad."""
     out: np.ndarray = dcm_to_rotvec(quat_to_dcm(a.q_nb) @ C_true.T)
     return out
@@ -228,8 +227,10 @@ def test_static_matches_the_closed_form_under_vibration(
         rng, euler_deg, 61.0, gyro_bias=GYRO_BIAS, accel_bias=ACCEL_BIAS, arw=0.0, vrw=0.0
     )
     a = coarse_alignment(run.imu, None, "wgs84", Wgs84(), NAV_MODEL, position=[LAT, LON, ALT])
-    assert a.method == "static" and a.index == 120000 - 1 and a.t == pytest.approx(60.0)
-    assert a.detail == "static 60.0 s from t=0.0: levelling and gyrocompassing"
+    assert a.method == "static" and a.index == 120000 and a.t == pytest.approx(60.0)
+    assert a.description == (
+        "coarse alignment: static 60.0 s from t=0.0: levelling and gyrocompassing"
+    )
     err = _attitude_error(a, run.truth_C_nb(a.t))
     expected = run.expected_error(GYRO_BIAS, ACCEL_BIAS)
     arcsec = units.ARCSEC
@@ -258,7 +259,7 @@ def test_static_navigation_grade_errors_and_sigmas(seed: int) -> None:
     run = StaticRun(rng, (1.5, -2.0, 330.0), 60.0, gyro_bias=GYRO_BIAS, accel_bias=ACCEL_BIAS)
     gnss = run.gnss(60.0, rng)
     a = coarse_alignment(run.imu, gnss, "wgs84", Wgs84(), NAV_MODEL)
-    assert a.method == "static" and a.index == len(run.imu) - 1
+    assert a.method == "static" and a.index == len(run.imu)
     err = _attitude_error(a, run.truth_C_nb(a.t))
     # on the alignment's own 10-ms grid (the fits are the same on the 0.5-ms one to 1 %)
     per = 20
@@ -301,7 +302,9 @@ def test_static_with_gyros_too_poor_to_gyrocompass() -> None:
     cannot do better, so the static solution stands, with its honest sigma."""
     rng = np.random.default_rng(14)
     run = StaticRun(rng, (0.0, 1.0, 45.0), 60.0, gyro_bias=GYRO_BIAS, accel_bias=ACCEL_BIAS)
-    poor = {**NAV_MODEL, "gyro_bias_sigma": 10.0 * units.DEG_PER_HR}
+    poor = dataclasses.replace(
+        NAV_MODEL, gyro=dataclasses.replace(NAV_MODEL.gyro, bias_sigma=10.0 * units.DEG_PER_HR)
+    )
     a = coarse_alignment(run.imu, run.gnss(60.0, rng), "wgs84", Wgs84(), poor)
     assert a.method == "static"
     assert a.attitude_sigma[2] > 45.0 * units.DEG
@@ -337,7 +340,7 @@ def _moving_flat(
     f_n = accel * moving[:, None] * u_n - g_n
     dv = f_n @ C_nb * H  # rows of C_bn f_n
     dv += _tones(t, np.full((3, 3), 4.0), rng.uniform(0, 2 * np.pi, (3, 3)))
-    dv += NAV_MODEL["accel_bias_sigma"] * H + VRW * math.sqrt(H) * rng.standard_normal((n, 3))
+    dv += NAV_MODEL.accel.bias_sigma * H + VRW * math.sqrt(H) * rng.standard_normal((n, 3))
     dtheta = ARW * math.sqrt(H) * rng.standard_normal((n, 3))
     imu = ImuChunk(*(np.asarray(x, dtype=np.float64) for x in (t, dtheta, dv)))
 
@@ -368,9 +371,9 @@ def test_flat_accelerating_gnss_velocity() -> None:
     )
     a = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
     assert a.method == "gnss-velocity"
-    assert a.t == pytest.approx(14.0) and imu.t[a.index] == a.t
-    assert "body x axis assumed along the horizontal velocity" in a.detail
-    assert "static window" in a.detail
+    assert a.t == pytest.approx(14.0) and imu.t[a.index - 1] == a.t
+    assert "body x axis assumed along the horizontal velocity" in a.description
+    assert "static window" in a.description
     err = _attitude_error(a, C_nb)
     assert abs(err[2]) < 1.0 * units.DEG
     assert np.abs(err[:2]).max() < 0.3 * units.DEG
@@ -389,7 +392,7 @@ def test_flat_static_start_takes_the_heading_from_gnss() -> None:
     )
     a = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
     assert a.method == "gnss-velocity" and a.t == pytest.approx(63.0)
-    assert "gyrocompass" in a.detail
+    assert "gyrocompass" in a.description
     err = _attitude_error(a, C_nb)
     assert abs(err[2]) < 1.0 * units.DEG and np.all(np.abs(err) < 3.0 * a.attitude_sigma)
 
@@ -411,7 +414,7 @@ def test_flat_track_only() -> None:
         position_sigma=1.0,
     )
     a = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
-    assert a.method == "gnss-track" and a.t == pytest.approx(5.0)
+    assert a.method == "gnss-track" and a.t == pytest.approx(0.0) and a.index == 0
     err = _attitude_error(a, C_nb)
     assert abs(err[2]) < 1.0 * units.DEG
     assert np.all(np.abs(err) < 3.0 * a.attitude_sigma)
@@ -427,13 +430,18 @@ def test_no_gnss_and_not_static_is_a_data_error() -> None:
     imu, _, _, earth = _moving_flat(
         rng, (0.0, 0.0, 10.0), rest_s=5.0, accel=1.0, speed0=0.0, duration=70.0, velocity=True
     )
-    with pytest.raises(DataError, match=r"static start or GNSS velocity.*specific force"):
+    with pytest.raises(
+        DataError,
+        match=r"static start, GNSS or a stated attitude.*specific force.*--initial-attitude-deg",
+    ):
         coarse_alignment(imu, None, "flat", earth, NAV_MODEL)
     short = ImuChunk(imu.t[:20000], imu.dtheta[:20000], imu.dv[:20000])
     with pytest.raises(DataError, match=r"holds 10\.0 s, less than the 60\.0 s static window"):
         coarse_alignment(short, None, "flat", earth, NAV_MODEL)
     with pytest.raises(DataError, match="1 IMU samples"):
-        coarse_alignment(ImuChunk(imu.t[:1], imu.dtheta[:1], imu.dv[:1]), None, "flat", earth, {})
+        coarse_alignment(
+            ImuChunk(imu.t[:1], imu.dtheta[:1], imu.dv[:1]), None, "flat", earth, NAV_MODEL
+        )
 
 
 def test_static_without_the_means_to_finish_is_a_data_error() -> None:
@@ -446,7 +454,7 @@ def test_static_without_the_means_to_finish_is_a_data_error() -> None:
     imu, gnss, _, earth = _moving_flat(
         rng, (0.0, 0.0, 0.0), rest_s=100.0, accel=0.0, speed0=0.0, duration=60.0, velocity=True
     )
-    with pytest.raises(DataError, match=r"needs GNSS velocity.*Earth rate"):
+    with pytest.raises(DataError, match=r"needs GNSS or a stated attitude.*Earth rate"):
         coarse_alignment(imu, None, "flat", earth, NAV_MODEL)
     with pytest.raises(DataError, match=r"speed never exceeds 3\.0 m/s"):
         coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
@@ -459,8 +467,6 @@ def test_bad_arguments() -> None:
         coarse_alignment(run.imu, None, "ecef", Wgs84(), NAV_MODEL)
     with pytest.raises(ValueError, match="static_s"):
         coarse_alignment(run.imu, None, "wgs84", Wgs84(), NAV_MODEL, static_s=1.0)
-    with pytest.raises(DataError, match=r"imu_model\.gyro_arw"):
-        coarse_alignment(run.imu, None, "wgs84", Wgs84(), {"gyro_arw": "fast"}, static_s=4.0)
 
 
 # --- the simulator ---------------------------------------------------------------------------
@@ -499,7 +505,7 @@ def test_flight_vibration_ground_idle_static(flight: Path) -> None:
 
     with open_dataset(flight) as r:
         imu, gnss, info = r.read_imu(0, 130000), r.gnss, r.info
-    a = coarse_alignment(imu, gnss, "wgs84", Wgs84(), info.imu_model)
+    a = coarse_alignment(imu, gnss, "wgs84", Wgs84(), info.sensor_model)
     assert a.method == "static" and a.t == pytest.approx(60.0)
     err = _attitude_error(a, _truth_attitude(flight, a.t))
     assert np.all(np.abs(err) < 3.0 * a.attitude_sigma)
@@ -517,7 +523,7 @@ def test_flight_vibration_taxi_gnss_velocity(flight: Path) -> None:
     with open_dataset(flight) as r:
         imu, gnss, info = r.read_imu(200000), r.gnss, r.info
     assert gnss is not None
-    a = coarse_alignment(imu, gnss, "wgs84", Wgs84(), info.imu_model)
+    a = coarse_alignment(imu, gnss, "wgs84", Wgs84(), info.sensor_model)
     assert a.method == "gnss-velocity" and 120.0 < a.t < 135.0
     err = _attitude_error(a, _truth_attitude(flight, a.t))
     assert np.all(np.abs(err) < 3.0 * a.attitude_sigma)

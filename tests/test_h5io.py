@@ -358,7 +358,7 @@ def test_writer_rejects_bad_info(tmp_path: Path) -> None:
             t=0.0, position=np.zeros(3), velocity_n=np.zeros(3), q_nb=np.array([0.0, 0.0, 0.0, 2.0])
         ),
     )
-    with pytest.raises(DataError, match="/initial_state/q_nb: index 0 .*quaternion not unit"):
+    with pytest.raises(DataError, match=r"/initial_state/q_nb: index 0 .*quaternion not unit"):
         with DatasetWriter(tmp_path / "run.h5", bad_initial) as w:
             w.append_imu(make_imu())
     late = dataclasses.replace(

@@ -23,9 +23,9 @@ from flexobs.datasets.h5io import open_dataset
 from flexobs.datasets.importer import (
     ImportOptions,
     import_logs,
-    imu_model,
     nominal_rate_hz,
     read_gnss_csv,
+    stated_sensor_model,
 )
 from flexobs.experiments import cmd_import
 from flexobs.experiments.commands import Parser, UsageError
@@ -111,7 +111,7 @@ def test_rates_in_si_become_increments(imu_csv: Path, tmp_path: Path) -> None:
     assert info.frame == "flat" and info.gravity == G  # type: ignore[attr-defined]
     assert info.imu_rate_hz == RATE_HZ  # type: ignore[attr-defined]
     assert info.scenario_name == "import" and info.seed is None  # type: ignore[attr-defined]
-    assert info.imu_model["grade"] == "navigation"  # type: ignore[attr-defined]
+    assert info.sensor_model.grade == "navigation"  # type: ignore[attr-defined]
     described = tomllib.loads(info.scenario_text)  # type: ignore[attr-defined]
     assert described["import"]["imu"]["file"] == str(imu_csv)
     assert described["import"]["imu"]["form"] == "rates"
@@ -194,20 +194,20 @@ def test_blocks_give_the_same_file_and_comments_count_as_lines(
         import_logs(bad, tmp_path / "x.h5", options=FLAT)
 
 
-def test_imu_model_grade_and_overrides() -> None:
-    model = imu_model("tactical", gyro_arw_deg_per_sqrt_hr=0.05, accel_bias_micro_g=200.0)
-    assert model["grade"] == "tactical"
-    assert model["overrides"] == ["gyro_arw", "accel_bias_sigma"]
-    assert math.isclose(model["gyro_arw"], 0.05 * math.pi / 180 / 60)
-    assert math.isclose(model["accel_bias_sigma"], 200e-6 * G)
-    assert math.isclose(model["gyro_bias_sigma"], 1.0 * math.pi / 180 / 3600)  # preset
+def test_sensor_model_grade_and_overrides() -> None:
+    model = stated_sensor_model("tactical", gyro_arw_deg_per_sqrt_hr=0.05, accel_bias_micro_g=200.0)
+    assert model.grade == "tactical"
+    assert model.overrides == ("gyro_arw", "accel_bias_sigma")
+    assert math.isclose(model.gyro.arw, 0.05 * math.pi / 180 / 60)
+    assert math.isclose(model.accel.bias_sigma, 200e-6 * G)
+    assert math.isclose(model.gyro.bias_sigma, 1.0 * math.pi / 180 / 3600)  # preset
 
 
 def test_grade_stored_in_the_data_set(imu_csv: Path, tmp_path: Path) -> None:
     out = tmp_path / "run.h5"
     import_logs(imu_csv, out, options=ImportOptions(gravity=G, imu_grade="industrial"))
     info, *_ = read(out)
-    assert info.imu_model == imu_model("industrial")  # type: ignore[attr-defined]
+    assert info.sensor_model == stated_sensor_model("industrial")  # type: ignore[attr-defined]
 
 
 # --- GNSS ---------------------------------------------------------------------------------------
@@ -520,8 +520,8 @@ def test_cli_run_prints_summary_and_no_warnings(
     assert "2000 IMU samples" in captured.out and "10.0 s at 200.0 Hz" in captured.out
     assert "GNSS 11 fixes" in captured.out and "frame flat" in captured.out
     with open_dataset(out) as ds:
-        assert ds.info.imu_model["grade"] == "tactical"
-        assert ds.info.imu_model["overrides"] == ["gyro_arw"]
+        assert ds.info.sensor_model.grade == "tactical"
+        assert ds.info.sensor_model.overrides == ("gyro_arw",)
         assert ds.gnss is not None
         np.testing.assert_allclose(ds.gnss.position, p)
         np.testing.assert_array_equal(ds.gnss.lever_arm_b, [0.1, 0.0, -0.3])

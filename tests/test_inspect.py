@@ -24,12 +24,20 @@ from typing import Any
 import numpy as np
 import pytest
 
-from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, Truth
+from flexobs.datasets.data import (
+    SCHEMA_VERSION,
+    DatasetInfo,
+    GnssStream,
+    ImuChunk,
+    SensorModel,
+    Truth,
+)
 from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import DatasetWriter, open_dataset
 from flexobs.experiments import cmd_inspect, quicklook
 from flexobs.experiments.commands import Parser, UsageError
 from flexobs.models import units
+from flexobs.models.sensors import GyroSpec
 
 RATE_HZ = 1000.0
 H = 1.0 / RATE_HZ
@@ -90,7 +98,7 @@ def make_file(
         frame=frame,  # type: ignore[arg-type]
         imu_rate_hz=RATE_HZ,
         gravity=units.G0 if frame == "flat" else 0.0,
-        imu_model={"grade": "navigation", "gyro_arw": 1e-5},
+        sensor_model=SensorModel("navigation", GyroSpec(arw=1e-5)),
         truth_parameters={
             **{f"flexure_beta_{k}": v * units.ARCSEC_PER_G for k, v in BETA_ARCSEC_PER_G.items()},
             "gyro_bias": [1e-7, 0.0, 0.0],
@@ -154,7 +162,7 @@ def test_info_json(flat_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert _run("info", str(flat_file), "--json") == 0
     s = json.loads(capsys.readouterr().out)  # stdout holds the JSON object and nothing else
     assert s["file"] == str(flat_file)
-    assert (s["schema_version"], s["frame"], s["gravity"]) == (1, "flat", units.G0)
+    assert (s["schema_version"], s["frame"], s["gravity"]) == (SCHEMA_VERSION, "flat", units.G0)
     assert (s["scenario_name"], s["seed"]) == ("harmonic-test", 1234)
     # duration from the start of the first interval (t[0] - 1 ms = 0) to the last t
     assert s["start_s"] == pytest.approx(0.0, abs=1e-12)

@@ -153,10 +153,11 @@ def test_paper_sinusoidal_data_set_drifts_as_the_closed_form(tmp_path: Path) -> 
     per = 48
     nav = navigation_increments(imu.dtheta, imu.dv, per)
     init = info.initial
+    assert init is not None and init.q_nb is not None
     mech = Mechanization(
         FlatEarth(info.gravity),
         per * h,
-        NavState(np.array(init["position"]), np.array(init["velocity_n"]), np.array(init["q_nb"])),
+        NavState(init.position, init.velocity_n, init.q_nb),
         h,
     )
     _, _, quat = mech.run(nav)
@@ -192,7 +193,7 @@ def test_flight_data_set_streams_phases_and_outages(tmp_path: Path) -> None:
         # the true beta of the scenario, stored in SI
         assert tp["flexure_beta_yx"] == pytest.approx(0.9 * units.ARCSEC_PER_G, rel=1e-12)
         assert tp["flexure_beta_zx"] == pytest.approx(-0.7 * units.ARCSEC_PER_G, rel=1e-12)
-        assert r.info.imu_model["grade"] == "navigation"
+        assert r.info.sensor_model.grade == "navigation"
 
 
 def test_simulate_command(tmp_path: Path) -> None:
@@ -262,10 +263,11 @@ def test_noise_free_flight_vibration_round_trip(tmp_path: Path) -> None:
     h, per = 1 / info.imu_rate_hz, 20
     nav = navigation_increments(imu.dtheta, imu.dv, per)
     init = info.initial
+    assert init is not None and init.q_nb is not None
     mech = Mechanization(
         Wgs84(),
         per * h,
-        NavState(np.array(init["position"]), np.array(init["velocity_n"]), np.array(init["q_nb"])),
+        NavState(init.position, init.velocity_n, init.q_nb),
         h,
     )
     pos, vel, quat = mech.run(nav)
