@@ -21,6 +21,7 @@ first sample's interval being the median step of the first second of the log.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -45,6 +46,7 @@ from flexobs.datasets.data import (
 )
 from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import GAP_STEPS, DatasetWriter
+from flexobs.datasets.initial_state import InitialStateOptions
 from flexobs.models import units
 from flexobs.models.earth import OMEGA_IE
 from flexobs.models.sensors import ImuErrorSpec
@@ -908,6 +910,7 @@ def import_logs(
     gnss_csv: str | os.PathLike[str] | None = None,
     options: ImportOptions = ImportOptions(),  # frozen
     *,
+    initial_state: InitialStateOptions | None = None,
     block_bytes: int = BLOCK_BYTES,
 ) -> ImportSummary:
     """Import an IMU log (and a GNSS log) into the data set ``output``, atomically.
@@ -922,6 +925,8 @@ def import_logs(
     gnss_csv : path, optional
         GNSS log (:func:`read_gnss_csv`).
     options : ImportOptions
+    initial_state : InitialStateOptions, optional
+        The stated initial state, stored at the start of the first IMU interval.
     block_bytes : int
         CSV text parsed at a time.
 
@@ -992,6 +997,12 @@ def import_logs(
             scenario_text=_source_text(log, layout, options, rate_hz, rate_from, frame, gnss),
             seed=None,
         )
+        if initial_state is not None:
+            t0 = float(head.values[0, layout.t]) - 1.0 / rate_hz
+            stated = initial_state.resolve(
+                frame, t0, None if gnss is None else gnss.stream, log.name
+            )
+            info = dataclasses.replace(info, initial=stated)
         max_step = GAP_STEPS / rate_hz
         gaps, largest_gap, largest_line = 0, 0.0, 0
         fast_samples, fast_line = 0, 0

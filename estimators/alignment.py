@@ -93,6 +93,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, SensorModel
 from flexobs.datasets.errors import DataError
+from flexobs.datasets.initial_state import user_position
 from flexobs.estimators.compensation import SensorEstimates
 from flexobs.estimators.config import (
     ATTITUDE_SIGMA_DEG,
@@ -105,6 +106,7 @@ from flexobs.models import units
 from flexobs.models.earth import EarthModel, FlatEarth, Wgs84
 from flexobs.models.rotations import (
     dcm_to_quat,
+    euler_to_dcm,
     quat_conjugate,
     quat_cumprod,
     quat_multiply,
@@ -299,28 +301,6 @@ def _force_noise(model: SensorModel, T: float) -> float:
 
 
 # --- small helpers ---------------------------------------------------------------------------
-
-
-def euler_to_dcm(roll: float, pitch: float, yaw: float) -> FloatArray:
-    """``C_nb`` of z-y-x Euler angles, ``Rz(yaw) Ry(pitch) Rx(roll)`` (Groves sec. 2.2.2).
-
-    Parameters
-    ----------
-    roll, pitch, yaw : float
-        rad; yaw from north towards east, pitch nose up, roll right wing down.
-
-    Returns
-    -------
-    ndarray, shape (3, 3)
-    """
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    out: FloatArray = Rz @ Ry @ Rx
-    return out
 
 
 def level(f_b: ArrayLike) -> tuple[float, float]:
@@ -1090,12 +1070,6 @@ def _fit_track(
 ALIGNMENT_MARGIN_S: Final = 240.0
 """IMU data read for an alignment beyond the static window, s: room for a moving one."""
 
-POSITION_LIMITS: Final = {
-    "wgs84": ((-90.0, -180.0, -1.0e4), (90.0, 360.0, 1.0e5), "lat deg, lon deg, height m"),
-    "flat": ((-1.0e7, -1.0e7, -1.0e7), (1.0e7, 1.0e7, 1.0e7), "north, east, down m"),
-}
-"""Accepted stated positions per frame: (lows, highs, what they are)."""
-
 
 class AlignmentSource(Protocol):
     """What :func:`initial_state` reads of a data set."""
@@ -1107,20 +1081,6 @@ class AlignmentSource(Protocol):
     def read_imu(self, start: int = 0, stop: int | None = None) -> ImuChunk: ...
     @property
     def gnss(self) -> GnssStream | None: ...
-
-
-def stated_position(values: ArrayLike, frame: str, field: str) -> FloatArray:
-    """A position as a user states it (lat deg, lon deg, height m, or NED m) in the
-    data set's coordinates (rad, rad, m, or NED m); DataError naming ``field`` when out of
-    range."""
-    p = np.asarray(values, dtype=float).reshape(3)
-    lows, highs, what = POSITION_LIMITS[frame]
-    for x, lo, hi, name in zip(p, lows, highs, what.split(", "), strict=True):
-        if not (math.isfinite(x) and lo <= x <= hi):
-            raise DataError(f"{name} {x:g} outside [{lo:g}, {hi:g}] ({what})", field=field)
-    if frame == "wgs84":
-        return np.array([math.radians(p[0]), math.radians(p[1]), p[2]])
-    return p
 
 
 def _earth_of(info: DatasetInfo) -> EarthModel:
@@ -1168,7 +1128,7 @@ def initial_state(src: AlignmentSource, config: EskfConfig, h: float) -> Initial
     given_position = (
         None
         if ini.position is None
-        else stated_position(ini.position, info.frame, "initial.position")
+        else user_position(ini.position, info.frame, "initial.position")
     )
     q = None
     attitude_from = ""

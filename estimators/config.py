@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from flexobs.datasets.data import SensorModel
 from flexobs.datasets.errors import DataError
+from flexobs.datasets.initial_state import ATTITUDE_LIMITS_DEG, MAX_SPEED
 from flexobs.datasets.tomlconfig import read_toml, validate
 from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
@@ -29,9 +30,6 @@ NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 Prob = Annotated[float, Field(gt=0.0, lt=1.0)]
 PosVec3 = tuple[Pos, Pos, Pos]
-
-MAX_SPEED = 3000.0
-"""Largest stated initial velocity component, m/s (beyond any vehicle that carries an INS)."""
 
 
 class _Model(BaseModel):
@@ -118,12 +116,8 @@ class InitialSection(_Model):
     @classmethod
     def _attitude(cls, v: Vec3 | None) -> Vec3 | None:
         if v is not None:
-            for name, x, lo, hi in zip(
-                ("roll", "pitch", "yaw"),
-                v,
-                (-180.0, -90.0, -180.0),
-                (180.0, 90.0, 360.0),
-                strict=True,
+            for name, x, (lo, hi) in zip(
+                ("roll", "pitch", "yaw"), v, ATTITUDE_LIMITS_DEG, strict=True
             ):
                 if not lo <= x <= hi:
                     raise ValueError(f"{name} {x} deg outside [{lo:g}, {hi:g}]")

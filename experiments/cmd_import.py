@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from flexobs.datasets import importer
+from flexobs.datasets.initial_state import InitialStateOptions
 from flexobs.experiments.commands import PROG, Subparsers, UsageError
 from flexobs.models.sensors import ImuErrorSpec
 
@@ -55,6 +56,61 @@ def _finite(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"not finite: {text!r}")
     return value
+
+
+_INITIAL_OPTIONS: tuple[tuple[str, tuple[str, str, str], str], ...] = (
+    (
+        "--initial-attitude-deg",
+        ("ROLL", "PITCH", "YAW"),
+        "z-y-x Euler angles of the body in the navigation frame (north-east-down), deg",
+    ),
+    (
+        "--initial-velocity",
+        ("VN", "VE", "VD"),
+        "north-east-down velocity, m/s (default: 0 0 0; needs --initial-attitude-deg)",
+    ),
+    (
+        "--initial-position",
+        ("P1", "P2", "P3"),
+        "IMU position: lat deg, lon deg, height m (WGS-84) or north, east, down m (flat "
+        "frame) (default: the first GNSS fix, else the origin of a flat frame)",
+    ),
+    (
+        "--initial-attitude-sigma-deg",
+        ("N", "E", "D"),
+        "1-sigma of the attitude about north, east, down, deg (default: the estimator's)",
+    ),
+    (
+        "--initial-velocity-sigma",
+        ("VN", "VE", "VD"),
+        "1-sigma of the velocity, m/s (default: the estimator's)",
+    ),
+    (
+        "--initial-position-sigma",
+        ("N", "E", "D"),
+        "1-sigma of the position, m (default: the first fix's, else the estimator's)",
+    ),
+)
+
+
+def initial_state_from_args(args: argparse.Namespace) -> InitialStateOptions | None:
+    """The stated initial state of parsed ``flexobs import`` arguments (None: none given)."""
+    values = {
+        "attitude_deg": args.initial_attitude_deg,
+        "velocity": args.initial_velocity,
+        "position": args.initial_position,
+        "attitude_sigma_deg": args.initial_attitude_sigma_deg,
+        "velocity_sigma": args.initial_velocity_sigma,
+        "position_sigma": args.initial_position_sigma,
+    }
+    if all(v is None for v in values.values()):
+        return None
+    try:
+        return InitialStateOptions(
+            **{k: None if v is None else tuple(v) for k, v in values.items()}
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def register(sub: Subparsers) -> None:
@@ -163,6 +219,13 @@ def register(sub: Subparsers) -> None:
             metavar=metavar,
             help=f"{what}, {unit}, replacing the preset's",
         )
+    initial = p.add_argument_group(
+        "initial state",
+        "the state of the vehicle at the start of the log, stored in the data set; the "
+        "estimators start from it instead of aligning (docs/import.md)",
+    )
+    for option, metavar, what in _INITIAL_OPTIONS:
+        initial.add_argument(option, type=_finite, nargs=3, metavar=metavar, help=what)
     p.set_defaults(func=run)
 
 
@@ -197,11 +260,12 @@ def options_from_args(args: argparse.Namespace) -> importer.ImportOptions:
 def run(args: argparse.Namespace) -> int:
     """Run ``flexobs import``; returns the exit status (0)."""
     options = options_from_args(args)
+    initial = initial_state_from_args(args)
     output: Path = args.output
     for source in (args.imu, args.gnss):
         if source is not None and output.resolve() == source.resolve():
             raise UsageError(f"-o {output}: that is an input file")
-    summary = importer.import_logs(args.imu, output, args.gnss, options)
+    summary = importer.import_logs(args.imu, output, args.gnss, options, initial_state=initial)
     for line in summary.warnings:
         print(f"{PROG}: warning: {line}", file=sys.stderr)
     print(summary.line())

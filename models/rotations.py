@@ -21,6 +21,7 @@ series, whose truncation error there is below 1e-16.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Final
 
@@ -474,6 +475,28 @@ def _cumprod(q: FloatArray) -> FloatArray:
     totals = _cumprod(p[:, -1].copy())
     p[1:] = quat_multiply(totals[:-1, None, :], p[1:])
     return p.reshape(-1, 4)[:n]
+
+
+def euler_to_dcm(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """``C_nb`` of z-y-x Euler angles, ``Rz(yaw) Ry(pitch) Rx(roll)`` (Groves sec. 2.2.2).
+
+    Parameters
+    ----------
+    roll, pitch, yaw : float
+        rad; yaw from north towards east, pitch nose up, roll right wing down.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    out: FloatArray = Rz @ Ry @ Rx
+    return out
 
 
 def dcm_to_euler(C: ArrayLike) -> FloatArray:

@@ -46,14 +46,13 @@ from flexobs.datasets.errors import DataError
 from flexobs.estimators.alignment import (
     InitialState,
     coarse_alignment,
-    euler_to_dcm,
     gyrocompass,
     level,
 )
 from flexobs.models import earth as em
 from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
-from flexobs.models.rotations import dcm_to_rotvec, quat_to_dcm, rotvec_to_dcm
+from flexobs.models.rotations import dcm_to_rotvec, euler_to_dcm, quat_to_dcm, rotvec_to_dcm
 from flexobs.models.sensors import AccelSpec, GyroSpec
 
 RATE = 2000.0

@@ -207,8 +207,8 @@ def test_gaps_are_bridged_and_reported(tmp_path: Path, capsys: pytest.CaptureFix
     assert code == 0, err
     # flat frame, never moving: no heading to align to, so start from the known state
     from flexobs.datasets.h5io import open_dataset
-    from flexobs.estimators.config import load_config
     from flexobs.estimators.alignment import InitialState
+    from flexobs.estimators.config import load_config
     from flexobs.estimators.eskf import run_eskf
 
     init = InitialState(
