@@ -56,7 +56,7 @@ def _three(value: tuple[float, ...] | None, option: str) -> tuple[float, float, 
     out = tuple(float(x) for x in value)
     if len(out) != 3 or not all(map(math.isfinite, out)):
         raise ValueError(f"{option}: expected 3 finite numbers, got {value!r}")
-    return out  # type: ignore[return-value]  # three, checked
+    return out[0], out[1], out[2]
 
 
 @dataclass(frozen=True)
@@ -156,20 +156,15 @@ class InitialStateOptions:
             no position on WGS-84 without GNSS.
         """
         velocity = np.zeros(3) if self.velocity is None else np.array(self.velocity)
-        q = None
-        if self.attitude_deg is not None:
-            q = dcm_to_quat(euler_to_dcm(*np.radians(self.attitude_deg)))
+        C_nb = None if self.attitude_deg is None else euler_to_dcm(*np.radians(self.attitude_deg))
+        q = None if C_nb is None else dcm_to_quat(C_nb)
         position_sigma = None if self.position_sigma is None else np.array(self.position_sigma)
         if self.position is not None:
             position = user_position(self.position, frame, "--initial-position", source)
         elif gnss is not None and gnss.t.size:
             earth = FlatEarth() if frame == "flat" else Wgs84()
             dt = float(gnss.t[0]) - t0
-            lever_n = (
-                np.zeros(3)
-                if q is None
-                else euler_to_dcm(*np.radians(self.attitude_deg)) @ gnss.lever_arm_b
-            )
+            lever_n = np.zeros(3) if C_nb is None else C_nb @ gnss.lever_arm_b
             position = earth.displace(gnss.position[0], -lever_n - velocity * dt)
             if position_sigma is None:
                 position_sigma = np.array(gnss.position_sigma[0], dtype=float)

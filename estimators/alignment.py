@@ -198,9 +198,10 @@ window, s; sparser fixes take :data:`TRACK_MIN_FIXES` however long they span. 30
 1.5-m fixes at 7 m/s give the heading to about 0.5 deg; the gyros and accelerometers of
 any grade above consumer add less than that over the span."""
 
-TRACK_MIN_FIXES: Final = 3
-"""Fewest fixes of a track alignment: nine unknowns, three equations per fix and two from
-the no-crab assumption leave two degrees of freedom over the fit."""
+TRACK_MIN_FIXES: Final = 4
+"""Fewest fixes of a track alignment. Nine unknowns against three equations per fix and two
+from the no-crab assumption: three fixes would leave two degrees of freedom, and a heading
+10 s fixes pin to no better than 10 deg; a fourth brings that to a few degrees."""
 
 TRACK_HEADING_SIGMA_MAX: Final = 30.0 * units.DEG
 """A track alignment whose heading sigma exceeds this is refused: the track left it open."""
@@ -1016,15 +1017,17 @@ def _fit_track(
         u = u + dx[6:9]
         if _norm(dx[3:6]) < 1e-12 and _norm(dx[6:9]) < 1e-9:
             break
-    cov = np.linalg.inv(N)
+    # the covariance with the GNSS sigmas inflated (the crab allowance is a sigma already)
+    wt[: 3 * K] /= SIGMA_INFLATION**2
+    cov = np.linalg.inv(J.T @ (wt[:, None] * J))
     v0 = C @ u
     Jv = np.hstack([-skew(v0), C])
     cov_v = Jv @ cov[3:9, 3:9] @ Jv.T
 
     T = t_last
     att = np.sqrt(np.diag(cov[3:6, 3:6]))
-    tilt_imu = _accel_error(model, g) / g
-    drift = _gyro_error(model, g, _norm(W)) * 0.5 * T
+    tilt_imu = SIGMA_INFLATION * _accel_error(model, g) / g
+    drift = SIGMA_INFLATION * _gyro_error(model, g, _norm(W)) * 0.5 * T
     attitude_sigma = np.array(
         [
             math.hypot(att[0], math.hypot(tilt_imu, drift)),
@@ -1032,7 +1035,6 @@ def _fit_track(
             math.hypot(att[2], drift),
         ]
     )
-    attitude_sigma = SIGMA_INFLATION * attitude_sigma
     attitude_sigma[:2] = np.maximum(attitude_sigma[:2], TILT_SIGMA_FLOOR)
     attitude_sigma[2] = min(max(attitude_sigma[2], HEADING_SIGMA_FLOOR), math.pi)
     if attitude_sigma[2] > TRACK_HEADING_SIGMA_MAX:
@@ -1040,10 +1042,8 @@ def _fit_track(
             f"alignment from the GNSS track: {why}, and the heading from {K} fixes over "
             f"{T:.0f} s is uncertain by {math.degrees(attitude_sigma[2]):.0f} deg"
         )
-    velocity_sigma = np.sqrt(SIGMA_INFLATION**2 * np.diag(cov_v) + VELOCITY_MARGIN**2)
-    position_sigma = np.maximum(
-        SIGMA_INFLATION * np.sqrt(np.diag(cov[0:3, 0:3])), POSITION_SIGMA_FLOOR
-    )
+    velocity_sigma = np.sqrt(np.diag(cov_v) + VELOCITY_MARGIN**2)
+    position_sigma = np.maximum(np.sqrt(np.diag(cov[0:3, 0:3])), POSITION_SIGMA_FLOOR)
     speed = math.hypot(v0[0], v0[1])
     interval = float(np.mean(np.diff(t_fix)))
     description = (

@@ -224,8 +224,8 @@ def register(sub: Subparsers) -> None:
         "the state of the vehicle at the start of the log, stored in the data set; the "
         "estimators start from it instead of aligning (docs/import.md)",
     )
-    for option, metavar, what in _INITIAL_OPTIONS:
-        initial.add_argument(option, type=_finite, nargs=3, metavar=metavar, help=what)
+    for name, names, text in _INITIAL_OPTIONS:
+        initial.add_argument(name, type=_finite, nargs=3, metavar=names, help=text)
     p.set_defaults(func=run)
 
 
