@@ -1,6 +1,9 @@
-r"""Coarse alignment: the initial attitude, velocity and position a filter starts from.
+r"""Where a filter starts: a stated initial state, or a coarse alignment of the log.
 
-Two ways to find the attitude, chosen from the data:
+:func:`initial_state` picks, from the configuration's ``[initial]`` and the data set
+(``docs/estimation.md``): a state stated by the configuration or the data set
+(:class:`InitialState` with ``method = "stated"``), or :func:`coarse_alignment`, which
+finds the attitude in one of three ways, chosen from the data:
 
 ``"static"``
     The vehicle is at rest for the first ``static_s`` seconds of the log
@@ -11,15 +14,21 @@ Two ways to find the attitude, chosen from the data:
     (Groves, *Principles of GNSS, Inertial, and Multisensor Integrated
     Navigation Systems*, 2nd ed., 2013, sec. 5.6.2). It needs Earth rate, so
     only the ``"wgs84"`` frame supports it.
-``"gnss-velocity"``, ``"gnss-track"``
+``"gnss-velocity"``
     At the first GNSS epoch with a horizontal speed above ``min_speed``, the
-    heading is the track angle ``atan2(v_E, v_N)`` of the GNSS velocity (or of
-    a fit to the positions, when no velocity is logged), on the assumption that
-    **the body x axis points along the horizontal velocity** (no sideslip, no
-    crab; covered by :data:`CRAB_SIGMA`). Roll and pitch come from levelling
-    against the mean specific force over a few seconds around that epoch
-    minus the acceleration the GNSS shows (``f_n = a_n - g_n`` plus the
-    Coriolis term). The flat frame, with no Earth rate, always aligns this way.
+    heading is the track angle ``atan2(v_E, v_N)`` of the GNSS velocity, on the
+    assumption that **the body x axis points along the horizontal velocity** (no
+    sideslip, no crab; covered by :data:`CRAB_SIGMA`). Roll and pitch come from
+    levelling against the mean specific force over a few seconds around that
+    epoch minus the acceleration the GNSS shows (``f_n = a_n - g_n`` plus the
+    Coriolis term).
+``"gnss-track"``
+    Without GNSS velocity: the first fixes (at least :data:`TRACK_MIN_FIXES`,
+    however sparse) are fitted by least squares to the IMU's motion between them,
+    for the attitude, velocity and position at the start of the log (or of the
+    first stretch faster than ``min_speed``), with the same no-crab assumption
+    at that instant (:func:`_fit_track`). The flat frame, with no Earth rate,
+    always aligns from GNSS.
 
 Vibration
 ---------
@@ -68,11 +77,12 @@ leaves out) and the gyro random walk at the end of the window, which the
 rocking correction cannot tell from rocking (``sqrt(2 T / 15) ARW``, 0.34 arcsec
 for navigation grade and a minute).
 
-The GNSS sigmas add the GNSS noise through the fits (with the antenna's
+The GNSS-velocity sigmas add the GNSS noise through the fits (with the antenna's
 lever-arm velocity ``|w| |l|`` under vibration counted as noise on every fix),
 the accelerometer errors, and, for the heading, :data:`CRAB_SIGMA`; a heading
 error turns the GNSS acceleration and so tilts the levelling, which the tilt
-sigma carries.
+sigma carries. The track sigmas are the fit's covariance with the GNSS sigmas
+inflated, the no-crab allowance and the accelerometer and gyro errors added.
 
 The modelled parts are multiplied by :data:`SIGMA_INFLATION` and the results
 floored: these formulas miss what the model does not describe (bias

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any, Final
@@ -18,12 +19,13 @@ from typing import Any, Final
 import numpy as np
 
 from flexobs.datasets.atomic import write_bytes_atomic
-from flexobs.datasets.data import FloatArray
+from flexobs.datasets.data import DatasetInfo, FloatArray
 from flexobs.datasets.h5io import CHUNK_ROWS, DatasetReader, open_dataset
 from flexobs.experiments import quicklook
 from flexobs.experiments.commands import Subparsers, UsageError
 from flexobs.experiments.results import is_result
 from flexobs.models import units
+from flexobs.models.rotations import dcm_to_euler, quat_to_dcm
 
 __all__ = ["format_summary", "register", "run_info", "run_plot", "summarize"]
 
@@ -118,8 +120,38 @@ def summarize(reader: DatasetReader) -> dict[str, Any]:
         "truth": _stream(None if truth is None else truth.t),
         "flexure_arcsec_per_g": betas or None,
         "imu_grade": grade,
+        "initial_state": _initial(info),
         "phases": phases,
     }
+
+
+def _initial(info: DatasetInfo) -> dict[str, Any] | None:
+    """The stated initial state in user units (deg, m/s, m), or None."""
+    s = info.initial
+    if s is None:
+        return None
+    position = s.position.tolist()
+    if info.frame == "wgs84":
+        position = [math.degrees(position[0]), math.degrees(position[1]), position[2]]
+
+    def sigma(x: Any, scale: float = 1.0) -> list[float] | None:
+        return None if x is None else (np.asarray(x) / scale).tolist()
+
+    return {
+        "t_s": s.t,
+        "attitude_deg": None
+        if s.q_nb is None
+        else np.degrees(dcm_to_euler(quat_to_dcm(s.q_nb))).tolist(),
+        "velocity_m_per_s": s.velocity_n.tolist(),
+        "position": position,
+        "attitude_sigma_deg": sigma(s.attitude_sigma, units.DEG),
+        "velocity_sigma_m_per_s": sigma(s.velocity_sigma),
+        "position_sigma_m": sigma(s.position_sigma),
+    }
+
+
+def _vec(x: list[float]) -> str:
+    return "(" + ", ".join(f"{v:.6g}" for v in x) + ")"
 
 
 def _hz(rate: float | None) -> str:
@@ -172,6 +204,18 @@ def format_summary(s: dict[str, Any]) -> str:
     else:
         lines.append("true flexure -")
     lines.append(f"IMU grade    {s['imu_grade'] or '-'}")
+    ini = s["initial_state"]
+    if ini is None:
+        lines.append("initial      -")
+    else:
+        att = ini["attitude_deg"]
+        where = "lat, lon deg, h m" if s["gravity"] is None else "NED m"
+        lines.append(
+            f"initial      at {ini['t_s']:.6g} s: "
+            + ("no attitude" if att is None else "roll, pitch, yaw " + _vec(att) + " deg")
+            + f", velocity {_vec(ini['velocity_m_per_s'])} m/s, position "
+            + f"{_vec(ini['position'])} ({where})"
+        )
     if s["phases"]:
         lines.append("phases")
         for name, p in s["phases"].items():

@@ -102,6 +102,11 @@ def test_static_flat_log_runs_from_the_stated_attitude(
         np.testing.assert_array_equal(s.velocity_n, np.zeros(3))
         np.testing.assert_array_equal(s.position, np.zeros(3))  # the origin: no GNSS
         assert s.attitude_sigma is None and s.velocity_sigma is None
+    code, out, _ = _run(["info", str(data), "--json"], capsys)
+    assert code == 0
+    shown = json.loads(out)["initial_state"]
+    np.testing.assert_allclose(shown["attitude_deg"], ATTITUDE_DEG, atol=1e-9)
+    assert shown["velocity_m_per_s"] == [0.0, 0.0, 0.0] and shown["attitude_sigma_deg"] is None
     result = tmp_path / "r.h5"
     code, out, err = _run(["estimate", str(data), "-o", str(result), "--json"], capsys)
     assert code == 0, err
