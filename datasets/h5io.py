@@ -723,6 +723,12 @@ class DatasetWriter:
                 file=file,
                 field="/imu_model",
             )
+        if info.initial is not None and not isinstance(info.initial, StatedInitialState):
+            raise DataError(
+                f"not a StatedInitialState ({type(info.initial).__name__})",
+                file=file,
+                field="/initial_state",
+            )
         for name, value in self._json_values().items():
             _to_json(f"/{name}", value, file)
 
