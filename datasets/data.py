@@ -24,7 +24,7 @@ from typing import Any, Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.models.flexure import FlexureCoefficients
 from flexobs.models.sensors import AccelSpec, GyroSpec, ImuErrorSpec
 

@@ -16,7 +16,7 @@ from typing import Final
 import numpy as np
 
 from flexobs.datasets.data import FloatArray, Frame, GnssStream, StatedInitialState
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.rotations import dcm_to_quat, euler_to_dcm
 

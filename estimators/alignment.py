@@ -102,8 +102,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, SensorModel
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.initial_state import user_position
+from flexobs.errors import DataError
 from flexobs.estimators.compensation import SensorEstimates
 from flexobs.estimators.config import (
     ATTITUDE_SIGMA_DEG,

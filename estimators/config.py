@@ -18,13 +18,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flexobs.datasets.data import SensorModel
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.initial_state import ATTITUDE_LIMITS_DEG, MAX_SPEED
-from flexobs.datasets.tomlconfig import read_toml, validate
+from flexobs.errors import DataError
 from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
 from flexobs.models.sensors import AccelSpec, GyroSpec
+from flexobs.tomlconfig import read_toml, validate
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

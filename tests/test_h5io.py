@@ -34,8 +34,8 @@ from flexobs.datasets.data import (
     Truth,
     ZeroVelocityStream,
 )
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import CHUNK_ROWS, DatasetWriter, open_dataset
+from flexobs.errors import DataError
 from flexobs.models.sensors import ImuErrorSpec
 
 RATE_HZ = 2000.0

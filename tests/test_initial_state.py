@@ -23,9 +23,9 @@ import pytest
 
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
 from flexobs.datasets.initial_state import InitialStateOptions
+from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.alignment import initial_state
 from flexobs.estimators.config import load_config

@@ -32,10 +32,11 @@ from flexobs.datasets.data import (
     SensorModel,
     Truth,
 )
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import DatasetWriter, open_dataset
-from flexobs.experiments import cmd_inspect, quicklook
+from flexobs.errors import DataError
 from flexobs.experiments.commands import Parser, UsageError
+from flexobs.experiments.commands import inspect as cmd_inspect
+from flexobs.experiments.reports import quicklook
 from flexobs.models import units
 from flexobs.models.sensors import GyroSpec
 
