@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any, Final
@@ -18,20 +19,18 @@ from typing import Any, Final
 import numpy as np
 
 from flexobs.atomic import write_bytes_atomic
-from flexobs.datasets.data import FloatArray
+from flexobs.datasets.data import DatasetInfo, FloatArray
 from flexobs.datasets.h5io import CHUNK_ROWS, DatasetReader, open_dataset
 from flexobs.experiments.commands import Subparsers, UsageError
 from flexobs.experiments.reports import quicklook
 from flexobs.experiments.results import is_result, read_result
 from flexobs.models import units
+from flexobs.models.rotations import dcm_to_euler, quat_to_dcm
 
 __all__ = ["format_summary", "register", "run_info", "run_plot", "summarize"]
 
 FLEXURE_PREFIX: Final = "flexure_beta_"
 """Keys of ``truth_parameters`` holding the true ``beta_ij``, rad/(m/s^2)."""
-
-GRADE_KEYS: Final = ("grade", "preset", "name")
-"""Keys of ``imu_model`` that may name the IMU grade, first found wins."""
 
 _DPI_RANGE: Final = (20.0, 600.0)
 
@@ -84,10 +83,7 @@ def summarize(reader: DatasetReader) -> dict[str, Any]:
         for k, v in sorted(info.truth_parameters.items())
         if k.startswith(FLEXURE_PREFIX) and isinstance(v, int | float) and not isinstance(v, bool)
     }
-    grade = next(
-        (str(info.imu_model[k]) for k in GRADE_KEYS if isinstance(info.imu_model.get(k), str)),
-        None,
-    )
+    grade = info.sensor_model.grade or None
     phases = {
         name: {"windows": [list(w) for w in ws], "total_s": sum(e - s for s, e in ws)}
         for name, ws in quicklook.phase_windows(reader).items()
@@ -124,8 +120,38 @@ def summarize(reader: DatasetReader) -> dict[str, Any]:
         "truth": _stream(None if truth is None else truth.t),
         "flexure_arcsec_per_g": betas or None,
         "imu_grade": grade,
+        "initial_state": _initial(info),
         "phases": phases,
     }
+
+
+def _initial(info: DatasetInfo) -> dict[str, Any] | None:
+    """The stated initial state in user units (deg, m/s, m), or None."""
+    s = info.initial
+    if s is None:
+        return None
+    position = s.position.tolist()
+    if info.frame == "wgs84":
+        position = [math.degrees(position[0]), math.degrees(position[1]), position[2]]
+
+    def sigma(x: Any, scale: float = 1.0) -> list[float] | None:
+        return None if x is None else (np.asarray(x) / scale).tolist()
+
+    return {
+        "t_s": s.t,
+        "attitude_deg": None
+        if s.q_nb is None
+        else np.degrees(dcm_to_euler(quat_to_dcm(s.q_nb))).tolist(),
+        "velocity_m_per_s": s.velocity_n.tolist(),
+        "position": position,
+        "attitude_sigma_deg": sigma(s.attitude_sigma, units.DEG),
+        "velocity_sigma_m_per_s": sigma(s.velocity_sigma),
+        "position_sigma_m": sigma(s.position_sigma),
+    }
+
+
+def _vec(x: list[float]) -> str:
+    return "(" + ", ".join(f"{v:.6g}" for v in x) + ")"
 
 
 def _hz(rate: float | None) -> str:
@@ -178,6 +204,18 @@ def format_summary(s: dict[str, Any]) -> str:
     else:
         lines.append("true flexure -")
     lines.append(f"IMU grade    {s['imu_grade'] or '-'}")
+    ini = s["initial_state"]
+    if ini is None:
+        lines.append("initial      -")
+    else:
+        att = ini["attitude_deg"]
+        where = "lat, lon deg, h m" if s["gravity"] is None else "NED m"
+        lines.append(
+            f"initial      at {ini['t_s']:.6g} s: "
+            + ("no attitude" if att is None else "roll, pitch, yaw " + _vec(att) + " deg")
+            + f", velocity {_vec(ini['velocity_m_per_s'])} m/s, position "
+            + f"{_vec(ini['position'])} ({where})"
+        )
     if s["phases"]:
         lines.append("phases")
         for name, p in s["phases"].items():
