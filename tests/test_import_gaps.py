@@ -37,8 +37,9 @@ import pytest
 
 from flexobs.datasets.h5io import open_dataset
 from flexobs.datasets.importer import ImportOptions, import_logs
+from flexobs.estimators.alignment import InitialState
 from flexobs.estimators.config import load_config
-from flexobs.estimators.eskf import InitialState, run_eskf
+from flexobs.estimators.eskf import run_eskf
 from flexobs.models import units
 from flexobs.models.rotations import quat_to_dcm
 
