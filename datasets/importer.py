@@ -27,6 +27,7 @@ of the gap were lost (``increments_after_gap = "step"``).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -41,8 +42,16 @@ from typing import Any, BinaryIO, Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.datasets.data import DatasetInfo, FloatArray, Frame, GnssStream, ImuChunk
+from flexobs.datasets.data import (
+    DatasetInfo,
+    FloatArray,
+    Frame,
+    GnssStream,
+    ImuChunk,
+    SensorModel,
+)
 from flexobs.datasets.h5io import GAP_STEPS, DatasetWriter
+from flexobs.datasets.initial_state import InitialStateOptions
 from flexobs.errors import DataError
 from flexobs.models import units
 from flexobs.models.earth import OMEGA_IE
@@ -64,9 +73,9 @@ __all__ = [
     "ImportOptions",
     "ImportSummary",
     "import_logs",
-    "imu_model",
     "nominal_rate_hz",
     "read_gnss_csv",
+    "stated_sensor_model",
 ]
 
 IntArray = NDArray[np.int64]
@@ -708,21 +717,19 @@ def _enu_to_ned(a: FloatArray) -> FloatArray:
 # --- sensor model and rate ----------------------------------------------------------------------
 
 
-def imu_model(
+def stated_sensor_model(
     grade: str = "navigation",
     *,
     gyro_arw_deg_per_sqrt_hr: float | None = None,
     gyro_bias_deg_per_hr: float | None = None,
     accel_vrw_micro_g_per_sqrt_hz: float | None = None,
     accel_bias_micro_g: float | None = None,
-) -> dict[str, Any]:
-    """The statistical sensor model stored as ``DatasetInfo.imu_model``.
+) -> SensorModel:
+    """The statistical sensor model stored as ``DatasetInfo.sensor_model``.
 
     The preset ``grade`` of :class:`~flexobs.models.sensors.ImuErrorSpec` with the
     gyro ARW and turn-on bias and the accelerometer VRW and turn-on bias replaced
-    where given (data-sheet units), in the form of
-    :meth:`~flexobs.models.sensors.ImuErrorSpec.model_dict` (the one simulated
-    data sets use), plus ``overrides``, the fields replaced.
+    where given (data-sheet units); ``overrides`` names the fields replaced.
     """
     given = {
         "gyro_arw": gyro_arw_deg_per_sqrt_hr,
@@ -736,9 +743,7 @@ def imu_model(
         accel_bias_micro_g=accel_bias_micro_g,
         accel_vrw_micro_g_per_sqrt_hz=accel_vrw_micro_g_per_sqrt_hz,
     )
-    model = spec.model_dict(grade)
-    model["overrides"] = [k for k, v in given.items() if v is not None]
-    return model
+    return SensorModel.from_spec(spec, grade, tuple(k for k, v in given.items() if v is not None))
 
 
 def nominal_rate_hz(step: float) -> float:
@@ -1034,7 +1039,7 @@ def _unit_warnings(
     head: _Block,
     converter: _Converter,
     rate: _Rate,
-    spec: dict[str, Any],
+    spec: SensorModel,
 ) -> list[str]:
     """Warnings about the units, from the first second of samples (in the chosen units)."""
     m = max(2, min(len(head), round(_PROBE_SECONDS * rate.hz)))
@@ -1059,7 +1064,7 @@ def _unit_warnings(
     # A resting gyro reads the Earth's rate (7.3e-5 rad/s) plus its bias; one in deg/s
     # read as rad/s shows 4.2e-3. Only when the grade's bias leaves the two apart.
     at_rest_max = OMEGA_IE + 3.0 * math.sqrt(3.0) * (
-        spec["gyro_bias_sigma"] + spec["gyro_bias_instability"]
+        spec.gyro.bias_sigma + spec.gyro.bias_instability
     )
     still = f_mean > 0.0 and float(f_norm.std()) <= 0.02 * f_mean
     w_mean = float(np.linalg.norm(g.mean(axis=0)))
@@ -1163,8 +1168,8 @@ def _write_imu(
     return _Written(n, t_first, t_prev)
 
 
-def _sensor_model(options: ImportOptions) -> dict[str, Any]:
-    return imu_model(
+def _sensor_model(options: ImportOptions) -> SensorModel:
+    return stated_sensor_model(
         options.imu_grade,
         gyro_arw_deg_per_sqrt_hr=options.gyro_arw_deg_per_sqrt_hr,
         gyro_bias_deg_per_hr=options.gyro_bias_deg_per_hr,
@@ -1179,6 +1184,7 @@ def import_logs(
     gnss_csv: str | os.PathLike[str] | None = None,
     options: ImportOptions = ImportOptions(),  # frozen
     *,
+    initial_state: InitialStateOptions | None = None,
     block_bytes: int = BLOCK_BYTES,
 ) -> ImportSummary:
     """Import an IMU log (and a GNSS log) into the data set ``output``, atomically.
@@ -1193,6 +1199,8 @@ def import_logs(
     gnss_csv : path, optional
         GNSS log (:func:`read_gnss_csv`).
     options : ImportOptions
+    initial_state : InitialStateOptions, optional
+        The stated initial state, stored at the start of the first IMU interval.
     block_bytes : int
         CSV text parsed at a time.
 
@@ -1223,11 +1231,17 @@ def import_logs(
             frame=frame,
             imu_rate_hz=rate.hz,
             gravity=0.0 if options.gravity is None else float(options.gravity),
-            imu_model=spec,
+            sensor_model=spec,
             scenario_name="import",
             scenario_text=_source_text(log, layout, options, rate, frame, gnss),
             seed=None,
         )
+        if initial_state is not None:
+            t0 = float(head.values[0, layout.t]) - 1.0 / rate.hz
+            stated = initial_state.resolve(
+                frame, t0, None if gnss is None else gnss.stream, log.name
+            )
+            info = dataclasses.replace(info, initial=stated)
         with DatasetWriter(output, info) as writer:
             written = _write_imu(writer, itertools.chain([head], blocks), converter, counter)
             if gnss is not None:

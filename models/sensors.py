@@ -44,7 +44,7 @@ Accelerometer, velocity increments in m/s::
   beta_ij`` (:meth:`FlexureCoefficients.matrix`). The product must come from
   the high-rate truth: the product of sample means is not the mean of the
   product, and the rectified part lives at the vibration frequency
-  (``physics.md``).
+  (``docs/physics.md``).
 * ``M[j, i]`` (zero diagonal) is how much of body axis ``i`` sensor ``j``
   senses; ``G[j, i]`` is the bias of gyro ``j`` per m/s^2 along ``i``.
 * The bias terms are rates; each is integrated over its sample, which is why
@@ -458,7 +458,7 @@ class ImuErrorSpec:
         sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
         | None = None,
     ) -> ImuErrorSpec:
-        """Navigation-grade dithered RLG IMU (``physics.md``, "Typical magnitudes").
+        """Navigation-grade dithered RLG IMU (``docs/physics.md``, "Typical magnitudes").
 
         Gyro: turn-on bias 0.005 deg/hr, Gauss-Markov 0.003 deg/hr over 3600 s,
         ARW 0.002 deg/sqrt(hr), scale factor 3 ppm, misalignment 3 arcsec,
@@ -627,20 +627,6 @@ class ImuErrorSpec:
             gyro=replace(self.gyro, **parts["gyro"]),
             accel=replace(self.accel, **parts["accel"]),
         )
-
-    def model_dict(self, grade: str) -> dict[str, Any]:
-        """The statistical model by name, SI, as a data set stores it (``imu_model``).
-
-        Keys: ``grade``, ``gyro_<field>`` and ``accel_<field>`` of :class:`GyroSpec`
-        and :class:`AccelSpec`, and ``flexure_beta_<ij>`` in rad/(m/s^2).
-        """
-        out: dict[str, Any] = {"grade": grade}
-        for name, part in (("gyro", self.gyro), ("accel", self.accel)):
-            for f in fields(part):
-                out[f"{name}_{f.name}"] = float(getattr(part, f.name))
-        for f in fields(self.flexure):
-            out[f"flexure_{f.name}"] = float(getattr(self.flexure, f.name))
-        return out
 
     def draw(self, rng: np.random.Generator) -> ImuErrorTruth:
         """Draw the constant errors of one IMU.
