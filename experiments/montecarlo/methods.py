@@ -24,8 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from flexobs.datasets.h5io import open_dataset
 from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
-from flexobs.estimators.config import EskfConfig, load_config
 from flexobs.estimators.alignment import InitialState, initial_state
+from flexobs.estimators.config import EskfConfig, load_config
 from flexobs.experiments.estimate import estimate
 from flexobs.experiments.results import ResultFile, write_result
 from flexobs.models.earth import FlatEarth, Wgs84
