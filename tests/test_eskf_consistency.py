@@ -32,6 +32,7 @@ set = { "filter.states" = [] }
 """
 
 
+@pytest.mark.slow
 def test_average_nees_is_inside_the_chi_square_interval(tmp_path: Path) -> None:
     text = (
         SPEC.read_text(encoding="utf-8")

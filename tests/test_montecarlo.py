@@ -78,6 +78,7 @@ def one_worker(spec: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_outputs_of_a_campaign(one_worker: Path, spec: Path) -> None:
     rows = read_runs(one_worker / "runs.csv")
     # 2 sweep points x 3 runs x 2 estimators, in that order
@@ -122,6 +123,7 @@ def test_outputs_of_a_campaign(one_worker: Path, spec: Path) -> None:
     assert {t["seed"] for t in manifest["tasks"]} == {r["seed"] for r in rows}
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_same_runs_csv(one_worker: Path, spec: Path, tmp_path: Path) -> None:
     out = tmp_path / "w2"
     assert main(["montecarlo", str(spec), "-o", str(out), "--workers", "2"]) == 0
@@ -179,6 +181,7 @@ def external_cluster(tmp_path: Path) -> Iterator[str]:
         yield address
 
 
+@pytest.mark.slow
 def test_an_external_cluster_gives_the_same_runs_csv(
     one_worker: Path, spec: Path, tmp_path: Path, external_cluster: str
 ) -> None:
@@ -187,6 +190,7 @@ def test_an_external_cluster_gives_the_same_runs_csv(
     assert (out / "runs.csv").read_bytes() == (one_worker / "runs.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_kill_minus_nine_then_resume(one_worker: Path, spec: Path, tmp_path: Path) -> None:
     out = tmp_path / "killed"
     cmd = [*FLEXOBS, "montecarlo", str(spec), "-o", str(out), "--workers", "1"]
@@ -224,6 +228,7 @@ def _wait_for_a_run(p: subprocess.Popen[bytes], runs: Path) -> None:
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_scheduler_killed_then_resume_elsewhere(
     one_worker: Path, spec: Path, tmp_path: Path
 ) -> None:

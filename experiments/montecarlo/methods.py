@@ -11,6 +11,7 @@ method is one more entry in :data:`METHODS`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,8 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from flexobs.datasets.h5io import open_dataset
 from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
+from flexobs.estimators.alignment import InitialState, initial_state
 from flexobs.estimators.config import EskfConfig, load_config
-from flexobs.estimators.eskf import InitialState, initial_from_file
 from flexobs.experiments.estimate import estimate
 from flexobs.experiments.results import ResultFile, write_result
 from flexobs.models.earth import FlatEarth, Wgs84
@@ -175,17 +176,13 @@ def perturbed_initial(exact: InitialState, frame: str, z: FloatArray) -> Initial
     d_pos = z[6:9] * exact.position_sigma
     earth = FlatEarth() if frame == "flat" else Wgs84()
     # estimate = truth minus error: C_hat = exp(-[dth x]) C
-    q = quat_multiply(rotvec_to_quat(-d_att), exact.q_nb)
-    return InitialState(
-        exact.index,
-        exact.t,
-        earth.displace(exact.position, -d_pos),
-        exact.v_n - d_vel,
-        q,
-        exact.attitude_sigma,
-        exact.velocity_sigma,
-        exact.position_sigma,
-        "truth with a drawn initial error",
+    return dataclasses.replace(
+        exact,
+        position=earth.displace(exact.position, -d_pos),
+        v_n=exact.v_n - d_vel,
+        q_nb=quat_multiply(rotvec_to_quat(-d_att), exact.q_nb),
+        method="stated",
+        description="the true initial state moved by an error drawn from its 1-sigma",
     )
 
 
@@ -196,10 +193,9 @@ def _run_eskf(
     init = None
     if options.initial_error == "drawn":
         with open_dataset(data) as src:
-            info = src.info
-            h = 1.0 / info.imu_rate_hz
-            exact = initial_from_file(info, config, h, float(src.read_imu(0, 1).t[0]))
-        init = perturbed_initial(exact, info.frame, initial_error)
+            exact = initial_state(src, config, 1.0 / src.info.imu_rate_hz)
+            frame = src.info.frame
+        init = perturbed_initial(exact, frame, initial_error)
     est = estimate(data, config, smooth=options.smooth, initial=init)
     if result_path is not None:
         write_result(result_path, est.file)
