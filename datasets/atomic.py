@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +19,12 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     :func:`os.replace` is a rename within one file system. If the block
     raises, the temporary file is removed and ``path`` is left as it was.
 
+    A symbolic link is followed: the file it names is replaced and the link
+    kept. A target that exists and is not a regular file is never replaced: a
+    folder is an error (:class:`IsADirectoryError` naming ``path``), and a
+    device or pipe (``/dev/null``, ``/dev/stdout``) is yielded itself, written
+    in place, since there is nothing there a half-written file could spoil.
+
     Examples
     --------
     >>> import tempfile, pathlib
@@ -28,11 +36,21 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     target = Path(path)
     try:
+        mode = os.stat(target).st_mode
+    except OSError:
+        mode = None  # absent (or unreadable: the temporary file's creation will say)
+    if mode is not None and stat.S_ISDIR(mode):
+        raise IsADirectoryError(errno.EISDIR, "is a folder; give a file name", str(target))
+    if mode is not None and not stat.S_ISREG(mode):
+        yield target
+        return
+    asked, target = target, Path(os.path.realpath(target))
+    try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     except OSError as exc:
         # name the file the user asked for, not the temporary beside it
-        raise OSError(exc.errno, exc.strerror, str(target)) from None
+        raise OSError(exc.errno, exc.strerror, str(asked)) from None
     os.close(fd)
     tmp = Path(name)
     os.chmod(tmp, 0o666 & ~_umask())

@@ -8,7 +8,9 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import fields
@@ -186,13 +188,35 @@ _SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
 )
 
 
+EXIT_BROKEN_PIPE = 141
+"""Exit status when the reader of stdout went away: a process ended by SIGPIPE (128 + 13)."""
+
+
+def _discard_stdout() -> None:
+    """Point stdout at the null device, so that the interpreter's last flush cannot fail."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    A reader of stdout that goes away (``flexobs ... | head -c 1``) ends the
+    command quietly with :data:`EXIT_BROKEN_PIPE`.
+    """
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-        status: int = args.func(args)
+        try:
+            args = parser.parse_args(argv)
+            status: int = args.func(args)
+        finally:
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
+    except BrokenPipeError:  # an OSError: before that clause
+        _discard_stdout()
+        return EXIT_BROKEN_PIPE
     except UsageError as exc:
         print(f"{exc.prog}: error: {exc}", file=sys.stderr)
         return 2
@@ -206,5 +230,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        return 0

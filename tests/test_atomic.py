@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import stat
+import threading
 from pathlib import Path
 
 import pytest
@@ -31,3 +34,34 @@ def test_unwritable_folder_names_the_target(tmp_path: Path) -> None:
     with pytest.raises(OSError) as exc, atomic_path(blocker / "out.h5"):
         pass
     assert exc.value.filename == str(blocker / "out.h5")
+
+
+def test_a_folder_is_refused_by_name(tmp_path: Path) -> None:
+    folder = tmp_path / "out"
+    folder.mkdir()
+    with pytest.raises(IsADirectoryError) as exc, atomic_path(folder):
+        pass
+    assert exc.value.filename == str(folder) and "is a folder" in str(exc.value)
+    assert list(folder.iterdir()) == [] and sorted(tmp_path.iterdir()) == [folder]
+
+
+def test_a_link_is_followed_and_kept(tmp_path: Path) -> None:
+    real = tmp_path / "real.txt"
+    real.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(real)
+    write_text_atomic(link, "new")
+    assert link.is_symlink() and real.read_text() == "new"
+
+
+def test_a_pipe_is_written_in_place(tmp_path: Path) -> None:
+    """A FIFO (as ``/dev/stdout`` into a pipe) is written, not replaced by a file."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    write_text_atomic(fifo, "through the pipe")
+    reader.join(timeout=10)
+    assert got == [b"through the pipe"]
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)

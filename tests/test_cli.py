@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import flexobs
-from flexobs.experiments.cli import build_parser, main
+from flexobs.experiments.cli import EXIT_BROKEN_PIPE, build_parser, main
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -96,3 +97,32 @@ def test_unwritable_output_is_one_line(tmp_path: Path) -> None:
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(blocker) in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["paper", "--json"], ["scenarios"], ["scenarios", "--show", "flight-vibration"]],
+)
+def test_a_closed_stdout_ends_quietly(argv: list[str]) -> None:
+    """The reader of stdout is gone before the first write (as ``| head -c 1`` can be)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "flexobs", *argv],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.stderr == ""  # no traceback, no "Exception ignored"
+    assert proc.returncode == EXIT_BROKEN_PIPE == 141  # as a shell reports SIGPIPE
+
+
+def test_output_to_a_folder_is_one_line(tmp_path: Path) -> None:
+    proc = _run("simulate", "paper-system-sinusoidal", "--duration", "0.01", "-o", str(tmp_path))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr == f"flexobs: error: {tmp_path}: is a folder; give a file name\n"
+    assert list(tmp_path.iterdir()) == []  # no temporary left either
