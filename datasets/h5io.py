@@ -859,6 +859,13 @@ class DatasetReader:
     def _read_info(self) -> DatasetInfo:
         a = self._h5.attrs
         if "schema_version" not in a:
+            kind = a.get("kind")
+            if isinstance(kind, str) and kind.startswith("flexobs"):  # another flexobs file
+                raise self._error(
+                    f"a {kind} file (an estimation result), not a data set; "
+                    "`flexobs export` and `flexobs plot` read it",
+                    "/@kind",
+                )
             raise self._error("missing attribute (not a flexobs data set?)", "/@schema_version")
         schema = a["schema_version"]
         if not isinstance(schema, np.integer | int) or isinstance(schema, bool | np.bool_):

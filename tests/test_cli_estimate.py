@@ -162,6 +162,21 @@ def test_watchdog_stops_a_diverging_run_with_its_reason(
     # the solution up to the stop is kept, marked failed
     r = read_result(result)
     assert r.attrs["status"] == "failed" and r.nav["t"].size > 0
+    # a failed result exports and plots; asked for a smoothed solution, it says why not
+    code, out, err = _run(["export", str(result), "--csv", str(tmp_path / "n.csv")], capsys)
+    assert code == 0, err
+    assert len((tmp_path / "n.csv").read_text().splitlines()) == r.nav["t"].size + 1
+    code, out, err = _run(
+        ["export", str(result), "--csv", str(tmp_path / "s.csv"), "--smoothed"], capsys
+    )
+    assert code == 2 and err.count("\n") == 1
+    assert "no smoothed solution (run estimate --smooth; this run failed: diverged" in err
+    code, _, err = _run(["plot", str(result), "-o", str(tmp_path / "r.png")], capsys)
+    assert code == 0 and (tmp_path / "r.png").stat().st_size > 0, err
+    # read as a data set, it is named for what it is
+    code, _, err = _run(["info", str(result)], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "/@kind: a flexobs-estimate file (an estimation result), not a data set" in err
 
 
 def test_gaps_are_bridged_and_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -33,7 +33,10 @@ def _run_export(args: argparse.Namespace) -> int:
     r = read_result(args.result)
     if args.smoothed:
         if r.smoothed is None:
-            raise UsageError(f"{args.result}: has no smoothed solution (run estimate --smooth)")
+            why = "run estimate --smooth"
+            if r.attrs.get("status") == "failed":  # a run stopped at its first epoch
+                why += f"; this run failed: {r.attrs.get('reason', '')}"
+            raise UsageError(f"{args.result}: has no smoothed solution ({why})")
         src = r.smoothed
     else:
         src = r.nav
