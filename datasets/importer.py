@@ -969,11 +969,30 @@ class _GapCounter:
         self.start_gap: tuple[float, int] | None = None
         self.steps = self.regular = 0
         self.fast, self.fast_line = 0, 0
+        # increment rows after gaps of 4 steps or more, by what they look like they hold
+        self.looks: dict[str, list[int]] = {"step": [], "cover": []}
+        self._last_dv = math.nan
 
-    def observe(self, steps: FloatArray, lines: IntArray, w_norm: FloatArray) -> None:
-        """Count the steps (s, NaN for the first row) and angular rates (rad/s) of a block."""
+    def observe(
+        self, steps: FloatArray, lines: IntArray, w_norm: FloatArray, dv_norm: FloatArray
+    ) -> None:
+        """Count a block's steps (s, NaN for the first row), angular rates (rad/s) and, for
+        increments, what the rows after gaps hold, from their magnitudes ``dv_norm`` (m/s).
+
+        Specific force on Earth is mostly gravity, so a velocity increment that covers a
+        gap of ``r`` steps is about ``r`` times the one before it, and one of a single
+        step about as large: the geometric middle, ``sqrt(r)``, tells them apart.
+        """
         known = ~np.isnan(steps)
         long = known & (steps > self.max_step)
+        if self.form == "increments" and long.any():
+            before = np.concatenate(([self._last_dv], dv_norm[:-1]))
+            ratio = steps / self.rate.step
+            for k in np.flatnonzero(long & (ratio >= 4.0) & (before > 0.0)):
+                look = "cover" if dv_norm[k] > math.sqrt(ratio[k]) * before[k] else "step"
+                self.looks[look].append(int(lines[k]))
+        if dv_norm.shape[0]:
+            self._last_dv = float(dv_norm[-1])
         if self.steps == 0 and known.any() and long[np.argmax(known)]:
             k = int(np.argmax(known))
             self.start_gap = (float(steps[k]), int(lines[k]))
@@ -1001,10 +1020,7 @@ class _GapCounter:
             )
         if self.gaps:
             if self.form == "increments" and self.mode == "cover":
-                what = (
-                    "the increment after each gap covers it and is spread evenly over it "
-                    "(--increments-after-gap step if rows were lost)"
-                )
+                what = "the increment after a gap covers it and is spread evenly over it"
             else:
                 what = "the sample after a gap covers one step; estimators bridge the rest"
             out.append(
@@ -1012,6 +1028,18 @@ class _GapCounter:
                 f"{GAP_STEPS:g} nominal steps ({_fmt(self.max_step)} s); the largest "
                 f"{_fmt(self.largest)} s, ending at line {self.largest_line} ({what}; check "
                 "the log if unexpected)"
+            )
+        other = "step" if self.mode == "cover" else "cover"
+        odd = self.looks[other] if self.form == "increments" else []
+        if odd:
+            held = (
+                "one step's worth, as if the rows of the gap were lost"
+                if other == "step"
+                else "the whole gap's worth, as if it covered the gap"
+            )
+            out.append(
+                f"{name}: {len(odd)} of the velocity increments after gaps (first at line "
+                f"{odd[0]}) hold about {held}: use --increments-after-gap {other}"
             )
         if self.steps and self.regular < 0.5 * self.steps:
             out.append(
@@ -1152,7 +1180,8 @@ def _write_imu(
         t = block.values[:, converter.layout.t]
         steps = _steps(t, t_prev)
         w_norm = np.linalg.norm(converter.rates(block, steps)[0], axis=1)
-        counter.observe(steps, block.lines, w_norm)
+        dv_norm = np.linalg.norm(converter.si(block)[1], axis=1)
+        counter.observe(steps, block.lines, w_norm, dv_norm)
         chunk = converter.samples(block, steps)
         writer.append_imu(chunk)
         if t_prev is None:

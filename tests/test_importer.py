@@ -660,6 +660,7 @@ def test_increments_after_a_gap_cover_it_or_one_step(tmp_path: Path) -> None:
     summary = import_logs(path, tmp_path / "acc.h5", options=FLAT)
     assert summary.gaps == 2 and summary.samples == N
     assert any("spread evenly over it" in w for w in summary.warnings)
+    assert not any("hold about" in w for w in summary.warnings)
     with open_dataset(tmp_path / "acc.h5") as ds:
         assert ds.gaps == []  # the whole interval is covered
         c = ds.read_imu()
@@ -676,3 +677,13 @@ def test_increments_after_a_gap_cover_it_or_one_step(tmp_path: Path) -> None:
     with open_dataset(tmp_path / "lost.h5") as ds:
         assert [g[0] for g in ds.gaps] == [1, 1000 - 39]
         np.testing.assert_array_equal(ds.read_imu().dv, dv[keep])
+    assert not any("hold about" in w for w in summary.warnings)
+    # each log read the other way says which way it looks
+    summary = import_logs(path, tmp_path / "x.h5", options=FLAT)
+    assert summary.warnings[-1].endswith(
+        "2 of the velocity increments after gaps (first at line 3) hold about one step's "
+        "worth, as if the rows of the gap were lost: use --increments-after-gap step"
+    )
+    summary = import_logs(tmp_path / "acc.csv", tmp_path / "x.h5", options=options)
+    assert "hold about the whole gap's worth" in summary.warnings[-1]
+    assert "use --increments-after-gap cover" in summary.warnings[-1]
