@@ -988,9 +988,9 @@ class _GapCounter:
         if self.form == "increments" and long.any():
             before = np.concatenate(([self._last_dv], dv_norm[:-1]))
             ratio = steps / self.rate.step
-            for k in np.flatnonzero(long & (ratio >= 4.0) & (before > 0.0)):
-                look = "cover" if dv_norm[k] > math.sqrt(ratio[k]) * before[k] else "step"
-                self.looks[look].append(int(lines[k]))
+            for i in np.flatnonzero(long & (ratio >= 4.0) & (before > 0.0)).tolist():
+                look = "cover" if dv_norm[i] > math.sqrt(ratio[i]) * before[i] else "step"
+                self.looks[look].append(int(lines[i]))
         if dv_norm.shape[0]:
             self._last_dv = float(dv_norm[-1])
         if self.steps == 0 and known.any() and long[np.argmax(known)]:
