@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import stat
+import tempfile
 import threading
 from pathlib import Path
 
@@ -65,3 +66,29 @@ def test_a_pipe_is_written_in_place(tmp_path: Path) -> None:
     reader.join(timeout=10)
     assert got == [b"through the pipe"]
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_a_read_only_folder_names_the_target(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Folder permissions do not bind a privileged user, so the refusal is stood in for."""
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise PermissionError(13, "Permission denied", str(tmp_path / ".out.h5.x.tmp"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(OSError) as exc, atomic_path(tmp_path / "out.h5"):
+        pass
+    assert exc.value.filename == str(tmp_path / "out.h5")
+    assert exc.value.strerror == "Permission denied"
+
+
+def test_a_failed_rename_names_the_target(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(src: object, dst: object) -> None:
+        raise PermissionError(13, "Permission denied", str(src), None, str(dst))
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OSError) as exc, atomic_path(tmp_path / "out.txt") as tmp:
+        tmp.write_text("x")
+    assert exc.value.filename == str(tmp_path / "out.txt")
+    assert list(tmp_path.iterdir()) == []  # the temporary file is gone

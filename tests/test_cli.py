@@ -173,3 +173,31 @@ def test_output_to_a_folder_is_one_line(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr == f"flexobs: error: {tmp_path}: is a folder; give a file name\n"
     assert list(tmp_path.iterdir()) == []  # no temporary left either
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "paper-system-sinusoidal", "--duration", "0.01", "-o", "{out}/x.h5"],
+        ["scenarios"],  # writes nothing: unaffected
+    ],
+)
+def test_a_read_only_output_folder_is_one_line(
+    argv: list[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Creating a file in the folder is refused (stood in for: permissions do not bind root)."""
+    import tempfile
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    code = main([a.format(out=tmp_path) for a in argv])
+    err = capsys.readouterr().err
+    if argv[0] == "scenarios":
+        assert code == 0 and err == ""
+    else:
+        assert code == 2 and err == f"flexobs: error: {tmp_path}/x.h5: Permission denied\n"
