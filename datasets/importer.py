@@ -931,22 +931,24 @@ class _Converter:
             covered = np.where(covered > self.max_step, self.step, covered)
         return covered
 
-    def rates(self, block: _Block, steps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Angular rate (rad/s) and specific force (m/s^2) of each row, (m, 3) each."""
-        g, a = self.si(block)
+    def rates(
+        self, steps: FloatArray, g: FloatArray, a: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Angular rate (rad/s) and specific force (m/s^2), (m, 3) each, of rows whose
+        steps are ``steps`` and columns, in SI (:meth:`si`), ``g`` and ``a``."""
         if self.layout.form == "increments":
             covered = self.intervals(steps)[:, None]
             g, a = g / covered, a / covered
         return g, a
 
-    def samples(self, block: _Block, steps: FloatArray) -> ImuChunk:
-        """The data-set samples of the rows of ``block`` with their steps ``steps``."""
-        t = np.ascontiguousarray(block.values[:, self.layout.t])
-        g, a = self.si(block)
+    def samples(self, t: FloatArray, steps: FloatArray, g: FloatArray, a: FloatArray) -> ImuChunk:
+        """The data-set samples of rows at times ``t`` with steps ``steps`` and columns, in
+        SI (:meth:`si`), ``g`` and ``a``."""
+        t = np.ascontiguousarray(t)
         if self.layout.form == "rates":
             covered = self.intervals(steps)[:, None]
             return ImuChunk(t, g * covered, a * covered)
-        spread = (steps > self.max_step) if self.mode == "cover" else np.zeros(len(block), bool)
+        spread = (steps > self.max_step) if self.mode == "cover" else np.zeros(t.shape[0], bool)
         if not spread.any():
             return ImuChunk(t, g, a)
         counts = np.where(spread, np.rint(steps / self.step), 1.0).astype(np.int64)
@@ -1067,7 +1069,7 @@ def _unit_warnings(
     """Warnings about the units, from the first second of samples (in the chosen units)."""
     m = max(2, min(len(head), round(_PROBE_SECONDS * rate.hz)))
     first = _Block(head.values[:m], head.lines[:m])
-    g, a = converter.rates(first, _steps(first.values[:, layout.t], None))
+    g, a = converter.rates(_steps(first.values[:, layout.t], None), *converter.si(first))
     out = []
     f_norm = np.linalg.norm(a, axis=1)
     f_mean = float(f_norm.mean())
@@ -1179,10 +1181,10 @@ def _write_imu(
     for block in blocks:
         t = block.values[:, converter.layout.t]
         steps = _steps(t, t_prev)
-        w_norm = np.linalg.norm(converter.rates(block, steps)[0], axis=1)
-        dv_norm = np.linalg.norm(converter.si(block)[1], axis=1)
-        counter.observe(steps, block.lines, w_norm, dv_norm)
-        chunk = converter.samples(block, steps)
+        g, a = converter.si(block)
+        w_norm = np.linalg.norm(converter.rates(steps, g, a)[0], axis=1)
+        counter.observe(steps, block.lines, w_norm, np.linalg.norm(a, axis=1))
+        chunk = converter.samples(t, steps, g, a)
         writer.append_imu(chunk)
         if t_prev is None:
             t_first = float(chunk.t[0])
