@@ -936,22 +936,24 @@ class _Converter:
             covered = np.where(covered > self.max_step, self.step, covered)
         return covered
 
-    def rates(self, block: _Block, steps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Angular rate (rad/s) and specific force (m/s^2) of each row, (m, 3) each."""
-        g, a = self.si(block)
+    def rates(
+        self, steps: FloatArray, g: FloatArray, a: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Angular rate (rad/s) and specific force (m/s^2), (m, 3) each, of rows whose
+        steps are ``steps`` and columns, in SI (:meth:`si`), ``g`` and ``a``."""
         if self.layout.form == "increments":
             covered = self.intervals(steps)[:, None]
             g, a = g / covered, a / covered
         return g, a
 
-    def samples(self, block: _Block, steps: FloatArray) -> ImuChunk:
-        """The data-set samples of the rows of ``block`` with their steps ``steps``."""
-        t = np.ascontiguousarray(block.values[:, self.layout.t])
-        g, a = self.si(block)
+    def samples(self, t: FloatArray, steps: FloatArray, g: FloatArray, a: FloatArray) -> ImuChunk:
+        """The data-set samples of rows at times ``t`` with steps ``steps`` and columns, in
+        SI (:meth:`si`), ``g`` and ``a``."""
+        t = np.ascontiguousarray(t)
         if self.layout.form == "rates":
             covered = self.intervals(steps)[:, None]
             return ImuChunk(t, g * covered, a * covered)
-        spread = (steps > self.max_step) if self.mode == "cover" else np.zeros(len(block), bool)
+        spread = (steps > self.max_step) if self.mode == "cover" else np.zeros(t.shape[0], bool)
         if not spread.any():
             return ImuChunk(t, g, a)
         counts = np.where(spread, np.rint(steps / self.step), 1.0).astype(np.int64)
@@ -974,11 +976,30 @@ class _GapCounter:
         self.start_gap: tuple[float, int] | None = None
         self.steps = self.regular = 0
         self.fast, self.fast_line = 0, 0
+        # increment rows after gaps of 4 steps or more, by what they look like they hold
+        self.looks: dict[str, list[int]] = {"step": [], "cover": []}
+        self._last_dv = math.nan
 
-    def observe(self, steps: FloatArray, lines: IntArray, w_norm: FloatArray) -> None:
-        """Count the steps (s, NaN for the first row) and angular rates (rad/s) of a block."""
+    def observe(
+        self, steps: FloatArray, lines: IntArray, w_norm: FloatArray, dv_norm: FloatArray
+    ) -> None:
+        """Count a block's steps (s, NaN for the first row), angular rates (rad/s) and, for
+        increments, what the rows after gaps hold, from their magnitudes ``dv_norm`` (m/s).
+
+        Specific force on Earth is mostly gravity, so a velocity increment that covers a
+        gap of ``r`` steps is about ``r`` times the one before it, and one of a single
+        step about as large: the geometric middle, ``sqrt(r)``, tells them apart.
+        """
         known = ~np.isnan(steps)
         long = known & (steps > self.max_step)
+        if self.form == "increments" and long.any():
+            before = np.concatenate(([self._last_dv], dv_norm[:-1]))
+            ratio = steps / self.rate.step
+            for i in np.flatnonzero(long & (ratio >= 4.0) & (before > 0.0)).tolist():
+                look = "cover" if dv_norm[i] > math.sqrt(ratio[i]) * before[i] else "step"
+                self.looks[look].append(int(lines[i]))
+        if dv_norm.shape[0]:
+            self._last_dv = float(dv_norm[-1])
         if self.steps == 0 and known.any() and long[np.argmax(known)]:
             k = int(np.argmax(known))
             self.start_gap = (float(steps[k]), int(lines[k]))
@@ -1006,10 +1027,7 @@ class _GapCounter:
             )
         if self.gaps:
             if self.form == "increments" and self.mode == "cover":
-                what = (
-                    "the increment after each gap covers it and is spread evenly over it "
-                    "(--increments-after-gap step if rows were lost)"
-                )
+                what = "the increment after a gap covers it and is spread evenly over it"
             else:
                 what = "the sample after a gap covers one step; estimators bridge the rest"
             out.append(
@@ -1017,6 +1035,18 @@ class _GapCounter:
                 f"{GAP_STEPS:g} nominal steps ({_fmt(self.max_step)} s); the largest "
                 f"{_fmt(self.largest)} s, ending at line {self.largest_line} ({what}; check "
                 "the log if unexpected)"
+            )
+        other = "step" if self.mode == "cover" else "cover"
+        odd = self.looks[other] if self.form == "increments" else []
+        if odd:
+            held = (
+                "one step's worth, as if the rows of the gap were lost"
+                if other == "step"
+                else "the whole gap's worth, as if it covered the gap"
+            )
+            out.append(
+                f"{name}: {len(odd)} of the velocity increments after gaps (first at line "
+                f"{odd[0]}) hold about {held}: use --increments-after-gap {other}"
             )
         if self.steps and self.regular < 0.5 * self.steps:
             out.append(
@@ -1044,7 +1074,7 @@ def _unit_warnings(
     """Warnings about the units, from the first second of samples (in the chosen units)."""
     m = max(2, min(len(head), round(_PROBE_SECONDS * rate.hz)))
     first = _Block(head.values[:m], head.lines[:m])
-    g, a = converter.rates(first, _steps(first.values[:, layout.t], None))
+    g, a = converter.rates(_steps(first.values[:, layout.t], None), *converter.si(first))
     out = []
     f_norm = np.linalg.norm(a, axis=1)
     f_mean = float(f_norm.mean())
@@ -1156,9 +1186,10 @@ def _write_imu(
     for block in blocks:
         t = block.values[:, converter.layout.t]
         steps = _steps(t, t_prev)
-        w_norm = np.linalg.norm(converter.rates(block, steps)[0], axis=1)
-        counter.observe(steps, block.lines, w_norm)
-        chunk = converter.samples(block, steps)
+        g, a = converter.si(block)
+        w_norm = np.linalg.norm(converter.rates(steps, g, a)[0], axis=1)
+        counter.observe(steps, block.lines, w_norm, np.linalg.norm(a, axis=1))
+        chunk = converter.samples(t, steps, g, a)
         writer.append_imu(chunk)
         if t_prev is None:
             t_first = float(chunk.t[0])

@@ -14,7 +14,9 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 from collections.abc import Collection, Sequence
 from typing import Final, NamedTuple
@@ -93,23 +95,43 @@ def build_parser(commands: Collection[str] | None = None) -> argparse.ArgumentPa
     return parser
 
 
+EXIT_BROKEN_PIPE: Final = 141
+"""Exit status when the reader of stdout went away: a process ended by SIGPIPE (128 + 13)."""
+
+
+def _discard_stdout() -> None:
+    """Point stdout at the null device, so that the interpreter's last flush cannot fail."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    A reader of stdout that goes away (``flexobs ... | head -c 1``) ends the
+    command quietly with :data:`EXIT_BROKEN_PIPE`.
+    """
     args_in = sys.argv[1:] if argv is None else list(argv)
     command = _selected(args_in)
     parser = build_parser([] if command is None else [command])
     try:
-        args = parser.parse_args(args_in)
-        status: int = args.func(args)
+        try:
+            args = parser.parse_args(args_in)
+            status: int = args.func(args)
+        finally:
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
+    except BrokenPipeError:  # an OSError: before that clause
+        _discard_stdout()
+        return EXIT_BROKEN_PIPE
     except UsageError as exc:
         print(f"{exc.prog}: error: {exc}", file=sys.stderr)
         return 2
     except DataError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
-        return 0
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"{PROG}: error: {where}{exc.strerror or exc}", file=sys.stderr)
