@@ -214,7 +214,12 @@ from the no-crab assumption: three fixes would leave two degrees of freedom, and
 10 s fixes pin to no better than 10 deg; a fourth brings that to a few degrees."""
 
 TRACK_HEADING_SIGMA_MAX: Final = 30.0 * units.DEG
-"""A track alignment whose heading sigma exceeds this is refused: the track left it open."""
+"""A track window whose heading sigma exceeds this gives way to a later one (and, the last,
+is refused): the track left the heading open."""
+
+TRACK_CHORD_S: Final = 10.0
+"""Shortest chord of the path whose mean speed must exceed ``min_speed``, s: 1.5-m fixes
+add about 0.3 m/s to the speed along 10-s chords of a vehicle at rest."""
 
 CRAB_SPEED_FLOOR: Final = 1.0
 """Speed below which the no-crab assumption's velocity sigma stops shrinking, m/s."""
@@ -872,6 +877,7 @@ def _track(
     t_end = float(imu.t[-1])
     usable = np.flatnonzero((gnss.t >= t_start - eps) & (gnss.t <= t_end + eps))
     fastest = 0.0
+    vague: InitialState | None = None
     for c in range(usable.size - TRACK_MIN_FIXES + 1):
         if c == 0:
             j0, t_a = 0, t_start
@@ -882,12 +888,27 @@ def _track(
         rest = usable[c:]
         within = int(np.count_nonzero(gnss.t[rest] <= t_a + TRACK_SPAN_S + eps))
         fixes = rest[: max(TRACK_MIN_FIXES, within)]
-        p_n = _local_ned(gnss.position[fixes], gnss.position[fixes[0]], frame)
+        # the path along chords of TRACK_CHORD_S or more: the noise of 1-s fixes would
+        # lengthen a path through all of them by metres per fix
+        chords = [int(fixes[0])]
+        for k in fixes[1:]:
+            if gnss.t[k] - gnss.t[chords[-1]] >= TRACK_CHORD_S - eps or k == fixes[-1]:
+                chords.append(int(k))
+        p_n = _local_ned(gnss.position[chords], gnss.position[chords[0]], frame)
         path = float(np.sum(np.linalg.norm(np.diff(p_n[:, :2], axis=0), axis=1)))
         speed = path / float(gnss.t[fixes[-1]] - gnss.t[fixes[0]])
         fastest = max(fastest, speed)
         if speed > min_speed:
-            return _fit_track(imu, h, j0, t_a, gnss, fixes, frame, earth, model, why)
+            a = _fit_track(imu, h, j0, t_a, gnss, fixes, frame, earth, model, why)
+            if a.attitude_sigma[2] <= TRACK_HEADING_SIGMA_MAX:
+                return a
+            vague = vague or a
+    if vague is not None:
+        raise DataError(
+            f"alignment from the GNSS track: {why}, and the track leaves the heading open "
+            f"(1-sigma {math.degrees(vague.attitude_sigma[2]):.0f} deg or more, above "
+            f"{math.degrees(TRACK_HEADING_SIGMA_MAX):.0f} deg)"
+        )
     raise DataError(
         f"alignment needs a static start, GNSS velocity or a stated attitude: {why}, and the "
         f"GNSS track (positions only, {usable.size} fixes in the IMU span) never averages more "
@@ -1047,11 +1068,6 @@ def _fit_track(
     )
     attitude_sigma[:2] = np.maximum(attitude_sigma[:2], TILT_SIGMA_FLOOR)
     attitude_sigma[2] = min(max(attitude_sigma[2], HEADING_SIGMA_FLOOR), math.pi)
-    if attitude_sigma[2] > TRACK_HEADING_SIGMA_MAX:
-        raise DataError(
-            f"alignment from the GNSS track: {why}, and the heading from {K} fixes over "
-            f"{T:.0f} s is uncertain by {math.degrees(attitude_sigma[2]):.0f} deg"
-        )
     velocity_sigma = np.sqrt(np.diag(cov_v) + VELOCITY_MARGIN**2)
     position_sigma = np.maximum(np.sqrt(np.diag(cov[0:3, 0:3])), POSITION_SIGMA_FLOOR)
     speed = math.hypot(v0[0], v0[1])
@@ -1079,6 +1095,10 @@ def _fit_track(
 
 ALIGNMENT_MARGIN_S: Final = 240.0
 """IMU data read for an alignment beyond the static window, s: room for a moving one."""
+
+
+STATED_POSITION_SIGMA_M: Final = 10.0
+"""1-sigma of a stated start position that states no sigma, for a static alignment, m."""
 
 
 class AlignmentSource(Protocol):
@@ -1162,9 +1182,11 @@ def initial_state(src: AlignmentSource, config: EskfConfig, h: float) -> Initial
                 "(or import with --initial-attitude-deg)",
                 field="initial.velocity_m_per_s",
             )
-        known = given_position
+        known, known_sigma = given_position, ini.position_sigma_m
         if known is None and stated is not None:
             known = stated.position
+            if known_sigma is None and stated.position_sigma is not None:
+                known_sigma = tuple(stated.position_sigma)
         imu = src.read_imu(
             0, min(src.imu_count, round((ini.align_static_s + ALIGNMENT_MARGIN_S) / h))
         )
@@ -1176,6 +1198,7 @@ def initial_state(src: AlignmentSource, config: EskfConfig, h: float) -> Initial
             info.sensor_model,
             static_s=ini.align_static_s,
             position=known,
+            position_sigma_m=STATED_POSITION_SIGMA_M if known_sigma is None else known_sigma,
         )
     return _stated(src, config, h, t_first, q, attitude_from, given_position)
 

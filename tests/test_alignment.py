@@ -421,6 +421,25 @@ def test_flat_track_only() -> None:
     assert np.all(np.abs(a.v_n - v_true) < 3.0 * a.velocity_sigma)
 
 
+def test_flat_track_after_a_rest() -> None:
+    """At rest for 45 s (flat frame: no heading from the gyros), then 1 m/s^2 straight,
+    positions only (1.5 m, 1 Hz): the track window moves to the first fix from which
+    the 30 s of fixes average more than 3 m/s along 10-s chords (t = 29 s: 98 m in 30 s),
+    and the state is found there, at rest still: the heading comes from the acceleration
+    along the body x axis. Measured: heading 1.4 deg (stated 2.7 deg), tilt 0.05 deg."""
+    rng = np.random.default_rng(14)
+    imu, gnss, C_nb, earth = _moving_flat(
+        rng, (1.0, -2.0, 123.0), rest_s=45.0, accel=1.0, speed0=0.0, duration=90.0, velocity=False
+    )
+    a = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
+    assert a.method == "gnss-track" and 20.0 <= a.t <= 45.0
+    assert imu.t[a.index - 1] == pytest.approx(a.t)
+    err = _attitude_error(a, C_nb)
+    assert np.all(np.abs(err) < 3.0 * a.attitude_sigma)
+    assert a.attitude_sigma[2] < 3.5 * units.DEG
+    assert np.all(np.abs(a.v_n) < 3.0 * a.velocity_sigma)  # still at rest there
+
+
 # --- errors ----------------------------------------------------------------------------------
 
 
