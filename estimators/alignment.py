@@ -100,6 +100,7 @@ from typing import Final, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
 
 from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, SensorModel
 from flexobs.datasets.initial_state import user_position
@@ -223,6 +224,9 @@ add about 0.3 m/s to the speed along 10-s chords of a vehicle at rest."""
 
 CRAB_SPEED_FLOOR: Final = 1.0
 """Speed below which the no-crab assumption's velocity sigma stops shrinking, m/s."""
+
+MISFIT_PROBABILITY: Final = 0.99
+"""A track fit whose chi-square exceeds this quantile widens its covariance by it."""
 
 MAX_ITERATIONS: Final = 30
 """Gauss-Newton iterations of a track alignment (it converges in three to five)."""
@@ -955,11 +959,13 @@ def _fit_track(
     from levelling and the heading of the first chord carried back by the gyros'
     heading change, converges in a few iterations.
 
-    The 1-sigma is the fit's covariance, from the GNSS position sigmas (with the
-    accelerometers' white noise over the window added to each fix), so it carries
-    the fix interval, the span and the curvature of the path; the modelled
-    accelerometer error (tilt, ``b / g``) and gyro error over half the window
-    (attitude) are added, and the whole is inflated by :data:`SIGMA_INFLATION`.
+    The 1-sigma is the fit's covariance with the GNSS position sigmas (and the
+    accelerometers' white noise over the window added to each fix) multiplied by
+    :data:`SIGMA_INFLATION`, so it carries the fix interval, the span and the curvature
+    of the path; a fit whose chi-square exceeds its :data:`MISFIT_PROBABILITY`
+    quantile has its GNSS sigmas scaled by the reduced chi-square. The modelled accelerometer error
+    (tilt, ``b / g``) and gyro error over half the window (attitude), also inflated,
+    are added in quadrature.
     """
     eps = 1e-6 * h
     t_fix = gnss.t[fixes] - t_a
@@ -1048,8 +1054,14 @@ def _fit_track(
         u = u + dx[6:9]
         if _norm(dx[3:6]) < 1e-12 and _norm(dx[6:9]) < 1e-9:
             break
+    # a fit clearly worse than its sigmas say (chi-square beyond its 99 % quantile: fixes
+    # noisier than stated, multipath, a sliding vehicle) scales the GNSS sigmas by the
+    # reduced chi-square
+    dof = r.size - 9
+    chi_square = float(r @ (wt * r))
+    misfit = chi_square / dof if chi_square > chi2.ppf(MISFIT_PROBABILITY, dof) else 1.0
     # the covariance with the GNSS sigmas inflated (the crab allowance is a sigma already)
-    wt[: 3 * K] /= SIGMA_INFLATION**2
+    wt[: 3 * K] /= misfit * SIGMA_INFLATION**2
     cov = np.linalg.inv(J.T @ (wt[:, None] * J))
     v0 = C @ u
     Jv = np.hstack([-skew(v0), C])

@@ -440,6 +440,30 @@ def test_flat_track_after_a_rest() -> None:
     assert np.all(np.abs(a.v_n) < 3.0 * a.velocity_sigma)  # still at rest there
 
 
+def test_track_misfit_widens_the_sigma() -> None:
+    """Fixes ten times noisier than their stated sigma: the fit's chi-square (about 100
+    times its degrees of freedom) scales the GNSS sigmas back, and the attitude sigmas come
+    out within a factor of two of those honest sigmas give, instead of ten times too
+    small (the crab allowance, a prior, is not scaled)."""
+    rng = np.random.default_rng(15)
+    imu, gnss, C_nb, earth = _moving_flat(
+        rng,
+        (0.0, 1.0, 70.0),
+        rest_s=0.0,
+        accel=0.2,
+        speed0=8.0,
+        duration=40.0,
+        velocity=False,
+        position_sigma=3.0,
+    )
+    honest = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
+    claimed = dataclasses.replace(gnss, position_sigma=gnss.position_sigma / 10.0)
+    widened = coarse_alignment(imu, claimed, "flat", earth, NAV_MODEL)
+    ratio = widened.attitude_sigma / honest.attitude_sigma
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    assert np.all(np.abs(_attitude_error(widened, C_nb)) < 3.0 * widened.attitude_sigma)
+
+
 # --- errors ----------------------------------------------------------------------------------
 
 
