@@ -267,6 +267,10 @@ class InitialState:
         One line for a user: what was done and why (empty: ``method`` says it).
     sensors : SensorEstimates, optional
         Starting sensor estimates; None starts them at zero.
+    correlation : ndarray, shape (9, 9), optional
+        Correlation of the attitude, velocity and position errors (in that order, each
+        north-east-down), as a fit finds them (a heading error goes with a velocity
+        error across the track); None: uncorrelated.
     """
 
     index: int
@@ -280,11 +284,19 @@ class InitialState:
     method: str
     description: str = ""
     sensors: SensorEstimates | None = None
+    correlation: FloatArray | None = None
 
     @property
     def summary(self) -> str:
         """The one line a result records."""
         return self.description or self.method
+
+    def covariance(self) -> FloatArray:
+        """Covariance of the attitude, velocity and position errors, shape (9, 9), SI."""
+        sigma = np.concatenate([self.attitude_sigma, self.velocity_sigma, self.position_sigma])
+        R = np.eye(9) if self.correlation is None else self.correlation
+        out: FloatArray = sigma[:, None] * R * sigma[None, :]
+        return out
 
 
 # --- the parts of the stated sensor model that bound an alignment ----------------------------
@@ -1066,6 +1078,14 @@ def _fit_track(
     v0 = C @ u
     Jv = np.hstack([-skew(v0), C])
     cov_v = Jv @ cov[3:9, 3:9] @ Jv.T
+    # attitude, velocity and position errors from (p0, rotation, u)
+    A = np.zeros((9, 9))
+    A[0:3, 3:6] = np.eye(3)
+    A[3:6, 3:9] = Jv
+    A[6:9, 0:3] = np.eye(3)
+    nav_cov = A @ cov @ A.T
+    d = np.sqrt(np.diag(nav_cov))
+    correlation = nav_cov / np.outer(d, d)
 
     T = t_last
     att = np.sqrt(np.diag(cov[3:6, 3:6]))
@@ -1100,6 +1120,7 @@ def _fit_track(
         position_sigma=position_sigma,
         method="gnss-track",
         description=description,
+        correlation=correlation,
     )
 
 

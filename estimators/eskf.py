@@ -298,9 +298,10 @@ class Eskf:
         self.nav[6:10] = init.q_nb
         self.sensors = init.sensors or SensorEstimates()
         P = np.zeros((n, n))
-        P[L.slice("attitude"), L.slice("attitude")] = np.diag(np.square(init.attitude_sigma))
-        P[L.slice("velocity"), L.slice("velocity")] = np.diag(np.square(init.velocity_sigma))
-        P[L.slice("position"), L.slice("position")] = np.diag(np.square(init.position_sigma))
+        nav = np.concatenate(
+            [np.arange(n)[L.slice(b)] for b in ("attitude", "velocity", "position")]
+        )
+        P[np.ix_(nav, nav)] = init.covariance()
         P[9:, 9:] = np.diag(np.square(model.prior_sigma))
         self.P = P
         self.x = np.zeros(n)

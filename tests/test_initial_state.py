@@ -388,6 +388,13 @@ def test_alignment_in_motion_from_sparse_fixes(
         assert np.all(np.abs(truth.velocity_n[k] - a.v_n) < 3.0 * a.velocity_sigma)
         d = ev.errors("wgs84", truth, np.array([a.t]), a.position[None], a.v_n[None], a.q_nb[None])
         assert np.all(np.abs(d["position"][0]) < 3.0 * a.position_sigma)
+        # the fit's correlations go to the filter: heading with the horizontal velocity
+        # (the crab allowance trades one for the other)
+        R = a.correlation
+        assert R is not None
+        np.testing.assert_allclose(np.diag(R), 1.0)
+        assert np.linalg.eigvalsh(R).min() > -1e-9
+        assert np.abs(R[2, 3:5]).max() > 0.5
         r = run_eskf(src, config, initial=a)
     assert r.ok, r.reason
     assert r.counts["rejected"] == {}
