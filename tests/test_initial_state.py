@@ -418,3 +418,41 @@ def test_track_too_slow_is_refused() -> None:
     gnss = GnssStream(tg, rng.normal(0.0, 1.0, (tg.size, 3)), np.full((tg.size, 3), 1.0))
     with pytest.raises(DataError, match=r"GNSS track \(positions only, 8 fixes.*never averages"):
         coarse_alignment(ImuChunk(t, dtheta, dv), gnss, "flat", FlatEarth(), SensorModel())
+
+
+def test_stated_position_alone_serves_a_static_alignment(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """At rest on WGS-84 without GNSS: --initial-position alone states where, the
+    estimator gyrocompasses there (the gyros read the Earth rate at that latitude)."""
+    from flexobs.models.earth import Wgs84
+
+    lat, lon, hgt = 37.46, 126.44, 30.0
+    earth = Wgs84()
+    n = round(120.0 * RATE)
+    t = np.arange(1, n + 1) / RATE
+    C_nb = euler_to_dcm(*np.radians(ATTITUDE_DEG))
+    w_b = C_nb.T @ earth.earth_rate_n(math.radians(lat))
+    f_b = C_nb.T @ -earth.gravity_n(math.radians(lat), hgt)
+    rng = np.random.default_rng(7)
+    w = w_b + 0.002 * units.DEG_PER_SQRT_HR * math.sqrt(RATE) * rng.standard_normal((n, 3))
+    a = f_b + 10.0 * units.MICRO_G_PER_SQRT_HZ * math.sqrt(RATE) * rng.standard_normal((n, 3))
+    csv = tmp_path / "rest.csv"
+    with csv.open("w") as fh:
+        fh.write("t,wx,wy,wz,ax,ay,az\n")
+        np.savetxt(fh, np.column_stack([t, w, a]), delimiter=",", fmt="%.15g")
+    data = tmp_path / "rest.h5"
+    code, _, err = _run(
+        ["import", str(csv), "-o", str(data), "--initial-position", str(lat), str(lon), "30"],
+        capsys,
+    )
+    assert code == 0, err
+    with open_dataset(data) as ds:
+        s = ds.info.initial
+        assert s is not None and s.q_nb is None
+        a0 = initial_state(ds, load_config(None, {}), 1.0 / RATE)
+    assert a0.method == "static"
+    np.testing.assert_allclose(a0.position, [math.radians(lat), math.radians(lon), hgt])
+    err = dcm_to_rotvec(C_nb @ quat_to_dcm(a0.q_nb).T)
+    assert np.all(np.abs(err) < 3.0 * a0.attitude_sigma)
+    assert a0.attitude_sigma[2] < math.radians(0.5)
