@@ -421,6 +421,49 @@ def test_flat_track_only() -> None:
     assert np.all(np.abs(a.v_n - v_true) < 3.0 * a.velocity_sigma)
 
 
+def test_flat_track_after_a_rest() -> None:
+    """At rest for 45 s (flat frame: no heading from the gyros), then 1 m/s^2 straight,
+    positions only (1.5 m, 1 Hz): the track window moves to the first fix from which
+    the 30 s of fixes average more than 3 m/s along 10-s chords (t = 29 s: 98 m in 30 s),
+    and the state is found there, at rest still: the heading comes from the acceleration
+    along the body x axis. Measured: heading 1.4 deg (stated 2.7 deg), tilt 0.05 deg."""
+    rng = np.random.default_rng(14)
+    imu, gnss, C_nb, earth = _moving_flat(
+        rng, (1.0, -2.0, 123.0), rest_s=45.0, accel=1.0, speed0=0.0, duration=90.0, velocity=False
+    )
+    a = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
+    assert a.method == "gnss-track" and 20.0 <= a.t <= 45.0
+    assert imu.t[a.index - 1] == pytest.approx(a.t)
+    err = _attitude_error(a, C_nb)
+    assert np.all(np.abs(err) < 3.0 * a.attitude_sigma)
+    assert a.attitude_sigma[2] < 3.5 * units.DEG
+    assert np.all(np.abs(a.v_n) < 3.0 * a.velocity_sigma)  # still at rest there
+
+
+def test_track_misfit_widens_the_sigma() -> None:
+    """Fixes ten times noisier than their stated sigma: the fit's chi-square (about 100
+    times its degrees of freedom) scales the GNSS sigmas back, and the attitude sigmas come
+    out within a factor of two of those honest sigmas give, instead of ten times too
+    small (the crab allowance, a prior, is not scaled)."""
+    rng = np.random.default_rng(15)
+    imu, gnss, C_nb, earth = _moving_flat(
+        rng,
+        (0.0, 1.0, 70.0),
+        rest_s=0.0,
+        accel=0.2,
+        speed0=8.0,
+        duration=40.0,
+        velocity=False,
+        position_sigma=3.0,
+    )
+    honest = coarse_alignment(imu, gnss, "flat", earth, NAV_MODEL)
+    claimed = dataclasses.replace(gnss, position_sigma=gnss.position_sigma / 10.0)
+    widened = coarse_alignment(imu, claimed, "flat", earth, NAV_MODEL)
+    ratio = widened.attitude_sigma / honest.attitude_sigma
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    assert np.all(np.abs(_attitude_error(widened, C_nb)) < 3.0 * widened.attitude_sigma)
+
+
 # --- errors ----------------------------------------------------------------------------------
 
 
