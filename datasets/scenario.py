@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from flexobs.errors import DataError
 from flexobs.tomlconfig import parse_override as parse_override
-from flexobs.tomlconfig import read_toml, validate
+from flexobs.tomlconfig import read_text_file, read_toml, validate
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -241,10 +241,7 @@ def _resolve(data: dict[str, Any], source: str, seen: tuple[str, ...] = ()) -> d
     path = Path(parent)
     if path.suffix == ".toml" or path.exists():
         base_source = str(path)
-        try:
-            base_text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise DataError(exc.strerror or "cannot read", file=path) from None
+        base_text = read_text_file(path)
     else:
         base_source, base_text = f"{parent} (built-in)", builtin_text(parent)
     base = _resolve(read_toml(base_text, base_source), base_source, (*seen, parent))
@@ -265,10 +262,7 @@ def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> tuple[Sc
     """A scenario by built-in name or TOML file path, with its text."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise DataError(exc.strerror or "cannot read", file=path) from None
+        text = read_text_file(path)
         return parse(text, str(path), overrides), text
     text = builtin_text(name_or_path)
     return parse(text, f"{name_or_path} (built-in)", overrides), text

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -24,7 +23,7 @@ from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
 from flexobs.models.sensors import AccelSpec, GyroSpec
-from flexobs.tomlconfig import read_toml, validate
+from flexobs.tomlconfig import read_text_file, read_toml, validate
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -193,12 +192,8 @@ def load_config(path: str | None, overrides: Mapping[str, Any] | None = None) ->
     """The configuration from a TOML file (or the defaults) with ``--set`` overrides."""
     if path is None:
         return validate(EskfConfig, {}, "configuration", dict(overrides or {}))
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DataError(exc.strerror or "cannot read", file=p) from None
-    return validate(EskfConfig, read_toml(text, str(p)), str(p), dict(overrides or {}))
+    text = read_text_file(path)
+    return validate(EskfConfig, read_toml(text, str(path)), str(path), dict(overrides or {}))
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,9 @@ naming the file and the key.
 
 from __future__ import annotations
 
+import os
 import tomllib
+from pathlib import Path
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
@@ -27,6 +29,18 @@ def format_loc(loc: tuple[int | str, ...]) -> str:
         else:
             out += ("." if out else "") + part
     return out
+
+
+def read_text_file(path: str | os.PathLike[str]) -> str:
+    """The UTF-8 text of a file (a TOML file); an unreadable or binary one is a DataError."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataError(exc.strerror or "cannot read", file=os.fspath(path)) from None
+    except UnicodeDecodeError as exc:
+        raise DataError(
+            f"not UTF-8 text (byte {exc.start}): not a TOML file", file=os.fspath(path)
+        ) from None
 
 
 def read_toml(text: str, source: str) -> dict[str, Any]:

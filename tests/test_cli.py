@@ -201,3 +201,21 @@ def test_a_read_only_output_folder_is_one_line(
         assert code == 0 and err == ""
     else:
         assert code == 2 and err == f"flexobs: error: {tmp_path}/x.h5: Permission denied\n"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "{binary}", "-o", "{tmp}/x.h5"],
+        ["estimate", "{tmp}/missing.h5", "--config", "{binary}", "-o", "{tmp}/r.h5"],
+    ],
+)
+def test_a_binary_file_given_as_toml_is_one_line(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    binary = tmp_path / "run.h5"
+    binary.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)))
+    code = main([a.format(binary=binary, tmp=tmp_path) for a in argv])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err == f"flexobs: error: {binary}: not UTF-8 text (byte 0): not a TOML file\n"
