@@ -126,6 +126,9 @@ _PROBE_SECONDS: Final = 1.0
 _PROBE_ROWS: Final = 1 << 16
 """Rows at the start of the log whose steps set the rate (all of a shorter log)."""
 
+_SPREAD_ROWS: Final = 1 << 16
+"""At most this many samples made at a time when an increment is spread over a gap."""
+
 _SPAN_TOL_STEPS: Final = 1e-3
 """Slack of the GNSS-in-IMU-span check, in nominal steps (as the data-set reader)."""
 
@@ -946,23 +949,44 @@ class _Converter:
             g, a = g / covered, a / covered
         return g, a
 
-    def samples(self, t: FloatArray, steps: FloatArray, g: FloatArray, a: FloatArray) -> ImuChunk:
+    def samples(
+        self, t: FloatArray, steps: FloatArray, g: FloatArray, a: FloatArray
+    ) -> Iterator[ImuChunk]:
         """The data-set samples of rows at times ``t`` with steps ``steps`` and columns, in
-        SI (:meth:`si`), ``g`` and ``a``."""
+        SI (:meth:`si`), ``g`` and ``a``: in chunks of at most the rows plus
+        :data:`_SPREAD_ROWS`, however long a gap an increment is spread over."""
         t = np.ascontiguousarray(t)
         if self.layout.form == "rates":
             covered = self.intervals(steps)[:, None]
-            return ImuChunk(t, g * covered, a * covered)
+            yield ImuChunk(t, g * covered, a * covered)
+            return
         spread = (steps > self.max_step) if self.mode == "cover" else np.zeros(t.shape[0], bool)
         if not spread.any():
-            return ImuChunk(t, g, a)
+            yield ImuChunk(t, g, a)
+            return
         counts = np.where(spread, np.rint(steps / self.step), 1.0).astype(np.int64)
+        if int(counts.sum()) > t.shape[0] + _SPREAD_ROWS:  # long gaps: one at a time
+            lo = 0
+            for k in np.flatnonzero(spread).tolist():
+                if k > lo:
+                    yield ImuChunk(t[lo:k], g[lo:k], a[lo:k])
+                c = int(counts[k])
+                for j0 in range(0, c, _SPREAD_ROWS):
+                    share = np.arange(j0 + 1, min(c, j0 + _SPREAD_ROWS) + 1) / c
+                    ones = np.ones((share.shape[0], 1))
+                    yield ImuChunk(
+                        t[k] - steps[k] * (1.0 - share), ones * (g[k] / c), ones * (a[k] / c)
+                    )
+                lo = k + 1
+            if lo < t.shape[0]:
+                yield ImuChunk(t[lo:], g[lo:], a[lo:])
+            return
         rep = np.repeat(np.arange(t.shape[0]), counts)
         first = np.cumsum(counts) - counts
         share = (np.arange(rep.shape[0]) - first[rep] + 1) / counts[rep]
         t_out = t[rep] - np.where(counts[rep] > 1, steps[rep] * (1.0 - share), 0.0)
         n = counts[rep, None].astype(np.float64)
-        return ImuChunk(t_out, g[rep] / n, a[rep] / n)
+        yield ImuChunk(t_out, g[rep] / n, a[rep] / n)
 
 
 class _GapCounter:
@@ -1189,11 +1213,11 @@ def _write_imu(
         g, a = converter.si(block)
         w_norm = np.linalg.norm(converter.rates(steps, g, a)[0], axis=1)
         counter.observe(steps, block.lines, w_norm, np.linalg.norm(a, axis=1))
-        chunk = converter.samples(t, steps, g, a)
-        writer.append_imu(chunk)
-        if t_prev is None:
-            t_first = float(chunk.t[0])
-        n += len(chunk)
+        for chunk in converter.samples(t, steps, g, a):
+            writer.append_imu(chunk)
+            if n == 0:
+                t_first = float(chunk.t[0])
+            n += len(chunk)
         t_prev = float(t[-1])
     assert t_prev is not None  # the probed start has two rows or more
     return _Written(n, t_first, t_prev)

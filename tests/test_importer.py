@@ -687,3 +687,25 @@ def test_increments_after_a_gap_cover_it_or_one_step(tmp_path: Path) -> None:
     summary = import_logs(tmp_path / "acc.csv", tmp_path / "x.h5", options=options)
     assert "hold about the whole gap's worth" in summary.warnings[-1]
     assert "use --increments-after-gap cover" in summary.warnings[-1]
+
+
+def test_an_increment_over_a_long_gap_is_spread_in_bounded_pieces(tmp_path: Path) -> None:
+    """A counter read after 2000 s at 100 Hz: 200 000 samples, made 65536 at a time."""
+    h = 0.01
+    t = np.concatenate([h * np.arange(1, 101), 1.0 + 2000.0 + h * np.arange(0, 100)])
+    dv = np.tile([0.0, 0.0, -G * h], (t.shape[0], 1))
+    dv[100] *= 200000.0  # the row after the gap covers its 200 000 steps
+    dth = np.tile([1e-7, 0.0, 0.0], (t.shape[0], 1))
+    dth[100] *= 200000.0
+    path = write_csv(tmp_path / "imu.csv", increment_columns(t, dth, dv))
+    summary = import_logs(path, tmp_path / "run.h5", options=FLAT)
+    assert summary.samples == 100 + 200000 + 99 and summary.gaps == 1
+    with open_dataset(tmp_path / "run.h5") as ds:
+        assert ds.gaps == [] and ds.imu_count == summary.samples
+        c = ds.read_imu()
+    assert c.t[100 + 199999] == t[100]  # the spread ends at the row's own time
+    np.testing.assert_allclose(np.diff(c.t[99 : 100 + 200000]), h, rtol=1e-6)
+    # the sums of 200 000 equal shares, to their rounding
+    np.testing.assert_allclose(c.dv.sum(axis=0), dv.sum(axis=0), rtol=1e-10)
+    np.testing.assert_allclose(c.dtheta.sum(axis=0), dth.sum(axis=0), rtol=1e-10)
+    np.testing.assert_array_equal(c.dv[150], dv[100] / 200000)
