@@ -376,3 +376,43 @@ def test_plot_output_problems(tmp_path: Path, flat_file: Path) -> None:
     with pytest.raises(UsageError):
         _run("plot", str(flat_file))  # -o is required
     assert not (tmp_path / "q.png").exists()
+
+
+def test_quicklook_of_a_still_unit_draws_without_warnings(tmp_path: Path) -> None:
+    """A unit at rest on WGS-84 with clean sensors: its track spans nanodegrees (full
+    coordinates would need 14 digits a tick), its PSD is zero, and most of its eight phase
+    windows are too short. The figure is drawn with no warning (matplotlib's layout used
+    to give up on it) and says what it cannot show."""
+    import warnings
+
+    n = 4000
+    t = H * np.arange(1, n + 1)
+    info = DatasetInfo(
+        frame="wgs84",
+        imu_rate_hz=RATE_HZ,
+        phases={
+            "rest": [[0.0, 4.0]],
+            **{f"dwell-{k}-in-phase-and-quadrature": [[0.1 * k, 0.1 * k + 0.01]] for k in range(7)},
+        },
+    )
+    tt = np.arange(0.0, 4.001, 0.01)
+    rng = np.random.default_rng(5)
+    pos = np.column_stack(
+        [np.full(tt.size, 0.6536), np.full(tt.size, 2.2166), np.full(tt.size, 40.0)]
+    )
+    pos[:, :2] += rng.normal(0.0, 1e-11, (tt.size, 2))  # millimetres of numerical jitter
+    path = tmp_path / "still.h5"
+    with DatasetWriter(path, info) as w:
+        dv = np.tile([0.0, 0.0, -units.G0 * H], (n, 1))
+        w.append_imu(ImuChunk(t, np.zeros((n, 3)), dv))
+        w.write_truth(
+            Truth(tt, pos, np.zeros((tt.size, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (tt.size, 1)))
+        )
+    with open_dataset(path) as reader, warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = quicklook.quicklook_figure(reader)
+        quicklook.figure_png(fig)
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    # f_x and f_y are exactly zero; f_z, gravity, keeps its rounding after the mean
+    assert texts.count("no vibration (PSD zero)") >= 2
+    assert any(t.startswith("no PSD (too short): dwell-0") for t in texts)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -397,7 +398,9 @@ def _draw_track(ax_track: Any, ax_up: Any, track: Track) -> None:
     ax_track.plot(h[:, 0], h[:, 1], style, lw=1.0, ms=3, color="C0")
     ax_track.plot(h[:1, 0], h[:1, 1], "o", color="C2", label="start")
     ax_track.plot(h[-1:, 0], h[-1:, 1], "s", color="C3", label="end")
-    ax_track.ticklabel_format(useOffset=False)
+    # matplotlib's own offset rule: whole coordinates for a moving vehicle, an offset for
+    # one standing still, whose 14-digit degrees would crowd the axis out of the layout
+    ax_track.ticklabel_format(useOffset=True)
     if track.frame == "wgs84":
         ax_track.set_xlabel("longitude [deg]")
         ax_track.set_ylabel("latitude [deg]")
@@ -423,7 +426,9 @@ def _draw_psds(axes: Any, psds: dict[str, PhasePsd]) -> None:
         for k, (name, p) in enumerate(psds.items()):
             if p.samples == 0:
                 continue
-            keep = p.frequency_hz > 0.0
+            keep = (p.frequency_hz > 0.0) & (p.psd_g2_per_hz[:, j] > 0.0)
+            if not keep.any():  # a constant specific force (a clean log at rest)
+                continue
             label = f"{name} ({p.window[0]:.6g}-{p.window[1]:.6g} s)"
             ax.loglog(
                 p.frequency_hz[keep], p.psd_g2_per_hz[keep, j], lw=0.8, color=f"C{k}", label=label
@@ -441,6 +446,8 @@ def _draw_psds(axes: Any, psds: dict[str, PhasePsd]) -> None:
             ax.grid(alpha=0.3, which="both")
             if j == 0:
                 ax.legend(fontsize=7)
+        elif any(p.samples for p in psds.values()):
+            _message(ax, "no vibration (PSD zero)")
         else:
             _message(ax, "phase windows too short for a PSD")
     skipped = [n for n, p in psds.items() if p.samples == 0]
@@ -448,7 +455,8 @@ def _draw_psds(axes: Any, psds: dict[str, PhasePsd]) -> None:
         axes[-1].text(
             0.98,
             0.02,
-            "no PSD (too short): " + ", ".join(skipped),
+            # wrapped to stay inside its panel, or the layout gives up
+            textwrap.fill("no PSD (too short): " + ", ".join(skipped), 48),
             ha="right",
             va="bottom",
             transform=axes[-1].transAxes,
