@@ -975,9 +975,9 @@ def _fit_track(
     accelerometers' white noise over the window added to each fix) multiplied by
     :data:`SIGMA_INFLATION`, so it carries the fix interval, the span and the curvature
     of the path; a fit whose chi-square exceeds its :data:`MISFIT_PROBABILITY`
-    quantile has its GNSS sigmas scaled by the reduced chi-square. The modelled accelerometer error
-    (tilt, ``b / g``) and gyro error over half the window (attitude), also inflated,
-    are added in quadrature.
+    quantile has its GNSS sigmas scaled by the reduced chi-square. The modelled
+    accelerometer error (tilt, ``b / g``) and gyro error over half the window
+    (attitude), also inflated, are added in quadrature.
     """
     eps = 1e-6 * h
     t_fix = gnss.t[fixes] - t_a
@@ -1026,15 +1026,17 @@ def _fit_track(
     )
     w_fix = 1.0 / sig_fix**2
 
-    # start: levelling on the first second (or the window), the first chord's heading
+    # start: levelling on the first second (or the window), the heading of the first
+    # chord of TRACK_CHORD_S or more (or of the whole track), turned back by the gyros
     n1 = max(1, min(m, round(SUBWINDOW_S / h)))
     roll, pitch = level(V[n1] / tau[n1])
-    chord = y[1] - y[0]
-    t_mid = 0.5 * (t_fix[0] + t_fix[1])
+    k1 = min(int(np.searchsorted(t_fix, t_fix[0] + TRACK_CHORD_S - eps)), t_fix.size - 1)
+    chord = y[k1] - y[0]
+    t_mid = 0.5 * (t_fix[0] + t_fix[k1])
     x_mid = euler_to_dcm(roll, pitch, 0.0) @ quat_to_dcm(q[int(np.searchsorted(tau, t_mid))])[:, 0]
     yaw = math.atan2(chord[1], chord[0]) - math.atan2(x_mid[1], x_mid[0])
     C = euler_to_dcm(roll, pitch, yaw)
-    u = np.array([_norm(chord[:2]) / float(t_fix[1] - t_fix[0]), 0.0, 0.0])
+    u = np.array([_norm(chord[:2]) / float(t_fix[k1] - t_fix[0]), 0.0, 0.0])
     p0 = y[0] - C @ (u * t_fix[0] + P_k[0]) - 0.5 * g_n * t_fix[0] ** 2
 
     K = t_fix.size
