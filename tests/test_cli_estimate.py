@@ -271,3 +271,57 @@ def test_static_alignment_on_wgs84_data(
     r = read_result(result)
     e, sig = r.errors["nav"], r.nav["sigma"]
     assert np.all(np.abs(e["attitude"][:, 2]) < 3 * sig[-e["t"].size :, 2])
+
+
+def _copy_with(src: Path, dst: Path, **streams: object) -> Path:
+    """``src`` with some aiding streams replaced (None: left out)."""
+    from flexobs.datasets.h5io import DatasetWriter, open_dataset
+
+    with open_dataset(src) as ds, DatasetWriter(dst, ds.info) as w:
+        for c in ds.iter_imu():
+            w.append_imu(c)
+        current = {
+            "gnss": ds.gnss,
+            "attitude_reference": ds.attitude_reference,
+            "zero_velocity": ds.zero_velocity,
+            "fixed_position": ds.fixed_position,
+        }
+        current.update(streams)
+        for name, stream in current.items():
+            if stream is not None:
+                getattr(w, f"write_{name}")(stream)
+        if ds.truth is not None:
+            w.write_truth(ds.truth)
+    return dst
+
+
+@pytest.mark.parametrize("case", ["empty GNSS", "one GNSS fix", "empty zero velocity"])
+def test_odd_but_valid_streams_go_through_every_command(
+    case: str, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Streams the format allows but no simulation writes: each command reads them."""
+    from flexobs.datasets.data import GnssStream, ZeroVelocityStream
+    from flexobs.datasets.h5io import open_dataset
+
+    with open_dataset(data) as ds:
+        fixed = ds.fixed_position
+        zv = ds.zero_velocity
+    assert fixed is not None and zv is not None
+    if case == "empty zero velocity":
+        empty = ZeroVelocityStream(zv.t[:0], zv.sigma[:0])
+        odd = _copy_with(data, tmp_path / "odd.h5", zero_velocity=empty)
+    else:
+        k = slice(0, 0) if case == "empty GNSS" else slice(5, 6)
+        gnss = GnssStream(fixed.t[k], fixed.position[k], np.full((len(fixed.t[k]), 3), 0.5))
+        odd = _copy_with(data, tmp_path / "odd.h5", gnss=gnss)
+    result = tmp_path / "r.h5"
+    for argv in (
+        ["info", str(odd)],
+        ["plot", str(odd), "-o", str(tmp_path / "d.png")],
+        ["estimate", str(odd), "-o", str(result)],
+        ["export", str(result), "--csv", str(tmp_path / "r.csv")],
+        ["plot", str(result), "-o", str(tmp_path / "r.png")],
+    ):
+        code, _, err = _run(argv, capsys)
+        assert code == 0 and "Traceback" not in err, (argv, err)
+    assert read_result(result).attrs["status"] == "ok"
