@@ -4,15 +4,21 @@ The data set is made once; each filter then runs in a fresh process, so its
 peak resident memory is its own. The baseline is the plain 15-state filter
 on the same data in the same run; the target for the flexure-augmented
 21-state filter is at most 1.3 times its cost.
+
+With ``FLEXOBS_BENCH_BASELINE=<git revision>`` in the environment the
+21-state run is also timed with the package as it was at that revision, on
+the same data, alternating with the current code: the ratio says whether a
+change made the filter slower.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 from pathlib import Path
 
-from benchmarks.common import Figure, run_python
+from benchmarks.common import Figure, package_tree, run_python
 
 _DATA = r"""
 import sys
@@ -43,18 +49,48 @@ print(json.dumps({"filter": filtered, "total": total, "peak_mib": peak, "status"
 """
 
 
-def _filter(path: str, states: list[str], repeats: int = 3) -> dict[str, float]:
-    runs = [json.loads(run_python(_FILTER, path, json.dumps(states))) for _ in range(repeats)]
-    runs.sort(key=lambda r: r["total"])
+def _median(runs: list[dict[str, float]]) -> dict[str, float]:
+    runs = sorted(runs, key=lambda r: r["total"])
     return runs[len(runs) // 2]
 
 
+def _filter(path: str, states: list[str], repeats: int = 3) -> dict[str, float]:
+    return _median(
+        [json.loads(run_python(_FILTER, path, json.dumps(states))) for _ in range(repeats)]
+    )
+
+
+def _against(path: str, ref: str, tmp: str, repeats: int = 3) -> list[Figure]:
+    """The 21-state filter, current code and revision ``ref`` alternately."""
+    tree = package_tree(ref, Path(tmp) / "baseline")
+    states = json.dumps(["beta"])
+    now, then = [], []
+    for _ in range(repeats):
+        now.append(json.loads(run_python(_FILTER, path, states)))
+        then.append(json.loads(run_python(_FILTER, path, states, path=tree)))
+    a, b = _median(now), _median(then)
+    return [
+        Figure(
+            "one hour at 2 kHz, ESKF + RTS, 21 states, this revision",
+            a["total"],
+            "s",
+            f"revision {ref}",
+            a["total"] / b["total"],
+            f"alternating runs; filter alone {a['filter']:.1f} s against {b['filter']:.1f} s "
+            f"(ratio {a['filter'] / b['filter']:.2f})",
+        ),
+        Figure(f"one hour at 2 kHz, ESKF + RTS, 21 states, revision {ref}", b["total"], "s"),
+    ]
+
+
 def run() -> list[Figure]:
+    ref = os.environ.get("FLEXOBS_BENCH_BASELINE")
     with tempfile.TemporaryDirectory(dir=Path(__file__).parent) as tmp:
         path = str(Path(tmp) / "hour.h5")
         run_python(_DATA, "1.0", path)
         plain = _filter(path, [])
         flexure = _filter(path, ["beta"])
+        against = _against(path, ref, tmp) if ref else []
     ratio = flexure["total"] / plain["total"]
     return [
         Figure(
@@ -74,4 +110,5 @@ def run() -> list[Figure]:
             note=f"filter alone {plain['filter']:.1f} s",
         ),
         Figure("  peak resident memory", plain["peak_mib"], "MiB"),
+        *against,
     ]

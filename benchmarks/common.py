@@ -5,12 +5,14 @@ from __future__ import annotations
 import os
 import platform
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -85,10 +87,48 @@ def extended_flight(hours: float) -> tuple[Any, str]:
     return sc.Scenario.model_validate(data), text
 
 
-def run_python(code: str, *args: str) -> str:
-    """Run ``code`` in a fresh interpreter (its own peak memory); its last line of stdout."""
+def run_python(code: str, *args: str, path: str | None = None) -> str:
+    """Run ``code`` in a fresh interpreter (its own peak memory); its last line of stdout.
+
+    ``path``, when given, goes first on ``PYTHONPATH``: a tree from
+    :func:`package_tree` then stands in for the installed package.
+    """
+    env = None
+    if path is not None:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([path, os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run(
-        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, env=env
     )
     lines = proc.stdout.strip().splitlines()
     return lines[-1] if lines else ""
+
+
+_PACKAGE_DIRS = {
+    "flexobs": "flexobs",
+    "models": "flexobs/models",
+    "datasets": "flexobs/datasets",
+    "estimators": "flexobs/estimators",
+    "experiments": "flexobs/experiments",
+}
+"""Source directory -> package directory, as ``[tool.setuptools.package-dir]`` maps them."""
+
+
+def package_tree(ref: str, into: Path) -> str:
+    """The ``flexobs`` package as it was at git revision ``ref``, laid out under ``into``.
+
+    For timing the current code against an earlier revision in the same run;
+    returns the directory to put on ``PYTHONPATH``.
+    """
+    repo = Path(__file__).resolve().parent.parent
+    src = into / "src"
+    src.mkdir(parents=True)
+    archive = subprocess.run(
+        ["git", "-C", str(repo), "archive", ref, *_PACKAGE_DIRS],
+        capture_output=True,
+        check=True,
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    root = into / "tree"
+    for source, target in _PACKAGE_DIRS.items():
+        shutil.copytree(src / source, root / target)
+    return str(root)

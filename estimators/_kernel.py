@@ -156,7 +156,7 @@ def _gravity(lat: float, h: float) -> tuple[float, float]:
 
 
 @numba.njit(cache=True)
-def propagate(
+def advance_stretch(
     flat: bool,
     gravity_flat: float,
     T: float,
@@ -186,9 +186,10 @@ def propagate(
         Flat frame (constant gravity ``gravity_flat``, no Earth or transport rate).
     T : float
         Navigation interval, s.
-    nav : ndarray, shape (14,)
+    nav : ndarray, shape (NAV_SIZE,)
         In/out: position (3), ``v_n`` (3), ``q_nb`` (4, scalar-last), the
-        velocity of the previous epoch (3) and a flag (1) saying it exists.
+        velocity of the previous epoch (3) and a flag (1) saying it exists
+        (:class:`flexobs.estimators.state.NavVector`).
     phi, dv_b, dp_b : ndarray, shape (m, 3)
         Compensated navigation increments (``dp_b`` in metres).
     reg : ndarray, shape (m, 3)

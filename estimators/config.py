@@ -159,9 +159,9 @@ class FilterModel:
     layout : StateLayout
     arw, vrw : float
         rad/sqrt(s), (m/s)/sqrt(s).
-    prior_sigma : ndarray, shape (n - 9,)
+    prior_sigma : ndarray, shape (layout.sensor_size,)
         Prior 1-sigma of the sensor states.
-    random_walk : ndarray, shape (n - 9,)
+    random_walk : ndarray, shape (layout.sensor_size,)
         Random-walk PSD of the sensor states, unit^2/s (biases; zero for constants).
     """
 
@@ -239,13 +239,13 @@ def resolve_model(config: EskfConfig, grade: Mapping[str, Any]) -> FilterModel:
         ),
     }
     sigma, rw = [], []
-    for b in layout.blocks[3:]:
+    for b in layout.sensor_blocks:
         s, q = per_block[b.name]
         sigma += [s] * b.size
         rw += [q] * b.size
     prior = np.array(sigma)
     if np.any(prior <= 0.0):
-        name = layout.names[9 + int(np.argmax(prior <= 0.0))]
+        name = layout.names[layout.sensors][int(np.argmax(prior <= 0.0))]
         raise DataError(
             "prior sigma is zero (the sensor grade states no such error); set it in "
             "[noise] or drop the state block",

@@ -1,21 +1,25 @@
 r"""Error-state Kalman filter of a strapdown INS augmented with the flexure coefficients.
 
-Two rates. The kHz stage (:func:`~flexobs.estimators.imu_model.compensate`,
-array code) applies the current sensor estimates to the raw samples and forms
-the navigation-rate increments and the flexure regressors ``Phi_i``. The
-navigation rate (:mod:`flexobs.estimators._kernel`, compiled) advances the
-strapdown solution and accumulates the error transition ``Phi`` and process
-noise ``Q`` of every step. At each *filter epoch* (every measurement, and at
-least every ``filter.epoch_interval_s``) filterpy predicts the covariance over
-the stretch with the accumulated ``Phi`` and ``Q`` (the product of the
-per-step transitions, so the same discrete system as predicting at every
-step) and applies the measurement updates in Joseph form; the estimate is
-fed back into the navigation solution and the sensor estimates (closed
-loop) and the error state reset to zero.
+A back end over the prepared problem of :mod:`flexobs.estimators.problem`.
+Two rates. The front end's kHz stage (:meth:`~flexobs.estimators.problem.KhzStage.next`)
+applies the filter's *current* sensor estimates to the raw samples and forms
+the navigation-rate increments and the flexure regressors ``Phi_i``: the
+filter is closed loop. The navigation rate
+(:mod:`flexobs.estimators._kernel`, compiled) advances the strapdown solution
+and accumulates the error transition ``Phi`` and process noise ``Q`` of every
+step. At each *filter epoch* (every measurement, and at least every
+``filter.epoch_interval_s``) filterpy predicts the covariance over the stretch
+with the accumulated ``Phi`` and ``Q`` (the product of the per-step
+transitions, so the same discrete system as predicting at every step) and
+applies the measurement updates in Joseph form; the estimate is fed back into
+the navigation solution and the sensor estimates and the error state reset to
+zero.
 
-The data come through :class:`DataSource`, which a data set file
-(:class:`flexobs.datasets.h5io.DatasetReader`) satisfies; the filter does not
-know whether they were simulated or imported.
+The run loop (:func:`run`) is split along its seams: :class:`Eskf` holds the
+filter state (predict, innovation, update, feedback); :class:`Gate` decides
+which innovations are used; :class:`InnovationLogs` records them;
+:class:`Watchdog` decides whether the run has failed, and why;
+:class:`_Recorder` assembles the :class:`EskfResult`.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from filterpy.kalman import predict as kf_predict
@@ -31,73 +35,24 @@ from filterpy.kalman import update as kf_update
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from flexobs.datasets.data import (
-    AttitudeStream,
-    DatasetInfo,
-    FixedPositionStream,
-    GnssStream,
-    ImuChunk,
-    Truth,
-    ZeroVelocityStream,
-)
-from flexobs.datasets.errors import DataError
 from flexobs.estimators import measurements as meas
-from flexobs.estimators.alignment import coarse_alignment
-from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
-from flexobs.estimators.imu_model import SensorEstimates, compensate
-from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.config import EskfConfig, WatchdogSection
+from flexobs.estimators.imu_model import SensorEstimates
+from flexobs.estimators.problem import (
+    DataSource,
+    InitialState,
+    Intervals,
+    Observation,
+    Problem,
+    prepare,
+)
+from flexobs.estimators.propagation import correct_nav, noise_vector, propagate_stretch
+from flexobs.estimators.state import NAV, NAV_ERROR_SIZE, NAV_SIZE, NAV_SOLUTION_SIZE, StateLayout
 from flexobs.models import units
-from flexobs.models.attitude import CONING_ALGORITHMS
-from flexobs.models.earth import EarthModel, FlatEarth, Wgs84
+from flexobs.models.earth import EarthModel
 from flexobs.models.rotations import quat_to_dcm, skew
 
 FloatArray = NDArray[np.float64]
-
-READ_ROWS = 1 << 17
-"""IMU samples read from the source at a time."""
-
-
-class DataSource(Protocol):
-    """What a filter reads: a data set, simulated or imported."""
-
-    @property
-    def info(self) -> DatasetInfo: ...
-    @property
-    def imu_count(self) -> int: ...
-    @property
-    def gaps(self) -> list[tuple[int, float, float]]: ...
-    def read_imu(self, start: int = 0, stop: int | None = None) -> ImuChunk: ...
-    @property
-    def gnss(self) -> GnssStream | None: ...
-    @property
-    def attitude_reference(self) -> AttitudeStream | None: ...
-    @property
-    def zero_velocity(self) -> ZeroVelocityStream | None: ...
-    @property
-    def fixed_position(self) -> FixedPositionStream | None: ...
-    @property
-    def truth(self) -> Truth | None: ...
-
-
-@dataclass(frozen=True)
-class InitialState:
-    """Where the filter starts: the state after IMU sample ``index - 1`` and its 1-sigma.
-
-    ``index`` is the first IMU sample the filter uses (0: the whole log).
-    Sensor estimates start at zero unless ``sensors`` gives them.
-    """
-
-    index: int
-    t: float
-    position: FloatArray
-    v_n: FloatArray
-    q_nb: FloatArray
-    attitude_sigma: FloatArray
-    velocity_sigma: FloatArray
-    position_sigma: FloatArray
-    method: str
-    sensors: SensorEstimates | None = None
 
 
 @dataclass
@@ -119,6 +74,26 @@ class InnovationLog:
             "nis": np.array(self.nis, dtype=float),
             "accepted": np.array(self.accepted, dtype=bool),
         }
+
+
+class InnovationLogs:
+    """The innovation log of every aiding stream, in the order streams first appear."""
+
+    def __init__(self) -> None:
+        self.streams: dict[str, InnovationLog] = {}
+
+    def record(
+        self, stream: str, t: float, y: FloatArray, sigma: FloatArray, nis: float, accepted: bool
+    ) -> None:
+        log = self.streams.setdefault(stream, InnovationLog())
+        log.t.append(t)
+        log.y.append(y)
+        log.sigma.append(sigma)
+        log.nis.append(nis)
+        log.accepted.append(accepted)
+
+    def arrays(self) -> dict[str, dict[str, FloatArray]]:
+        return {name: log.arrays() for name, log in self.streams.items()}
 
 
 @dataclass
@@ -158,327 +133,125 @@ class EskfResult:
         return self.status == "ok"
 
     def final_parameters(self, smoothed: bool = False) -> tuple[FloatArray, FloatArray]:
-        """Sensor estimates and 1-sigma at the end (or smoothed at the start), SI, (n - 9,)."""
+        """Sensor estimates and their 1-sigma at the last epoch, SI, shape (layout.sensor_size,).
+
+        ``smoothed=True`` takes them from the RTS solution when there is one.
+        """
+        sensors = self.layout.sensors
         if smoothed and self.smoothed is not None:
-            return self.smoothed["params"][0], self.smoothed["sigma"][0, 9:]
-        return self.epoch_params[-1], self.epoch_sigma[-1, 9:]
+            return self.smoothed["params"][-1], self.smoothed["sigma"][-1, sensors]
+        return self.epoch_params[-1], self.epoch_sigma[-1, sensors]
 
 
-class _Feed:
-    """IMU samples in order with gaps bridged, taken in runs of any length.
+@dataclass(frozen=True)
+class Innovation:
+    """An innovation before the gate: NIS (inf when ``S`` is not positive definite) and
+    the innovation 1-sigma ``sqrt(diag S)``, shape (d,)."""
 
-    A gap of ``g`` missing samples is bridged by ``g`` samples equal to the
-    mean of its two neighbours, each flagged so the filter inflates its noise.
-    """
-
-    def __init__(self, src: DataSource, start: int, h: float) -> None:
-        self.src, self.h = src, h
-        self.pos = start
-        self.n = src.imu_count
-        self.gaps = {k: round((b - a) / h) - 1 for k, a, b in src.gaps if k > start}
-        self.filled = 0
-        self._buf: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-        self._have = 0
-        self._last: tuple[FloatArray, FloatArray] | None = None
-
-    def _read(self) -> bool:
-        if self.pos >= self.n:
-            return False
-        stop = min(self.n, self.pos + READ_ROWS)
-        c = self.src.read_imu(self.pos, stop)
-        parts_d, parts_u, parts_f = [], [], []
-        lo = 0
-        for k in sorted(g for g in self.gaps if self.pos <= g < stop):
-            i = k - self.pos
-            missing = self.gaps[k]
-            prev_d = c.dtheta[i - 1] if i > 0 else self._last[0]  # type: ignore[index]
-            prev_u = c.dv[i - 1] if i > 0 else self._last[1]  # type: ignore[index]
-            parts_d += [c.dtheta[lo:i], np.tile(0.5 * (prev_d + c.dtheta[i]), (missing, 1))]
-            parts_u += [c.dv[lo:i], np.tile(0.5 * (prev_u + c.dv[i]), (missing, 1))]
-            parts_f += [np.zeros(i - lo), np.ones(missing)]
-            self.filled += missing
-            lo = i
-        parts_d.append(c.dtheta[lo:])
-        parts_u.append(c.dv[lo:])
-        parts_f.append(np.zeros(len(c) - lo))
-        d, u, f = np.concatenate(parts_d), np.concatenate(parts_u), np.concatenate(parts_f)
-        self._last = (c.dtheta[-1], c.dv[-1])
-        self._buf.append((d, u, f))
-        self._have += d.shape[0]
-        self.pos = stop
-        return True
-
-    def available(self) -> int:
-        """Samples left, counting the bridged ones."""
-        ahead = sum(g for k, g in self.gaps.items() if k >= self.pos)
-        return self._have + (self.n - self.pos) + ahead
-
-    def take(self, count: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        while self._have < count and self._read():
-            pass
-        if self._have < count:
-            raise ValueError("not enough IMU samples")
-        out_d, out_u, out_f, need = [], [], [], count
-        while need:
-            d, u, f = self._buf[0]
-            k = min(need, d.shape[0])
-            out_d.append(d[:k])
-            out_u.append(u[:k])
-            out_f.append(f[:k])
-            if k == d.shape[0]:
-                self._buf.pop(0)
-            else:
-                self._buf[0] = (d[k:], u[k:], f[k:])
-            need -= k
-        self._have -= count
-        if len(out_d) == 1:
-            return out_d[0], out_u[0], out_f[0]
-        return np.concatenate(out_d), np.concatenate(out_u), np.concatenate(out_f)
-
-
-@dataclass
-class _Aiding:
-    """One measurement due at a filter epoch."""
-
-    t: float
-    stream: str
-    row: int
-
-
-def _schedule(
-    src: DataSource, config: EskfConfig, t0: float, T: float, steps: int
-) -> tuple[dict[int, list[_Aiding]], dict[str, int], dict[str, int]]:
-    """Measurements by the navigation step at whose end they are applied.
-
-    Also returns, per stream, how many fall outside the navigated span and how
-    many the configured outages withhold.
-    """
-    out: dict[int, list[_Aiding]] = {}
-    skipped: dict[str, int] = {}
-    withheld: dict[str, int] = {}
-    a = config.aiding
-    streams: list[tuple[str, FloatArray | None]] = []
-    g = src.gnss
-    if g is not None:
-        if a.gnss_position:
-            streams.append(("gnss_position", g.t))
-        if a.gnss_velocity and g.velocity is not None:
-            streams.append(("gnss_velocity", g.t))
-    for name, enabled, stream in (
-        ("attitude", a.attitude, src.attitude_reference),
-        ("zero_velocity", a.zero_velocity, src.zero_velocity),
-        ("fixed_position", a.fixed_position, src.fixed_position),
-    ):
-        if enabled and stream is not None:
-            streams.append((name, stream.t))
-    for name, times in streams:
-        assert times is not None
-        # the last navigation epoch at or before each measurement; 1 ns for rounding
-        k = np.floor((times - t0) / T + 1e-9).astype(np.int64)
-        ok = (k >= 1) & (k <= steps)
-        skipped[name] = int(np.count_nonzero(~ok))
-        for lo, hi in a.outages_s:
-            inside = (times >= lo) & (times <= hi)
-            withheld[name] = withheld.get(name, 0) + int(np.count_nonzero(inside & ok))
-            ok &= ~inside
-        for row in np.flatnonzero(ok):
-            out.setdefault(int(k[row]), []).append(_Aiding(float(times[row]), name, int(row)))
-    return out, skipped, withheld
-
-
-def initial_from_file(
-    info: DatasetInfo, config: EskfConfig, h: float, t_first: float
-) -> InitialState:
-    """The data set's stated initial state, with the configured 1-sigma."""
-    ini = info.initial
-    try:
-        t = float(ini["t"])
-        pos = np.asarray(ini["position"], dtype=float)
-        vel = np.asarray(ini["velocity_n"], dtype=float)
-        q = np.asarray(ini["q_nb"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise DataError(
-            "initial state needs t, position, velocity_n and q_nb", field="initial"
-        ) from None
-    if (
-        pos.shape != (3,)
-        or vel.shape != (3,)
-        or q.shape != (4,)
-        or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(q)))
-    ):
-        raise DataError("initial state has wrong shapes or non-finite values", field="initial")
-    index = round((t - (t_first - h)) / h)
-    if index < 0 or abs(t - (t_first - h + index * h)) > 0.5 * h:
-        raise DataError(f"initial time {t} s is not at an IMU sample boundary", field="initial.t")
-    i = config.initial
-    return InitialState(
-        index,
-        t,
-        pos,
-        vel,
-        q / np.linalg.norm(q),
-        np.asarray(i.attitude_sigma_deg) * units.DEG,
-        np.asarray(i.velocity_sigma_m_per_s, dtype=float),
-        np.asarray(i.position_sigma_m, dtype=float),
-        "initial state of the data set",
-    )
-
-
-def _initial(src: DataSource, config: EskfConfig, h: float) -> InitialState:
-    t_first = float(src.read_imu(0, 1).t[0])
-    source = config.initial.source
-    if source == "auto":
-        source = "file" if src.info.initial else "align"
-    if source == "file":
-        if not src.info.initial:
-            raise DataError("the data set states no initial state; use initial.source = 'align'")
-        return initial_from_file(src.info, config, h, t_first)
-    earth = _earth(src.info)
-    n = min(src.imu_count, round((config.initial.align_static_s + 240.0) / h))
-    # a stated start position helps a static alignment without GNSS
-    stated = src.info.initial.get("position") if src.info.initial else None
-    al = coarse_alignment(
-        src.read_imu(0, n),
-        src.gnss,
-        src.info.frame,
-        earth,
-        src.info.imu_model,
-        static_s=config.initial.align_static_s,
-        position=None if stated is None else np.asarray(stated, dtype=float),
-    )
-    return InitialState(
-        al.index + 1,
-        al.t,
-        al.position,
-        al.v_n,
-        al.q_nb,
-        al.attitude_sigma,
-        al.velocity_sigma,
-        al.position_sigma,
-        f"coarse alignment: {al.detail}",
-    )
-
-
-def _earth(info: DatasetInfo) -> Wgs84 | FlatEarth:
-    return FlatEarth(info.gravity) if info.frame == "flat" else Wgs84()
+    nis: float
+    sigma: FloatArray
 
 
 class Eskf:
-    """The filter's state between epochs; :func:`run_eskf` drives it."""
+    """The filter's state between epochs; :func:`run` drives it."""
 
-    def __init__(
-        self, model: FilterModel, info: DatasetInfo, init: InitialState, T: float, h: float
-    ) -> None:
+    def __init__(self, problem: Problem) -> None:
+        model, init = problem.model, problem.initial
         self.model = model
         self.layout = L = model.layout
-        self.flat = info.frame == "flat"
-        self.earth = _earth(info)
-        self.gravity = float(info.gravity)
-        self.T, self.h = T, h
+        self.flat = problem.info.frame == "flat"
+        self.earth = problem.earth
+        self.gravity = float(problem.info.gravity)
+        self.T, self.h = problem.timing.T, problem.timing.h
         n = L.size
-        self.nav = np.zeros(14)
-        self.nav[0:3] = init.position
-        self.nav[3:6] = init.v_n
-        self.nav[6:10] = init.q_nb
+        self.nav = np.zeros(NAV_SIZE)
+        self.nav[NAV.position] = init.position
+        self.nav[NAV.velocity] = init.v_n
+        self.nav[NAV.quaternion] = init.q_nb
         self.sensors = init.sensors or SensorEstimates()
         P = np.zeros((n, n))
         P[L.slice("attitude"), L.slice("attitude")] = np.diag(np.square(init.attitude_sigma))
         P[L.slice("velocity"), L.slice("velocity")] = np.diag(np.square(init.velocity_sigma))
         P[L.slice("position"), L.slice("position")] = np.diag(np.square(init.position_sigma))
-        P[9:, 9:] = np.diag(np.square(model.prior_sigma))
+        P[L.sensors, L.sensors] = np.diag(np.square(model.prior_sigma))
         self.P = P
         self.x = np.zeros(n)
-        self.noise = noise_vector(model.arw, model.vrw, h)
+        self.noise = noise_vector(model.arw, model.vrw, self.h, *problem.gap_noise)
         self.q_sensor = np.asarray(model.random_walk, dtype=float)
-        self.previous: tuple[FloatArray, FloatArray] | None = None
         self.mean_rate = np.zeros(3)
         self.vibration_var = np.zeros(3)
         self.last_a = np.zeros(3)
         self.repairs = 0
 
-    def set_gap_noise(self, rate_sigma: float, accel_sigma: float) -> None:
-        self.noise = noise_vector(self.model.arw, self.model.vrw, self.h, rate_sigma, accel_sigma)
-
-    def propagate(
-        self, dtheta: FloatArray, dv: FloatArray, filled: FloatArray, samples: int, algorithm: str
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def predict(self, intervals: Intervals) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Run whole navigation intervals; returns their states, 1-sigma and the stretch's Phi."""
-        c = compensate(dtheta, dv, self.h, self.sensors, samples, self.previous, algorithm)
-        self.previous = c.last
-        m = c.regressor.shape[0]
-        gap = filled.reshape(m, samples).sum(axis=1)
-        v_before = self.nav[3:6].copy() if m == 1 else None
-        st = propagate(
+        m = intervals.count
+        v_before = self.nav[NAV.velocity].copy() if m == 1 else None
+        st = propagate_stretch(
             flat=self.flat,
             gravity=self.gravity,
             T=self.T,
             nav=self.nav,
-            c=c,
-            gap=gap,
+            intervals=intervals,
             noise=self.noise,
             q_sensor=self.q_sensor,
             layout=self.layout,
             P0=self.P,
         )
         out_nav, out_sig, Phi, Q = st.nav, st.sigma, st.Phi, st.Q
-        inc = c.increments
         self.x, self.P = kf_predict(self.x, self.P, Phi, Q)
         # body rate for lever-arm velocities: the stretch's mean, which filters out the
         # angular vibration the antenna (on the airframe, not the isolated block) never sees
-        self.mean_rate = inc.phi.sum(axis=0) / (m * self.T)
+        self.mean_rate = intervals.increments.phi.sum(axis=0) / (m * self.T)
         # velocity of the isolated block about the airframe's smooth motion: what the
         # stretch's velocities scatter about a quadratic in time
         if m >= 8:
             s = np.linspace(-1.0, 1.0, m)
             V = np.vander(s, 3)
-            coef, *_ = np.linalg.lstsq(V, out_nav[:, 3:6], rcond=None)
-            self.vibration_var = np.mean((out_nav[:, 3:6] - V @ coef) ** 2, axis=0) * m / (m - 3)
-        prev_v = self.nav[10:13] if v_before is None else v_before
-        self.last_a = (self.nav[3:6] - prev_v) / self.T
+            v = out_nav[:, NAV.velocity]
+            coef, *_ = np.linalg.lstsq(V, v, rcond=None)
+            self.vibration_var = np.mean((v - V @ coef) ** 2, axis=0) * m / (m - 3)
+        prev_v = self.nav[NAV.previous_velocity] if v_before is None else v_before
+        self.last_a = (self.nav[NAV.velocity] - prev_v) / self.T
         return out_nav, out_sig, Phi
 
     def point(self, t: float) -> meas.NavPoint:
-        C = quat_to_dcm(self.nav[6:10])
+        """The navigation state at ``t`` (the end of the last step) for measurement models."""
+        p, v, q = self.nav[NAV.position], self.nav[NAV.velocity], self.nav[NAV.quaternion]
+        C = quat_to_dcm(q)
         earth = self.earth
-        lat, h = earth.lat_h(self.nav[0:3])
-        w_in = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, self.nav[3:6])
+        lat, h = earth.lat_h(p)
+        w_in = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, v)
         w_nb_b = self.mean_rate - C.T @ w_in
-        return meas.NavPoint(
-            t,
-            self.nav[0:3].copy(),
-            self.nav[3:6].copy(),
-            self.nav[6:10].copy(),
-            self.last_a.copy(),
-            w_nb_b,
-        )
+        return meas.NavPoint(t, p.copy(), v.copy(), q.copy(), self.last_a.copy(), w_nb_b)
 
-    def update(self, m: meas.Measurement, gate: float) -> tuple[float, FloatArray, bool]:
-        """Gate and apply one measurement; returns NIS, innovation 1-sigma, accepted."""
+    def innovation(self, m: meas.Measurement) -> Innovation:
+        """The innovation of ``m`` against the current estimate, and its NIS."""
         y = m.y - m.H @ self.x
         S = m.H @ self.P @ m.H.T + m.R
         try:
             L = np.linalg.cholesky(S)
         except np.linalg.LinAlgError:
-            return math.inf, np.sqrt(np.abs(np.diag(S))), False
+            return Innovation(math.inf, np.sqrt(np.abs(np.diag(S))))
         w = np.linalg.solve(L, y)
-        nis = float(w @ w)
-        sig = np.sqrt(np.diag(S))
-        if nis > gate:
-            return nis, sig, False
+        return Innovation(float(w @ w), np.sqrt(np.diag(S)))
+
+    def update(self, m: meas.Measurement) -> None:
+        """Apply one measurement (Joseph form)."""
         self.x, self.P = kf_update(self.x, self.P, m.y, m.R, m.H)
-        return nis, sig, True
 
     def feedback(self) -> FloatArray:
         """Apply the error estimate to the navigation state and sensors; reset it to zero."""
         L, x = self.layout, self.x
-        dth = x[L.slice("attitude")]
+        att = L.slice("attitude")
+        dth = x[att]
         correct_nav(self.nav, x, self.earth)
         self.sensors.correct(L, x)
         # reset Jacobian of the left attitude error: exp(dth') = exp(dth) exp(-dth_hat)
         A = np.eye(3) + 0.5 * skew(dth)
         P = self.P
-        P[0:3, :] = A @ P[0:3, :]
-        P[:, 0:3] = P[:, 0:3] @ A.T
+        P[att, :] = A @ P[att, :]
+        P[:, att] = P[:, att] @ A.T
         asym = np.max(np.abs(self.P - self.P.T))
         if asym > 1e-9 * np.max(np.abs(self.P)):
             self.repairs += 1
@@ -488,38 +261,250 @@ class Eskf:
         return applied
 
 
+class Gate:
+    """The innovation gate: accept a measurement whose NIS is inside the chi-square bound.
+
+    The bound is the ``gating.probability`` quantile of chi-square with the
+    measurement's dimension as degrees of freedom.
+    """
+
+    def __init__(self, probability: float) -> None:
+        self.probability = probability
+        self._threshold: dict[int, float] = {}
+
+    def threshold(self, dim: int) -> float:
+        if dim not in self._threshold:
+            self._threshold[dim] = float(chi2.ppf(self.probability, dim))
+        return self._threshold[dim]
+
+    def accepts(self, stream: str, t: float, innovation: Innovation, dim: int) -> bool:
+        """Whether to use a measurement of ``stream`` at ``t`` with this innovation."""
+        return innovation.nis <= self.threshold(dim)
+
+
+class Watchdog:
+    """Decides whether a run has failed and says why.
+
+    Every failure found is kept in order (``reasons``); the run stops at the
+    end of the epoch in which the first one was found, so all reasons listed
+    are from that epoch, the first one first.
+    """
+
+    def __init__(self, config: WatchdogSection, layout: StateLayout) -> None:
+        self.max_consecutive = config.max_consecutive_rejections
+        self.max_attitude_sigma = config.max_attitude_sigma_deg * units.DEG
+        self.attitude = layout.slice("attitude")
+        self.rejected: dict[str, int] = {}
+        self.consecutive: dict[str, int] = {}
+        self.reasons: list[str] = []
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.reasons)
+
+    @property
+    def status(self) -> str:
+        return "failed" if self.reasons else "ok"
+
+    @property
+    def reason(self) -> str:
+        return "; ".join(self.reasons)
+
+    def innovation(self, stream: str, t: float, nis: float, accepted: bool) -> None:
+        """Count a gated innovation; too many rejections in a row of one stream is divergence."""
+        if accepted:
+            self.consecutive[stream] = 0
+            return
+        self.rejected[stream] = self.rejected.get(stream, 0) + 1
+        run = self.consecutive[stream] = self.consecutive.get(stream, 0) + 1
+        if run == self.max_consecutive:
+            self.reasons.append(
+                f"diverged: {run} consecutive {stream} innovations "
+                f"rejected at t = {t:.3f} s (NIS {nis:.3g})"
+            )
+
+    def covariance(self, t: float, P: FloatArray) -> FloatArray | None:
+        """Check the posterior covariance; its 1-sigma, or None when its diagonal is unusable."""
+        diag = np.diag(P)
+        if not np.all(np.isfinite(diag)) or np.any(diag <= 0.0):
+            self.reasons.append(f"covariance lost positive definiteness at t = {t:.3f} s")
+            return None
+        sigma = np.sqrt(diag)
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            self.reasons.append(f"covariance not positive definite at t = {t:.3f} s")
+        worst = float(np.max(sigma[self.attitude]))
+        if worst > self.max_attitude_sigma:
+            self.reasons.append(
+                f"diverged: attitude 1-sigma {worst / units.DEG:.3g} deg "
+                f"at t = {t:.3f} s exceeds watchdog.max_attitude_sigma_deg"
+            )
+        return sigma
+
+
 def _measurement(
-    name: str,
-    row: int,
-    t: float,
-    src: DataSource,
+    ob: Observation,
     L: StateLayout,
     earth: EarthModel,
     nav: meas.NavPoint,
     vibration_var: FloatArray,
 ) -> meas.Measurement:
-    if name in ("gnss_position", "gnss_velocity"):
-        g = src.gnss
-        assert g is not None
-        if name == "gnss_position":
-            return meas.gnss_position(
-                L, earth, nav, t, g.position[row], g.position_sigma[row], g.lever_arm_b
-            )
-        assert g.velocity is not None and g.velocity_sigma is not None
+    """The filter's linearised model of one observation."""
+    name, t = ob.stream, ob.t
+    if name == "gnss_position":
+        assert ob.lever_arm_b is not None
+        return meas.gnss_position(L, earth, nav, t, ob.value, ob.sigma, ob.lever_arm_b)
+    if name == "gnss_velocity":
+        assert ob.lever_arm_b is not None
         # the antenna is on the airframe: the block's vibration velocity adds to its noise
-        sigma = np.sqrt(np.square(g.velocity_sigma[row]) + vibration_var)
-        return meas.gnss_velocity(L, nav, t, g.velocity[row], sigma, g.lever_arm_b)
+        sigma = np.sqrt(np.square(ob.sigma) + vibration_var)
+        return meas.gnss_velocity(L, nav, t, ob.value, sigma, ob.lever_arm_b)
     if name == "attitude":
-        a = src.attitude_reference
-        assert a is not None
-        return meas.attitude(L, nav, t, a.q_nb[row], a.sigma[row])
+        return meas.attitude(L, nav, t, ob.value, ob.sigma)
     if name == "zero_velocity":
-        z = src.zero_velocity
-        assert z is not None
-        return meas.zero_velocity(L, nav, t, float(z.sigma[row]))
-    f = src.fixed_position
-    assert f is not None
-    return meas.fixed_position(L, earth, nav, t, f.position[row], float(f.sigma[row]))
+        return meas.zero_velocity(L, nav, t, ob.sigma)
+    return meas.fixed_position(L, earth, nav, t, ob.value, ob.sigma)
+
+
+class _Recorder:
+    """The solution at every navigation step and the filter's state at every epoch."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+        L = self.layout = problem.model.layout
+        steps, K, n = problem.steps, len(problem.epochs), L.size
+        self.nav = np.empty((steps, NAV_SOLUTION_SIZE))
+        self.sigma = np.empty((steps, NAV_ERROR_SIZE))
+        self.t, self.index = np.empty(K), np.empty(K, dtype=np.int64)
+        self.dx, self.params = np.zeros((K, n)), np.zeros((K, L.sensor_size))
+        self.epoch_sigma = np.zeros((K, n))
+        self.P_post, self.P_prior, self.Phi = (np.empty((K, n, n)) for _ in range(3))
+        self.steps = 0
+        self.epochs = 0
+
+    def stretch(
+        self, nav: FloatArray, sigma: FloatArray, Phi: FloatArray, P_prior: FloatArray
+    ) -> None:
+        """The steps up to the next epoch, and the prediction to it."""
+        lo, hi = self.steps, self.steps + nav.shape[0]
+        self.nav[lo:hi] = nav
+        self.sigma[lo:hi] = sigma
+        self.Phi[self.epochs], self.P_prior[self.epochs] = Phi, P_prior
+        self.steps = hi
+
+    def epoch(self, kf: Eskf, dx: FloatArray, sigma: FloatArray | None) -> None:
+        """The epoch's posterior, after feedback: the last step's state replaced by it."""
+        e, k = self.epochs, self.steps
+        self.dx[e] = dx
+        self.nav[k - 1] = kf.nav[NAV.solution]
+        self.t[e], self.index[e] = self.problem.t0 + k * self.problem.timing.T, k
+        self.params[e] = kf.sensors.vector(self.layout)
+        self.P_post[e] = kf.P
+        if sigma is not None:
+            self.epoch_sigma[e] = sigma
+            self.sigma[k - 1] = sigma[self.layout.navigation]
+        self.epochs = e + 1
+
+    def result(
+        self, kf: Eskf, logs: InnovationLogs, watchdog: Watchdog, gaps: int, bridged: int
+    ) -> EskfResult:
+        K, m, p = self.epochs, self.steps, self.problem
+        nav = self.nav[:m]
+        sched = p.schedule
+        return EskfResult(
+            layout=self.layout,
+            frame=p.info.frame,
+            nav_t=p.nav_times(m),
+            nav_position=nav[:, NAV.position].copy(),
+            nav_v=nav[:, NAV.velocity].copy(),
+            nav_q=nav[:, NAV.quaternion].copy(),
+            nav_sigma=self.sigma[:m].copy(),
+            epoch_t=self.t[:K].copy(),
+            epoch_index=self.index[:K].copy(),
+            epoch_dx=self.dx[:K].copy(),
+            epoch_params=self.params[:K].copy(),
+            epoch_sigma=self.epoch_sigma[:K].copy(),
+            P_post=self.P_post[:K].copy(),
+            P_prior=self.P_prior[:K].copy(),
+            Phi=self.Phi[:K].copy(),
+            innovations=logs.arrays(),
+            status=watchdog.status,
+            reason=watchdog.reason,
+            initialization=p.initial.method,
+            counts={
+                "rejected": watchdog.rejected,
+                "outside_navigated_span": {
+                    k: v for k, v in sched.outside_navigated_span.items() if v
+                },
+                "withheld_by_outages": {k: v for k, v in sched.withheld_by_outages.items() if v},
+                "gaps": gaps,
+                "bridged_samples": bridged,
+                "covariance_repairs": kf.repairs,
+                "epochs": K,
+                "nav_steps": m,
+            },
+        )
+
+
+def _aid(
+    problem: Problem,
+    kf: Eskf,
+    step: int,
+    gate: Gate,
+    logs: InnovationLogs,
+    watchdog: Watchdog,
+) -> None:
+    """Apply the measurements due at the end of navigation step ``step``, gated and logged."""
+    t_k = problem.t0 + step * problem.timing.T
+    for a in problem.schedule.at(step):
+        ob = problem.observation(a)
+        mz = _measurement(ob, kf.layout, kf.earth, kf.point(t_k), kf.vibration_var)
+        inn = kf.innovation(mz)
+        ok = gate.accepts(a.stream, a.t, inn, mz.y.shape[0])
+        if ok:
+            kf.update(mz)
+        logs.record(a.stream, a.t, mz.y, inn.sigma, inn.nis, ok)
+        watchdog.innovation(a.stream, a.t, inn.nis, ok)
+
+
+def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> EskfResult:
+    """Run the filter over a prepared problem.
+
+    Parameters
+    ----------
+    problem : Problem
+        From :func:`flexobs.estimators.problem.prepare`.
+    progress : callable, optional
+        Called with the number of IMU samples consumed since the last call.
+
+    Returns
+    -------
+    EskfResult
+        ``status`` is ``"failed"`` with the reason when the watchdog stopped
+        the run; the solution up to that point is kept.
+    """
+    kf = Eskf(problem)
+    stage = problem.stage()
+    gate = Gate(problem.config.gating.probability)
+    watchdog = Watchdog(problem.config.watchdog, kf.layout)
+    logs = InnovationLogs()
+    record = _Recorder(problem)
+    N = problem.timing.samples
+    done = 0
+    for k in problem.epochs:
+        out_nav, out_sig, Phi = kf.predict(stage.next(k - done, kf.sensors))
+        record.stretch(out_nav, out_sig, Phi, kf.P)
+        _aid(problem, kf, k, gate, logs, watchdog)
+        dx = kf.feedback()
+        t_k = problem.t0 + k * problem.timing.T
+        record.epoch(kf, dx, watchdog.covariance(t_k, kf.P))
+        if progress is not None:
+            progress((k - done) * N)
+        done = k
+        if watchdog.failed:
+            break
+    return record.result(kf, logs, watchdog, stage.gaps, stage.bridged_samples)
 
 
 def run_eskf(
@@ -529,7 +514,7 @@ def run_eskf(
     initial: InitialState | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> EskfResult:
-    """Run the filter over a data set.
+    """Prepare the problem of a data set and run the filter over it.
 
     Parameters
     ----------
@@ -544,140 +529,6 @@ def run_eskf(
     Returns
     -------
     EskfResult
-        ``status`` is ``"failed"`` with the reason when the watchdog stopped
-        the run; the solution up to that point is kept.
+        As :func:`run`.
     """
-    info = src.info
-    h = 1.0 / info.imu_rate_hz
-    f = config.filter
-    samples = info.imu_rate_hz / f.nav_rate_hz
-    N = round(samples)
-    alg = CONING_ALGORITHMS[f.coning]
-    if abs(samples - N) > 1e-9 or N < 1 or N % alg.samples:
-        raise DataError(
-            f"IMU rate {info.imu_rate_hz:g} Hz over navigation rate {f.nav_rate_hz:g} Hz must "
-            f"be a whole number of samples and a multiple of {alg.samples} ({f.coning})",
-            field="filter.nav_rate_hz",
-        )
-    T = N * h
-    model = resolve_model(config, info.imu_model)
-    L = model.layout
-    init = initial if initial is not None else _initial(src, config, h)
-    feed = _Feed(src, init.index, h)
-    steps = feed.available() // N
-    if steps < 1:
-        raise DataError("fewer IMU samples than one navigation interval after the start")
-    t0 = init.t
-    due, skipped, withheld = _schedule(src, config, t0, T, steps)
-    every = max(1, round(f.epoch_interval_s / T))
-    epochs = sorted(set(due) | set(range(every, steps + 1, every)) | {steps})
-    gate_cache: dict[int, float] = {}
-
-    kf = Eskf(model, info, init, T, h)
-    kf.set_gap_noise(config.gaps.rate_sigma_deg_per_s * units.DEG, config.gaps.accel_sigma_m_per_s2)
-    n, K = L.size, len(epochs)
-    nav_all = np.empty((steps, 10))
-    sig_all = np.empty((steps, 9))
-    e_t, e_i = np.empty(K), np.empty(K, dtype=np.int64)
-    e_dx, e_par, e_sig = np.zeros((K, n)), np.zeros((K, n - 9)), np.zeros((K, n))
-    P_post, P_prior, Phis = np.empty((K, n, n)), np.empty((K, n, n)), np.empty((K, n, n))
-    logs: dict[str, InnovationLog] = {}
-    rejected: dict[str, int] = {}
-    consecutive: dict[str, int] = {}
-    status, reason = "ok", ""
-    max_att_sigma = config.watchdog.max_attitude_sigma_deg * units.DEG
-    done_steps, done_epochs = 0, 0
-    for e, k in enumerate(epochs):
-        m = k - done_steps
-        d, u, fl = feed.take(m * N)
-        out_nav, out_sig, Phi = kf.propagate(d, u, fl, N, f.coning)
-        nav_all[done_steps:k] = out_nav
-        sig_all[done_steps:k] = out_sig
-        done_steps = k
-        Phis[e], P_prior[e] = Phi, kf.P
-        t_k = t0 + k * T
-        for a in due.get(k, []):
-            mz = _measurement(
-                a.stream, a.row, a.t, src, L, kf.earth, kf.point(t_k), kf.vibration_var
-            )
-            dim = mz.y.shape[0]
-            if dim not in gate_cache:
-                gate_cache[dim] = float(chi2.ppf(config.gating.probability, dim))
-            nis, sig, ok = kf.update(mz, gate_cache[dim])
-            log = logs.setdefault(a.stream, InnovationLog())
-            log.t.append(a.t)
-            log.y.append(mz.y)
-            log.sigma.append(sig)
-            log.nis.append(nis)
-            log.accepted.append(ok)
-            if ok:
-                consecutive[a.stream] = 0
-            else:
-                rejected[a.stream] = rejected.get(a.stream, 0) + 1
-                consecutive[a.stream] = consecutive.get(a.stream, 0) + 1
-                if consecutive[a.stream] >= config.watchdog.max_consecutive_rejections:
-                    status = "failed"
-                    reason = (
-                        f"diverged: {consecutive[a.stream]} consecutive {a.stream} innovations "
-                        f"rejected at t = {a.t:.3f} s (NIS {nis:.3g})"
-                    )
-        e_dx[e] = kf.feedback()
-        nav_all[k - 1] = kf.nav[0:10]
-        e_t[e], e_i[e] = t_k, k
-        e_par[e] = kf.sensors.vector(L)
-        diag = np.diag(kf.P)
-        P_post[e] = kf.P
-        done_epochs = e + 1
-        if not np.all(np.isfinite(diag)) or np.any(diag <= 0.0):
-            status, reason = "failed", f"covariance lost positive definiteness at t = {t_k:.3f} s"
-        else:
-            e_sig[e] = np.sqrt(diag)
-            sig_all[k - 1] = e_sig[e, :9]
-            try:
-                np.linalg.cholesky(kf.P)
-            except np.linalg.LinAlgError:
-                status, reason = "failed", f"covariance not positive definite at t = {t_k:.3f} s"
-            if np.max(e_sig[e, 0:3]) > max_att_sigma:
-                status = "failed"
-                reason = (
-                    f"diverged: attitude 1-sigma {np.max(e_sig[e, 0:3]) / units.DEG:.3g} deg "
-                    f"at t = {t_k:.3f} s exceeds watchdog.max_attitude_sigma_deg"
-                )
-        if progress is not None:
-            progress(m * N)
-        if status != "ok":
-            break
-    K = done_epochs
-    steps_done = done_steps
-    nav_t = t0 + T * np.arange(1, steps_done + 1, dtype=np.float64)
-    return EskfResult(
-        layout=L,
-        frame=info.frame,
-        nav_t=nav_t,
-        nav_position=nav_all[:steps_done, 0:3].copy(),
-        nav_v=nav_all[:steps_done, 3:6].copy(),
-        nav_q=nav_all[:steps_done, 6:10].copy(),
-        nav_sigma=sig_all[:steps_done].copy(),
-        epoch_t=e_t[:K].copy(),
-        epoch_index=e_i[:K].copy(),
-        epoch_dx=e_dx[:K].copy(),
-        epoch_params=e_par[:K].copy(),
-        epoch_sigma=e_sig[:K].copy(),
-        P_post=P_post[:K].copy(),
-        P_prior=P_prior[:K].copy(),
-        Phi=Phis[:K].copy(),
-        innovations={name: log.arrays() for name, log in logs.items()},
-        status=status,
-        reason=reason,
-        initialization=init.method,
-        counts={
-            "rejected": rejected,
-            "outside_navigated_span": {k: v for k, v in skipped.items() if v},
-            "withheld_by_outages": {k: v for k, v in withheld.items() if v},
-            "gaps": len(feed.gaps),
-            "bridged_samples": feed.filled,
-            "covariance_repairs": kf.repairs,
-            "epochs": K,
-            "nav_steps": steps_done,
-        },
-    )
+    return run(prepare(src, config, initial=initial), progress=progress)

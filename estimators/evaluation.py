@@ -103,7 +103,7 @@ def true_parameters(layout: StateLayout, truth_parameters: Mapping[str, Any]) ->
     tp = truth_parameters
     out = []
     try:
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             if b.name == "beta":
                 out += [float(tp[f"flexure_{n}"]) for n in BETA_NAMES]
             elif b.name == "gyro_g_sensitivity":
@@ -119,9 +119,10 @@ def parameter_table(
     layout: StateLayout, values: FloatArray, sigmas: FloatArray
 ) -> dict[str, dict[str, float | str]]:
     """``{name: {"value", "sigma", "unit"}}`` of the sensor states in user units."""
-    scale = layout.user_scale()[9:]
-    names = layout.names[9:]
-    unit = layout.units()[9:]
+    sensors = layout.sensors
+    scale = layout.user_scale()[sensors]
+    names = layout.names[sensors]
+    unit = layout.units()[sensors]
     return {
         n: {"value": float(v / s), "sigma": float(g / s), "unit": u}
         for n, v, g, s, u in zip(names, values, sigmas, scale, unit, strict=True)

@@ -13,11 +13,9 @@ Measurement model of one IMU sample (``h`` the sample interval):
     \Delta v_m &= (I + \mathrm{diag}\,s_a)\,\Delta v + b_a h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample and ``B[i, j] =
-beta_ij`` (eqs. 25-26, ``physics.md``). The kHz stage inverts it with the
-current estimates, sample by sample, and forms ``Delta Phi`` from the
-measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
-the product over each sample, not the product of means over a navigation
-interval, which would lose the rectified part.
+beta_ij`` (eqs. 25-26, ``physics.md``). The kHz stage of the estimators'
+front end (:func:`flexobs.estimators.problem.compensate`) inverts it with the
+current estimates, sample by sample.
 """
 
 from __future__ import annotations
@@ -29,7 +27,6 @@ from numpy.typing import NDArray
 
 from flexobs.estimators.state import StateLayout
 from flexobs.models.flexure import BETA_NAMES, FlexureCoefficients
-from flexobs.models.strapdown import NavigationIncrements, navigation_increments
 
 FloatArray = NDArray[np.float64]
 
@@ -69,15 +66,15 @@ class SensorEstimates:
         return SensorEstimates(**{k: np.array(v) for k, v in vars(self).items()})
 
     def vector(self, layout: StateLayout) -> FloatArray:
-        """The sensor part of a state vector in ``layout`` order, shape (size - 9,)."""
+        """The sensor part of a state vector in ``layout`` order, shape (layout.sensor_size,)."""
         out = np.zeros(layout.size)
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             out[layout.slice(b.name)] = self._get(b.name)
-        return out[9:]
+        return out[layout.sensors]
 
     def correct(self, layout: StateLayout, dx: FloatArray) -> None:
         """Add the sensor part of an error-state estimate (closed-loop feedback)."""
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             self._set(b.name, self._get(b.name) + dx[layout.slice(b.name)])
 
     def _get(self, name: str) -> FloatArray:
@@ -95,56 +92,3 @@ class SensorEstimates:
             self.gyro_g_sensitivity = np.asarray(values, dtype=float).reshape(3, 3)
         else:
             setattr(self, name, np.asarray(values, dtype=float).copy())
-
-
-@dataclass(frozen=True)
-class Compensated:
-    """The output of the kHz stage for a run of whole navigation intervals."""
-
-    increments: NavigationIncrements
-    """Compensated increments per interval (``dp_b`` in metres)."""
-    regressor: FloatArray
-    """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
-    last: tuple[FloatArray, FloatArray]
-    """The last compensated sample, for the next run's previous-sample terms."""
-
-
-def compensate(
-    dtheta: FloatArray,
-    dv: FloatArray,
-    h: float,
-    est: SensorEstimates,
-    samples: int,
-    previous: tuple[FloatArray, FloatArray] | None,
-    algorithm: str,
-) -> Compensated:
-    """Apply the estimates to raw samples and form the navigation-rate increments.
-
-    Parameters
-    ----------
-    dtheta, dv : ndarray, shape (n, 3)
-        Raw IMU increments (rad, m/s), ``n`` a multiple of ``samples``.
-    h : float
-        Sample interval, s.
-    est : SensorEstimates
-    samples : int
-        IMU samples per navigation interval.
-    previous : (dtheta, dv) or None
-        The compensated sample before ``dtheta[0]``.
-    algorithm : str
-        Coning and sculling algorithm (:func:`navigation_increments`).
-
-    Returns
-    -------
-    Compensated
-    """
-    dphi = dv * dtheta / h
-    d = dtheta - est.gyro_bias * h - dv @ est.gyro_g_sensitivity.T
-    d = d / (1.0 + est.gyro_scale_factor) - dphi @ est.beta
-    u = (dv - est.accel_bias * h) / (1.0 + est.accel_scale_factor)
-    inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
-    m = d.shape[0] // samples
-    reg = dphi.reshape(m, samples, 3).sum(axis=1)
-    return Compensated(
-        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
-    )

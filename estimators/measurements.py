@@ -69,6 +69,11 @@ def _H(layout: StateLayout, rows: int) -> FloatArray:
     return np.zeros((rows, layout.size))
 
 
+def _diagonal(sigma: FloatArray | float) -> FloatArray:
+    """``R`` of three independent axes from one 1-sigma for all or one per axis."""
+    return np.diag(np.square(np.broadcast_to(np.asarray(sigma, dtype=float), (3,))))
+
+
 def gnss_position(
     layout: StateLayout,
     earth: EarthModel,
@@ -132,12 +137,14 @@ def attitude(
     return Measurement("attitude", t, y, H, (C * np.square(sigma_b)) @ C.T)
 
 
-def zero_velocity(layout: StateLayout, nav: NavPoint, t: float, sigma: float) -> Measurement:
-    """A zero-velocity update (1-sigma m/s)."""
+def zero_velocity(
+    layout: StateLayout, nav: NavPoint, t: float, sigma: FloatArray | float
+) -> Measurement:
+    """A zero-velocity update (1-sigma m/s, one for all axes or per NED axis, shape (3,))."""
     y = -(nav.v_n + nav.a_n * (t - nav.t))
     H = _H(layout, 3)
     H[:, layout.slice("velocity")] = np.eye(3)
-    return Measurement("zero_velocity", t, y, H, np.eye(3) * sigma**2)
+    return Measurement("zero_velocity", t, y, H, _diagonal(sigma))
 
 
 def fixed_position(
@@ -146,12 +153,12 @@ def fixed_position(
     nav: NavPoint,
     t: float,
     position: FloatArray,
-    sigma: float,
+    sigma: FloatArray | float,
 ) -> Measurement:
-    """A known position of the IMU (model coordinates, 1-sigma m)."""
+    """A known position of the IMU (model coordinates; 1-sigma m, scalar or NED (3,))."""
     dt = t - nav.t
     y = earth.offset(nav.position, position) - nav.v_n * dt
     H = _H(layout, 3)
     H[:, layout.slice("position")] = np.eye(3)
     H[:, layout.slice("velocity")] = dt * np.eye(3)
-    return Measurement("fixed_position", t, y, H, np.eye(3) * sigma**2)
+    return Measurement("fixed_position", t, y, H, _diagonal(sigma))

@@ -1,7 +1,7 @@
 """One stretch of navigation intervals through the compiled loop: states, transition, noise.
 
-The Python face of :func:`flexobs.estimators._kernel.propagate`, shared by
-the filter and by the tests that hold it to finite differences and Monte
+The Python face of :func:`flexobs.estimators._kernel.advance_stretch`, shared
+by the filter and by the tests that hold it to finite differences and Monte
 Carlo runs.
 """
 
@@ -13,8 +13,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexobs.estimators import _kernel
-from flexobs.estimators.imu_model import Compensated
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.problem import Intervals
+from flexobs.estimators.state import NAV, NAV_ERROR, NAV_ERROR_SIZE, NAV_SOLUTION_SIZE, StateLayout
 from flexobs.models.earth import EarthModel
 from flexobs.models.rotations import quat_multiply, rotvec_to_quat
 
@@ -49,18 +49,24 @@ def noise_vector(
 
 
 def correct_nav(nav: FloatArray, dx: FloatArray, earth: EarthModel) -> None:
-    """Add the navigation part of an error state to ``nav`` (in place, shape (14,)).
+    """Add the navigation part of an error state to ``nav`` (in place, shape (NAV_SIZE,)).
 
     The error convention of :mod:`flexobs.estimators.state`:
     ``C = exp([dth x]) C_hat``, ``v = v_hat + dv``, ``p = p_hat (+) dr``. The
     previous epoch's velocity moves with the velocity, so the mid-interval
     extrapolation sees no jump.
     """
-    q = quat_multiply(rotvec_to_quat(dx[0:3]), nav[6:10])
-    nav[6:10] = q / np.linalg.norm(q)
-    nav[3:6] += dx[3:6]
-    nav[10:13] += dx[3:6]
-    nav[0:3] = earth.displace(nav[0:3], dx[6:9])
+    dth, dv, dr = _nav_error(dx)
+    q = quat_multiply(rotvec_to_quat(dth), nav[NAV.quaternion])
+    nav[NAV.quaternion] = q / np.linalg.norm(q)
+    nav[NAV.velocity] += dv
+    nav[NAV.previous_velocity] += dv
+    nav[NAV.position] = earth.displace(nav[NAV.position], dr)
+
+
+def _nav_error(dx: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Attitude, velocity and position errors of a state vector (every layout starts so)."""
+    return dx[NAV_ERROR["attitude"]], dx[NAV_ERROR["velocity"]], dx[NAV_ERROR["position"]]
 
 
 @dataclass(frozen=True)
@@ -68,43 +74,45 @@ class Stretch:
     """What a stretch of ``m`` navigation intervals produced."""
 
     nav: FloatArray
-    """Position, velocity, quaternion after each interval, shape (m, 10)."""
+    """Position, velocity, quaternion after each interval, shape (m, NAV_SOLUTION_SIZE),
+    columns as :data:`~flexobs.estimators.state.NAV`."""
     sigma: FloatArray
-    """1-sigma of attitude, velocity and position errors after each interval, shape (m, 9)."""
+    """1-sigma of attitude, velocity and position errors after each interval, shape
+    (m, NAV_ERROR_SIZE)."""
     Phi: FloatArray
     """Error transition over the stretch, (n, n)."""
     Q: FloatArray
     """Process noise accumulated over the stretch, (n, n)."""
 
 
-def propagate(
+def propagate_stretch(
     *,
     flat: bool,
     gravity: float,
     T: float,
     nav: FloatArray,
-    c: Compensated,
-    gap: FloatArray,
+    intervals: Intervals,
     noise: FloatArray,
     q_sensor: FloatArray,
     layout: StateLayout,
     P0: FloatArray,
 ) -> Stretch:
-    """Advance ``nav`` (in place, shape (14,), see the kernel) over the stretch ``c``."""
-    m = c.regressor.shape[0]
-    n = layout.size
-    ns = n - 9
-    X, Y = np.eye(9), np.zeros((9, ns))
-    Qnn, Qns, qss = np.zeros((9, 9)), np.zeros((9, ns)), np.zeros(ns)
-    out_nav, out_sig = np.empty((m, 10)), np.empty((m, 9))
-    inc = c.increments
-    _kernel.propagate(
-        flat, gravity, T, nav, inc.phi, inc.dv_b, inc.dp_b, c.regressor, gap, noise,
-        q_sensor, layout_vector(layout), X, Y, Qnn, Qns, qss, P0, out_nav, out_sig,
+    """Advance ``nav`` (in place, shape (NAV_SIZE,), see the kernel) over ``intervals``."""
+    m = intervals.count
+    n, ne, ns = layout.size, NAV_ERROR_SIZE, layout.sensor_size
+    nv, sv = layout.navigation, layout.sensors
+    X, Y = np.eye(ne), np.zeros((ne, ns))
+    Qnn, Qns, qss = np.zeros((ne, ne)), np.zeros((ne, ns)), np.zeros(ns)
+    out_nav, out_sig = np.empty((m, NAV_SOLUTION_SIZE)), np.empty((m, ne))
+    inc = intervals.increments
+    _kernel.advance_stretch(
+        flat, gravity, T, nav, inc.phi, inc.dv_b, inc.dp_b, intervals.regressor,
+        intervals.bridged, noise, q_sensor, layout_vector(layout), X, Y, Qnn, Qns, qss, P0,
+        out_nav, out_sig,
     )  # fmt: skip
     Phi = np.eye(n)
-    Phi[:9, :9], Phi[:9, 9:] = X, Y
+    Phi[nv, nv], Phi[nv, sv] = X, Y
     Q = np.zeros((n, n))
-    Q[:9, :9], Q[:9, 9:], Q[9:, :9] = Qnn, Qns, Qns.T
-    Q[9:, 9:] = np.diag(qss)
+    Q[nv, nv], Q[nv, sv], Q[sv, nv] = Qnn, Qns, Qns.T
+    Q[sv, sv] = np.diag(qss)
     return Stretch(out_nav, out_sig, Phi, Q)

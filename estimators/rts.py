@@ -38,7 +38,7 @@ def rts_smooth(result: EskfResult) -> dict[str, FloatArray]:
     -------
     dict
         ``t`` (K,), ``position`` (K, 3), ``v_n`` (K, 3), ``q_nb`` (K, 4),
-        ``params`` (K, n - 9) smoothed sensor estimates, ``dx`` (K, n) the
+        ``params`` (K, layout.sensor_size) smoothed sensor estimates, ``dx`` (K, n) the
         smoothed errors about the filter's solution, and ``sigma`` (K, n).
     """
     r = result
@@ -64,7 +64,7 @@ def rts_smooth(result: EskfResult) -> dict[str, FloatArray]:
         "position": earth.displace(r.nav_position[idx], s[:, L.slice("position")]),
         "v_n": r.nav_v[idx] + s[:, L.slice("velocity")],
         "q_nb": q,
-        "params": r.epoch_params + s[:, 9:],
+        "params": r.epoch_params + s[:, L.sensors],
         "dx": s,
         "sigma": np.sqrt(np.maximum(np.diagonal(Ps, axis1=1, axis2=2), 0.0)),
     }

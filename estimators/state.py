@@ -85,7 +85,23 @@ BLOCKS: Final = {
 """Every block a filter can carry, in state order."""
 
 NAVIGATION: Final = ("attitude", "velocity", "position")
-"""The navigation blocks, always present and always first (9 states)."""
+"""The navigation blocks, always present and always first (:data:`NAV_ERROR_SIZE` states)."""
+
+NAV_ERROR_SIZE: Final = sum(BLOCKS[b].size for b in NAVIGATION)
+"""Size of the navigation part of the error state (attitude, velocity, position): 9."""
+
+
+def _navigation_slices() -> dict[str, slice]:
+    out, start = {}, 0
+    for name in NAVIGATION:
+        out[name] = slice(start, start + BLOCKS[name].size)
+        start += BLOCKS[name].size
+    return out
+
+
+NAV_ERROR: Final = _navigation_slices()
+"""The slice of each navigation error block, the same in every layout (they come first):
+``x[NAV_ERROR["velocity"]]``, also the columns of a navigation 1-sigma array (m, 9)."""
 
 BASE: Final = (*NAVIGATION, "gyro_bias", "accel_bias")
 """The classical 15-state error model."""
@@ -111,6 +127,8 @@ class StateLayout:
     (21, slice(15, 21, None))
     >>> x.index("gyro_bias_z")
     11
+    >>> x.navigation, x.sensors, x.sensor_size
+    (slice(0, 9, None), slice(9, 21, None), 12)
     """
 
     def __init__(self, optional: Iterable[str] = ()) -> None:
@@ -131,6 +149,12 @@ class StateLayout:
         self.size = start
         self.names: tuple[str, ...] = tuple(c for b in self.blocks for c in b.components)
         self._index = {c: i for i, c in enumerate(self.names)}
+        self.navigation = slice(0, NAV_ERROR_SIZE)
+        """The navigation errors (attitude, velocity, position)."""
+        self.sensors = slice(NAV_ERROR_SIZE, self.size)
+        """The sensor states after them (biases, beta, ...)."""
+        self.sensor_size = self.size - NAV_ERROR_SIZE
+        self.sensor_blocks: tuple[Block, ...] = self.blocks[len(NAVIGATION) :]
 
     @property
     def optional(self) -> tuple[str, ...]:
@@ -171,3 +195,32 @@ class StateLayout:
 
     def __repr__(self) -> str:
         return f"StateLayout({list(self.optional)!r})  # {self.size} states"
+
+
+class NavVector:
+    """Where each quantity sits in the navigation vector of the filter's strapdown loop.
+
+    The vector has :data:`NAV_SIZE` entries: position (model coordinates,
+    ``(lat, lon, h)`` in rad, rad, m or north-east-down m), ``v_n`` (m/s),
+    ``q_nb`` (scalar-last), the velocity after the previous navigation step
+    (m/s, for the mid-interval extrapolation) and a flag that it exists. The
+    first :data:`NAV_SOLUTION_SIZE` entries are the reported solution, the
+    rows of the compiled loop's per-step output.
+    """
+
+    position: Final = slice(0, 3)
+    velocity: Final = slice(3, 6)
+    quaternion: Final = slice(6, 10)
+    solution: Final = slice(0, 10)
+    previous_velocity: Final = slice(10, 13)
+    has_previous: Final = 13
+
+
+NAV: Final = NavVector()
+"""The layout of the navigation vector (``nav[NAV.velocity]``)."""
+
+NAV_SIZE: Final = 14
+"""Length of the navigation vector."""
+
+NAV_SOLUTION_SIZE: Final = 10
+"""Position, velocity and quaternion: the navigation solution recorded at every step."""

@@ -17,6 +17,7 @@ import numpy as np
 from flexobs.datasets.atomic import write_bytes_atomic, write_text_atomic
 from flexobs.datasets.tomlconfig import parse_override
 from flexobs.estimators.config import load_config
+from flexobs.estimators.state import NAV_ERROR, NAV_ERROR_SIZE
 from flexobs.experiments.commands import (
     Subparsers,
     UsageError,
@@ -141,7 +142,7 @@ def _run_export(args: argparse.Namespace) -> int:
     else:
         src = r.nav
     t, pos, vel, q = src["t"], src["position"], src["velocity_n"], src["q_nb"]
-    sig = src["sigma"][:, :9]
+    sig = src["sigma"][:, :NAV_ERROR_SIZE]
     rpy = dcm_to_euler(quat_to_dcm(q)) / units.DEG
     if r.frame == "flat":
         pos_names, pos_cols = ["north_m", "east_m", "down_m"], pos
@@ -158,13 +159,21 @@ def _run_export(args: argparse.Namespace) -> int:
         *("sigma_north_m", "sigma_east_m", "sigma_down_m"),
     ]
     table = np.column_stack(
-        [t, pos_cols, vel, rpy, sig[:, 0:3] / units.DEG, sig[:, 3:6], sig[:, 6:9]]
+        [
+            t,
+            pos_cols,
+            vel,
+            rpy,
+            sig[:, NAV_ERROR["attitude"]] / units.DEG,
+            sig[:, NAV_ERROR["velocity"]],
+            sig[:, NAV_ERROR["position"]],
+        ]
     )
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
     fmt = ["%.6f"] + (["%.10f", "%.10f", "%.4f"] if r.frame != "flat" else ["%.4f"] * 3)
-    fmt += ["%.5f"] * 3 + ["%.6f"] * 3 + ["%.3e"] * 9
+    fmt += ["%.5f"] * 3 + ["%.6f"] * 3 + ["%.3e"] * NAV_ERROR_SIZE
     for row in table:
         w.writerow([f % v for f, v in zip(fmt, row, strict=True)])
     write_text_atomic(args.csv, buf.getvalue())

@@ -31,7 +31,8 @@ from flexobs.datasets import simulate as sm
 from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, load_config
-from flexobs.estimators.eskf import InitialState, initial_from_file, run_eskf
+from flexobs.estimators.eskf import run_eskf
+from flexobs.estimators.problem import InitialState, initial_from_file
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.flexure import BETA_NAMES
 from flexobs.models.rotations import quat_multiply, rotvec_to_quat

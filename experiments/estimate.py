@@ -18,7 +18,8 @@ from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, resolve_model
-from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf
+from flexobs.estimators.eskf import EskfResult, run_eskf
+from flexobs.estimators.problem import InitialState
 from flexobs.estimators.rts import rts_smooth
 from flexobs.experiments.results import ResultFile
 
@@ -100,7 +101,7 @@ def estimate(
     table = ev.parameter_table(L, params, sigmas)
     true = ev.true_parameters(L, info.truth_parameters)
     if true is not None:
-        scale = L.user_scale()[9:]
+        scale = L.user_scale()[L.sensors]
         for row, value, s in zip(table.values(), true, scale, strict=True):
             row["true"] = float(value / s)
         z = (params - true) / sigmas

@@ -7,6 +7,7 @@ import io
 import numpy as np
 from matplotlib.figure import Figure, SubFigure
 
+from flexobs.estimators.state import NAV_ERROR, NAV_ERROR_SIZE
 from flexobs.experiments.results import ResultFile
 from flexobs.models import units
 from flexobs.models.flexure import BETA_NAMES
@@ -25,7 +26,7 @@ def error_figure(
     axes = fig.subplots(3, 3, sharex=True)
     src = r.smoothed if smoothed and r.smoothed is not None else r.nav
     t_all = src["t"]
-    sig = src["sigma"][:, :9]
+    sig = src["sigma"]
     err = r.errors.get("smoothed" if smoothed else "nav")
     rows = (
         ("attitude", units.ARCSEC, "arcsec"),
@@ -36,7 +37,7 @@ def error_figure(
     for i, (name, scale, unit) in enumerate(rows):
         for j in range(3):
             ax = axes[i, j]
-            s = 3.0 * sig[::step, 3 * i + j] / scale
+            s = 3.0 * sig[::step, NAV_ERROR[name]][:, j] / scale
             ax.fill_between(t_all[::step], -s, s, color="0.85", label="3-sigma")
             if err is not None and err["t"].size:
                 ax.plot(err["t"][::step], err[name][::step, j] / scale, lw=0.8, label="error")
@@ -63,13 +64,13 @@ def beta_figure(r: ResultFile, fig: Figure | SubFigure | None = None) -> Figure 
     truth = r.attrs.get("truth_parameters") or {}
     for ax, name in zip(axes, BETA_NAMES, strict=True):
         k = names.index(name)
-        v = r.epochs["params"][:, k - 9] / units.ARCSEC_PER_G
+        v = r.epochs["params"][:, k - NAV_ERROR_SIZE] / units.ARCSEC_PER_G
         s = r.epochs["sigma"][:, k] / units.ARCSEC_PER_G
         ax.fill_between(t, v - s, v + s, color="C0", alpha=0.25, label="1-sigma")
         ax.plot(t, v, color="C0", lw=1.0, label="filter")
         if r.smoothed is not None:
             ax.axhline(
-                r.smoothed["params"][0, k - 9] / units.ARCSEC_PER_G,
+                r.smoothed["params"][-1, k - NAV_ERROR_SIZE] / units.ARCSEC_PER_G,
                 color="C2",
                 lw=1.0,
                 label="smoothed",

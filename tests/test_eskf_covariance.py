@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexobs.estimators.imu_model import SensorEstimates, compensate
-from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.imu_model import SensorEstimates
+from flexobs.estimators.problem import Intervals, compensate
+from flexobs.estimators.propagation import correct_nav, noise_vector, propagate_stretch
+from flexobs.estimators.state import NAV, NAV_ERROR_SIZE, NAV_SIZE, StateLayout
 from flexobs.models import units
 from flexobs.models.earth import Wgs84
 from flexobs.models.rotations import (
@@ -55,8 +56,9 @@ def _run(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     c = compensate(d, u, H, est, N, None, "one-plus-previous")
     nav = nav0.copy()
-    st = propagate(
-        flat=False, gravity=0.0, T=T, nav=nav, c=c, gap=np.zeros(STEPS), noise=noise,
+    iv = Intervals(1, c.increments, c.regressor, np.zeros(STEPS))
+    st = propagate_stretch(
+        flat=False, gravity=0.0, T=T, nav=nav, intervals=iv, noise=noise,
         q_sensor=q_sensor, layout=layout, P0=P0,
     )  # fmt: skip
     return nav, st.Phi @ P0 @ st.Phi.T + st.Q, st.sigma[-1]
@@ -69,12 +71,12 @@ def test_propagated_covariance_matches_monte_carlo() -> None:
         gyro_bias=np.array([0.01, -0.02, 0.015]) * units.DEG_PER_HR,
         accel_bias=np.array([50.0, -30.0, 80.0]) * units.MICRO_G,
     )
-    nav0 = np.zeros(14)
-    nav0[0:3] = [37.5 * units.DEG, 126.9 * units.DEG, 3000.0]
-    nav0[3:6] = [150.0, 80.0, -5.0]
-    nav0[6:10] = dcm_to_quat(rotvec_to_dcm(np.array([0.17, 0.09, 0.7])))
-    nav0[10:13] = nav0[3:6] - np.array([1.0, -0.5, 0.2]) * T
-    nav0[13] = 1.0
+    nav0 = np.zeros(NAV_SIZE)
+    nav0[NAV.position] = [37.5 * units.DEG, 126.9 * units.DEG, 3000.0]
+    nav0[NAV.velocity] = [150.0, 80.0, -5.0]
+    nav0[NAV.quaternion] = dcm_to_quat(rotvec_to_dcm(np.array([0.17, 0.09, 0.7])))
+    nav0[NAV.previous_velocity] = nav0[NAV.velocity] - np.array([1.0, -0.5, 0.2]) * T
+    nav0[NAV.has_previous] = 1.0
     # large enough that each source shows in half a second, small enough to stay linear
     sig0 = np.concatenate(
         [
@@ -98,7 +100,7 @@ def test_propagated_covariance_matches_monte_carlo() -> None:
     noise = noise_vector(arw, vrw, H)
     d, u = _raw()
     nav1, P, sig = _run(nav0, est, layout, d, u, P0, noise, q_bias)
-    assert np.allclose(np.sqrt(np.diag(P))[:9], sig, rtol=1e-9)
+    assert np.allclose(np.sqrt(np.diag(P))[:NAV_ERROR_SIZE], sig, rtol=1e-9)
 
     rng = np.random.default_rng(20261213)
     earth = Wgs84()
@@ -116,12 +118,12 @@ def test_propagated_covariance_matches_monte_carlo() -> None:
         d_true = d - arw * np.sqrt(H) * rng.standard_normal(d.shape) - walk_g * H
         u_true = u - vrw * np.sqrt(H) * rng.standard_normal(u.shape) - walk_a * H
         out, _, _ = _run(nav, true, layout, d_true, u_true, P0, noise, q_bias)
-        att = dcm_to_rotvec(quat_to_dcm(out[6:10]) @ quat_to_dcm(nav1[6:10]).T)
-        dp = earth.offset(nav1[0:3], out[0:3])
-        sens = dx[9:].copy()
+        att = dcm_to_rotvec(quat_to_dcm(out[NAV.quaternion]) @ quat_to_dcm(nav1[NAV.quaternion]).T)
+        dp = earth.offset(nav1[NAV.position], out[NAV.position])
+        sens = dx[layout.sensors].copy()
         sens[0:3] += walk_g[-1]
         sens[3:6] += walk_a[-1]
-        errs[r] = np.concatenate([att, out[3:6] - nav1[3:6], dp, sens])
+        errs[r] = np.concatenate([att, out[NAV.velocity] - nav1[NAV.velocity], dp, sens])
     P_mc = np.cov(errs, rowvar=False)
     D = 1.0 / np.sqrt(np.diag(P))
     diff = np.linalg.norm(D[:, None] * (P_mc - P) * D[None, :]) / np.linalg.norm(

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from flexobs.estimators import measurements as meas
-from flexobs.estimators.imu_model import SensorEstimates, compensate
-from flexobs.estimators.propagation import correct_nav, noise_vector, propagate
-from flexobs.estimators.state import OPTIONAL, StateLayout
+from flexobs.estimators.imu_model import SensorEstimates
+from flexobs.estimators.problem import Intervals, compensate
+from flexobs.estimators.propagation import correct_nav, noise_vector, propagate_stretch
+from flexobs.estimators.state import NAV, NAV_ERROR, NAV_ERROR_SIZE, NAV_SIZE, OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.rotations import (
@@ -90,16 +91,16 @@ def _estimates(layout: StateLayout) -> SensorEstimates:
 
 
 def _nav0(flat: bool) -> np.ndarray:
-    nav = np.zeros(14)
+    nav = np.zeros(NAV_SIZE)
     if flat:
-        nav[0:3] = [120.0, -40.0, -300.0]
+        nav[NAV.position] = [120.0, -40.0, -300.0]
     else:
-        nav[0:3] = [37.5 * units.DEG, 126.9 * units.DEG, 3000.0]
+        nav[NAV.position] = [37.5 * units.DEG, 126.9 * units.DEG, 3000.0]
     C = rotvec_to_dcm(np.array([0.17, 0.09, 0.7]))
-    nav[3:6] = [150.0, 80.0, -5.0]
-    nav[6:10] = dcm_to_quat(C)
-    nav[10:13] = nav[3:6] - np.array([1.0, -0.5, 0.2]) * T
-    nav[13] = 1.0
+    nav[NAV.velocity] = [150.0, 80.0, -5.0]
+    nav[NAV.quaternion] = dcm_to_quat(C)
+    nav[NAV.previous_velocity] = nav[NAV.velocity] - np.array([1.0, -0.5, 0.2]) * T
+    nav[NAV.has_previous] = 1.0
     return nav
 
 
@@ -110,9 +111,10 @@ def _step(
     prev = (dtheta[0] * 0.9, dv[0] * 1.1)
     c = compensate(dtheta, dv, H, est, N, prev, "one-plus-previous")
     nav = nav.copy()
-    st = propagate(
-        flat=flat, gravity=9.80665, T=T, nav=nav, c=c, gap=np.zeros(1),
-        noise=noise_vector(1e-6, 1e-5, H), q_sensor=np.full(layout.size - 9, 1e-20),
+    iv = Intervals(1, c.increments, c.regressor, np.zeros(1))
+    st = propagate_stretch(
+        flat=flat, gravity=9.80665, T=T, nav=nav, intervals=iv,
+        noise=noise_vector(1e-6, 1e-5, H), q_sensor=np.full(layout.sensor_size, 1e-20),
         layout=layout, P0=P0,
     )  # fmt: skip
     return nav, st.Phi, st.sigma[0]
@@ -132,7 +134,9 @@ def _minus(a: np.ndarray, b: np.ndarray, flat: bool) -> np.ndarray:
     """Error of navigation state ``a`` relative to ``b`` (a = b (+) out), 9 entries."""
     att = dcm_to_rotvec(quat_to_dcm(a[6:10]) @ quat_to_dcm(b[6:10]).T)
     earth = FlatEarth() if flat else Wgs84()
-    return np.concatenate([att, a[3:6] - b[3:6], earth.offset(b[0:3], a[0:3])])
+    return np.concatenate(
+        [att, a[NAV.velocity] - b[NAV.velocity], earth.offset(b[NAV.position], a[NAV.position])]
+    )
 
 
 def _scales(layout: StateLayout) -> np.ndarray:
@@ -151,7 +155,7 @@ def test_transition_matches_finite_differences(flat: bool, blocks: tuple[str, ..
     n = layout.size
     Phi_fd = np.zeros((n, n))
     for j in range(n):
-        eps = (1e-2 if j < 9 else 1.0) * S[j]
+        eps = (1e-2 if j < NAV_ERROR_SIZE else 1.0) * S[j]
         cols = []
         for sign in (1.0, -1.0):
             dx = np.zeros(n)
@@ -159,7 +163,7 @@ def test_transition_matches_finite_differences(flat: bool, blocks: tuple[str, ..
             nav_p, est_p = _plus(nav, est, layout, flat, dx)
             # the "true" run compensates with the true (perturbed) parameters
             out, _, _ = _step(nav_p, est_p, layout, flat, P0)
-            cols.append(np.concatenate([_minus(out, nav1, flat), dx[9:]]))
+            cols.append(np.concatenate([_minus(out, nav1, flat), dx[layout.sensors]]))
         Phi_fd[:, j] = (cols[0] - cols[1]) / (2 * eps)
     err = (Phi - Phi_fd) * S[None, :] / S[:, None]
     worst = np.unravel_index(np.argmax(np.abs(err)), err.shape)
@@ -173,7 +177,7 @@ def test_transition_matches_finite_differences(flat: bool, blocks: tuple[str, ..
     # end of the interval: exact for biases under a uniform rotation, first order in the
     # interval's rotation (1e-3 rad here) for errors that vary from sample to sample.
     gyro_side = {"gyro_bias", "beta", "gyro_scale_factor", "gyro_g_sensitivity"}
-    for b in layout.blocks[3:]:
+    for b in layout.sensor_blocks:
         rows = slice(0, 3) if b.name in gyro_side else slice(3, 6)
         exact = b.name in ("gyro_bias", "accel_bias")
         for j in range(layout.slice(b.name).start, layout.slice(b.name).stop):
@@ -196,10 +200,12 @@ def test_compiled_step_matches_the_mechanization(flat: bool) -> None:
     prev = (dtheta[0] * 0.9, dv[0] * 1.1)
     c = compensate(dtheta, dv, H, est, N, prev, "one-plus-previous")
     nav = _nav0(flat)
-    nav[13] = 0.0  # no previous epoch: both extrapolate nothing
+    nav[NAV.has_previous] = 0.0  # no previous epoch: both extrapolate nothing
     nav1, _, _ = _step(nav, est, layout, flat, np.eye(layout.size) * 1e-12)
     earth = FlatEarth() if flat else Wgs84()
-    mech = Mechanization(earth, T, NavState(nav[0:3], nav[3:6], nav[6:10]), H)
+    mech = Mechanization(
+        earth, T, NavState(nav[NAV.position], nav[NAV.velocity], nav[NAV.quaternion]), H
+    )
     inc = c.increments
     s = mech.step(inc.phi[0], inc.dv_b[0], inc.dp_b[0])
     assert np.abs(_minus(nav1, np.concatenate([s.position, s.v_n, s.q_nb]), flat)).max() < 1e-9
@@ -209,9 +215,9 @@ def _point(flat: bool) -> meas.NavPoint:
     nav = _nav0(flat)
     return meas.NavPoint(
         10.0,
-        nav[0:3],
-        nav[3:6],
-        nav[6:10],
+        nav[NAV.position],
+        nav[NAV.velocity],
+        nav[NAV.quaternion],
         np.array([1.0, -0.5, 0.2]),
         np.array([0.02, -0.03, 0.05]),
     )
@@ -221,9 +227,9 @@ def _shift(p: meas.NavPoint, dx: np.ndarray, flat: bool) -> meas.NavPoint:
     earth = FlatEarth() if flat else Wgs84()
     return meas.NavPoint(
         p.t,
-        earth.displace(p.position, dx[6:9]),
-        p.v_n + dx[3:6],
-        quat_multiply(rotvec_to_quat(dx[0:3]), p.q_nb),
+        earth.displace(p.position, dx[NAV_ERROR["position"]]),
+        p.v_n + dx[NAV_ERROR["velocity"]],
+        quat_multiply(rotvec_to_quat(dx[NAV_ERROR["attitude"]]), p.q_nb),
         p.a_n,
         p.w_nb_b,
     )

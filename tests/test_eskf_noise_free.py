@@ -23,6 +23,7 @@ from flexobs.datasets.h5io import open_dataset
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import load_config
 from flexobs.estimators.eskf import run_eskf
+from flexobs.estimators.state import NAV_ERROR
 from flexobs.models import units
 
 
@@ -57,9 +58,9 @@ def test_noise_free_estimates_stay_at_the_floor(tmp_path: Path) -> None:
     assert r.counts["rejected"] == {}
     # nothing invented: every sensor estimate inside its sigma at every epoch (the GNSS's
     # millimetre moves them a little), and at the end far below what the grade's errors are
-    z = r.epoch_params / r.epoch_sigma[:, 9:]
+    z = r.epoch_params / r.epoch_sigma[:, r.layout.sensors]
     assert np.abs(z).max() < 1.5
-    final = dict(zip(r.layout.names[9:], r.epoch_params[-1], strict=True))
+    final = dict(zip(r.layout.names[r.layout.sensors], r.epoch_params[-1], strict=True))
     # (a fifth of the grade's turn-on sigma; what the millimetre leaves is well inside)
     for axis in "xyz":
         assert abs(final[f"gyro_bias_{axis}"]) < 1e-3 * units.DEG_PER_HR  # grade: 5e-3
@@ -77,11 +78,7 @@ def test_noise_free_estimates_stay_at_the_floor(tmp_path: Path) -> None:
     assert np.abs(e["attitude"][:, 2]).max() < 60 * units.ARCSEC
     # and inside the filter's own 3 sigma (a Gaussian error leaves it 0.27% of the time)
     sig = r.nav_sigma[e["index"]]
-    for name, cols in (
-        ("attitude", slice(0, 3)),
-        ("velocity", slice(3, 6)),
-        ("position", slice(6, 9)),
-    ):
+    for name, cols in NAV_ERROR.items():
         assert np.mean(np.abs(e[name]) > 3 * sig[:, cols]) < 0.01, name
     # the innovations are as the filter expects: mean NIS of 3-vectors near 3
     for stream in ("gnss_position", "gnss_velocity"):
