@@ -62,7 +62,7 @@ from flexobs.datasets.data import (
     Truth,
     ZeroVelocityStream,
 )
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.estimators.alignment import coarse_alignment
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
 from flexobs.estimators.imu_model import SensorEstimates
