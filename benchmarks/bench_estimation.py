@@ -60,7 +60,7 @@ def _filter(path: str, states: list[str], repeats: int = 3) -> dict[str, float]:
     )
 
 
-def _against(path: str, ref: str, tmp: str, repeats: int = 3) -> list[Figure]:
+def _against(path: str, ref: str, tmp: str, repeats: int = 5) -> list[Figure]:
     """The 21-state filter, current code and revision ``ref`` alternately."""
     tree = package_tree(ref, Path(tmp) / "baseline")
     states = json.dumps(["beta"])
