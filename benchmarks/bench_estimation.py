@@ -77,7 +77,8 @@ def _against(path: str, ref: str, tmp: str, repeats: int = 5) -> list[Figure]:
             f"revision {ref}",
             a["total"] / b["total"],
             f"alternating runs; filter alone {a['filter']:.1f} s against {b['filter']:.1f} s "
-            f"(ratio {a['filter'] / b['filter']:.2f})",
+            f"(ratio {a['filter'] / b['filter']:.2f}); load average {os.getloadavg()[0]:.1f} "
+            f"on {os.cpu_count()} cores at the end",
         ),
         Figure(f"one hour at 2 kHz, ESKF + RTS, 21 states, revision {ref}", b["total"], "s"),
     ]
