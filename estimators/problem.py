@@ -33,7 +33,8 @@ The kHz stage is :meth:`Problem.stage`, a :class:`KhzStage`: one pass over
 the IMU samples from ``initial.index``, with gaps bridged (:class:`_Feed`).
 Each call ``stage.next(m, estimates)`` takes the samples of the next ``m``
 navigation intervals, compensates them sample by sample with the given
-:class:`~flexobs.estimators.imu_model.SensorEstimates` (:func:`compensate`)
+:class:`~flexobs.estimators.compensation.SensorEstimates`
+(:func:`~flexobs.estimators.compensation.compensate`)
 and returns :class:`Intervals`: per interval the coning/sculling-compensated
 rotation vector ``phi`` (rad), velocity increment ``dv_b`` (m/s) and position
 increment ``dp_b`` (m), all in the body axes at the interval's start, the
@@ -63,13 +64,13 @@ from flexobs.datasets.data import (
     ZeroVelocityStream,
 )
 from flexobs.errors import DataError
-from flexobs.estimators.alignment import coarse_alignment
+from flexobs.estimators.alignment import InitialState, initial_state
+from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
-from flexobs.estimators.imu_model import SensorEstimates
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
 from flexobs.models.earth import FlatEarth, Wgs84
-from flexobs.models.strapdown import NavigationIncrements, navigation_increments
+from flexobs.models.strapdown import NavigationIncrements
 
 FloatArray = NDArray[np.float64]
 
@@ -105,77 +106,16 @@ class DataSource(Protocol):
 # --- the kHz stage ----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Compensated:
-    """The output of :func:`compensate` for a run of whole navigation intervals."""
-
-    increments: NavigationIncrements
-    """Compensated increments per interval (``dp_b`` in metres)."""
-    regressor: FloatArray
-    """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
-    last: tuple[FloatArray, FloatArray]
-    """The last compensated sample, for the next run's previous-sample terms."""
-
-
-def compensate(
-    dtheta: FloatArray,
-    dv: FloatArray,
-    h: float,
-    est: SensorEstimates,
-    samples: int,
-    previous: tuple[FloatArray, FloatArray] | None,
-    algorithm: str,
-) -> Compensated:
-    r"""Apply sensor estimates to raw samples and form the navigation-rate increments.
-
-    Inverts the estimation model of :mod:`flexobs.estimators.imu_model`
-    sample by sample,
-
-    .. math::
-        \Delta\theta &= (\Delta\theta_m - b_g h - G\,\Delta v_m) / (1 + s_g)
-          - \Delta\Phi\,B \\
-        \Delta v &= (\Delta v_m - b_a h) / (1 + s_a),
-
-    and forms ``Delta Phi`` from the measured samples as ``Delta v_m *
-    Delta theta_m / h`` per axis: the mean of the product over each sample,
-    not the product of means over a navigation interval, which would lose the
-    rectified part (``docs/physics.md``, eqs. 25-26).
-
-    Parameters
-    ----------
-    dtheta, dv : ndarray, shape (n, 3)
-        Raw IMU increments (rad, m/s), ``n`` a multiple of ``samples``.
-    h : float
-        Sample interval, s.
-    est : SensorEstimates
-    samples : int
-        IMU samples per navigation interval.
-    previous : (dtheta, dv) or None
-        The compensated sample before ``dtheta[0]``.
-    algorithm : str
-        Coning and sculling algorithm (:func:`navigation_increments`).
-
-    Returns
-    -------
-    Compensated
-    """
-    dphi = dv * dtheta / h
-    d = dtheta - est.gyro_bias * h - dv @ est.gyro_g_sensitivity.T
-    d = d / (1.0 + est.gyro_scale_factor) - dphi @ est.beta
-    u = (dv - est.accel_bias * h) / (1.0 + est.accel_scale_factor)
-    inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
-    m = d.shape[0] // samples
-    reg = dphi.reshape(m, samples, 3).sum(axis=1)
-    return Compensated(
-        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
-    )
-
-
 class _Feed:
     """IMU samples in order with gaps bridged, taken in runs of any length.
 
-    A gap of ``g`` missing samples is bridged by ``g`` samples equal to the
-    mean of its two neighbours, each flagged so the filter inflates its noise.
+    A gap ``(k, a, b)`` of the data set is the time ``(a, b - h]`` that no sample
+    covers (sample ``k`` covers one nominal step ``h``, ``docs/data-format.md``).
+    It is bridged by ``g = round((b - a) / h) - 1`` samples, the missing time in
+    whole steps, each at the mean rate of its two neighbours times ``h``,
+    ``(d[k-1] + d[k]) / 2``, and flagged so the filter inflates its noise. The
+    bridge spans ``g h``, within ``h / 2`` of the missing time, so gravity and the
+    filter's clock stay consistent with the increments.
     """
 
     def __init__(self, src: DataSource, start: int, h: float) -> None:
@@ -335,102 +275,6 @@ class KhzStage:
         out = Intervals(self._step, c.increments, c.regressor, bridged.reshape(count, N).sum(1))
         self._step += count
         return out
-
-
-# --- the initial state ------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class InitialState:
-    """Where the filter starts: the state after IMU sample ``index - 1`` and its 1-sigma.
-
-    ``index`` is the first IMU sample the filter uses (0: the whole log).
-    Sensor estimates start at zero unless ``sensors`` gives them.
-    """
-
-    index: int
-    t: float
-    position: FloatArray
-    v_n: FloatArray
-    q_nb: FloatArray
-    attitude_sigma: FloatArray
-    velocity_sigma: FloatArray
-    position_sigma: FloatArray
-    method: str
-    sensors: SensorEstimates | None = None
-
-
-def initial_from_file(
-    info: DatasetInfo, config: EskfConfig, h: float, t_first: float
-) -> InitialState:
-    """The data set's stated initial state, with the configured 1-sigma."""
-    ini = info.initial
-    try:
-        t = float(ini["t"])
-        pos = np.asarray(ini["position"], dtype=float)
-        vel = np.asarray(ini["velocity_n"], dtype=float)
-        q = np.asarray(ini["q_nb"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise DataError(
-            "initial state needs t, position, velocity_n and q_nb", field="initial"
-        ) from None
-    if (
-        pos.shape != (3,)
-        or vel.shape != (3,)
-        or q.shape != (4,)
-        or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(q)))
-    ):
-        raise DataError("initial state has wrong shapes or non-finite values", field="initial")
-    index = round((t - (t_first - h)) / h)
-    if index < 0 or abs(t - (t_first - h + index * h)) > 0.5 * h:
-        raise DataError(f"initial time {t} s is not at an IMU sample boundary", field="initial.t")
-    i = config.initial
-    return InitialState(
-        index,
-        t,
-        pos,
-        vel,
-        q / np.linalg.norm(q),
-        np.asarray(i.attitude_sigma_deg) * units.DEG,
-        np.asarray(i.velocity_sigma_m_per_s, dtype=float),
-        np.asarray(i.position_sigma_m, dtype=float),
-        "initial state of the data set",
-    )
-
-
-def _initial(src: DataSource, config: EskfConfig, h: float) -> InitialState:
-    t_first = float(src.read_imu(0, 1).t[0])
-    source = config.initial.source
-    if source == "auto":
-        source = "file" if src.info.initial else "align"
-    if source == "file":
-        if not src.info.initial:
-            raise DataError("the data set states no initial state; use initial.source = 'align'")
-        return initial_from_file(src.info, config, h, t_first)
-    earth = _earth(src.info)
-    n = min(src.imu_count, round((config.initial.align_static_s + 240.0) / h))
-    # a stated start position helps a static alignment without GNSS
-    stated = src.info.initial.get("position") if src.info.initial else None
-    al = coarse_alignment(
-        src.read_imu(0, n),
-        src.gnss,
-        src.info.frame,
-        earth,
-        src.info.imu_model,
-        static_s=config.initial.align_static_s,
-        position=None if stated is None else np.asarray(stated, dtype=float),
-    )
-    return InitialState(
-        al.index + 1,
-        al.t,
-        al.position,
-        al.v_n,
-        al.q_nb,
-        al.attitude_sigma,
-        al.velocity_sigma,
-        al.position_sigma,
-        f"coarse alignment: {al.detail}",
-    )
 
 
 def _earth(info: DatasetInfo) -> Wgs84 | FlatEarth:
@@ -637,8 +481,8 @@ def prepare(src: DataSource, config: EskfConfig, *, initial: InitialState | None
     """
     info = src.info
     timing = nav_timing(info, config)
-    model = resolve_model(config, info.imu_model)
-    init = initial if initial is not None else _initial(src, config, timing.h)
+    model = resolve_model(config, info.sensor_model)
+    init = initial if initial is not None else initial_state(src, config, timing.h)
     steps = _Feed(src, init.index, timing.h).available() // timing.samples
     if steps < 1:
         raise DataError("fewer IMU samples than one navigation interval after the start")
