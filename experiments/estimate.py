@@ -101,7 +101,7 @@ def estimate(
     table = ev.parameter_table(L, params, sigmas)
     true = ev.true_parameters(L, info.truth_parameters)
     if true is not None:
-        scale = L.user_scale()[9:]
+        scale = L.user_scale()[L.sensors]
         for row, value, s in zip(table.values(), true, scale, strict=True):
             row["true"] = float(value / s)
         z = (params - true) / sigmas
