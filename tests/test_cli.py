@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import flexobs
-from flexobs.experiments.cli import COMMANDS, build_parser, main
+from flexobs.experiments.cli import COMMANDS, EXIT_BROKEN_PIPE, build_parser, main
 
 HEAVY = ("numpy", "scipy", "numba", "filterpy", "h5py", "matplotlib", "pydantic", "gtsam", "tqdm")
 """Libraries that ``flexobs --help`` and ``--version`` do not need."""
@@ -143,3 +144,78 @@ def test_unwritable_output_is_one_line(tmp_path: Path) -> None:
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(blocker) in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["paper", "--json"], ["scenarios"], ["scenarios", "--show", "flight-vibration"]],
+)
+def test_a_closed_stdout_ends_quietly(argv: list[str]) -> None:
+    """The reader of stdout is gone before the first write (as ``| head -c 1`` can be)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "flexobs", *argv],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.stderr == ""  # no traceback, no "Exception ignored"
+    assert proc.returncode == EXIT_BROKEN_PIPE == 141  # as a shell reports SIGPIPE
+
+
+def test_output_to_a_folder_is_one_line(tmp_path: Path) -> None:
+    proc = _run("simulate", "paper-system-sinusoidal", "--duration", "0.01", "-o", str(tmp_path))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr == f"flexobs: error: {tmp_path}: is a folder; give a file name\n"
+    assert list(tmp_path.iterdir()) == []  # no temporary left either
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "paper-system-sinusoidal", "--duration", "0.01", "-o", "{out}/x.h5"],
+        ["scenarios"],  # writes nothing: unaffected
+    ],
+)
+def test_a_read_only_output_folder_is_one_line(
+    argv: list[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Creating a file in the folder is refused (stood in for: permissions do not bind root)."""
+    import tempfile
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    code = main([a.format(out=tmp_path) for a in argv])
+    err = capsys.readouterr().err
+    if argv[0] == "scenarios":
+        assert code == 0 and err == ""
+    else:
+        assert code == 2 and err == f"flexobs: error: {tmp_path}/x.h5: Permission denied\n"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "{binary}", "-o", "{tmp}/x.h5"],
+        ["estimate", "{tmp}/missing.h5", "--config", "{binary}", "-o", "{tmp}/r.h5"],
+    ],
+)
+def test_a_binary_file_given_as_toml_is_one_line(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    binary = tmp_path / "run.h5"
+    binary.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)))
+    code = main([a.format(binary=binary, tmp=tmp_path) for a in argv])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err == f"flexobs: error: {binary}: not UTF-8 text (byte 0): not a TOML file\n"

@@ -162,6 +162,21 @@ def test_watchdog_stops_a_diverging_run_with_its_reason(
     # the solution up to the stop is kept, marked failed
     r = read_result(result)
     assert r.attrs["status"] == "failed" and r.nav["t"].size > 0
+    # a failed result exports and plots; asked for a smoothed solution, it says why not
+    code, out, err = _run(["export", str(result), "--csv", str(tmp_path / "n.csv")], capsys)
+    assert code == 0, err
+    assert len((tmp_path / "n.csv").read_text().splitlines()) == r.nav["t"].size + 1
+    code, out, err = _run(
+        ["export", str(result), "--csv", str(tmp_path / "s.csv"), "--smoothed"], capsys
+    )
+    assert code == 2 and err.count("\n") == 1
+    assert "no smoothed solution (run estimate --smooth; this run failed: diverged" in err
+    code, _, err = _run(["plot", str(result), "-o", str(tmp_path / "r.png")], capsys)
+    assert code == 0 and (tmp_path / "r.png").stat().st_size > 0, err
+    # read as a data set, it is named for what it is
+    code, _, err = _run(["info", str(result)], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "/@kind: a flexobs-estimate file (an estimation result), not a data set" in err
 
 
 def test_gaps_are_bridged_and_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -256,3 +271,57 @@ def test_static_alignment_on_wgs84_data(
     r = read_result(result)
     e, sig = r.errors["nav"], r.nav["sigma"]
     assert np.all(np.abs(e["attitude"][:, 2]) < 3 * sig[-e["t"].size :, 2])
+
+
+def _copy_with(src: Path, dst: Path, **streams: object) -> Path:
+    """``src`` with some aiding streams replaced (None: left out)."""
+    from flexobs.datasets.h5io import DatasetWriter, open_dataset
+
+    with open_dataset(src) as ds, DatasetWriter(dst, ds.info) as w:
+        for c in ds.iter_imu():
+            w.append_imu(c)
+        current = {
+            "gnss": ds.gnss,
+            "attitude_reference": ds.attitude_reference,
+            "zero_velocity": ds.zero_velocity,
+            "fixed_position": ds.fixed_position,
+        }
+        current.update(streams)
+        for name, stream in current.items():
+            if stream is not None:
+                getattr(w, f"write_{name}")(stream)
+        if ds.truth is not None:
+            w.write_truth(ds.truth)
+    return dst
+
+
+@pytest.mark.parametrize("case", ["empty GNSS", "one GNSS fix", "empty zero velocity"])
+def test_odd_but_valid_streams_go_through_every_command(
+    case: str, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Streams the format allows but no simulation writes: each command reads them."""
+    from flexobs.datasets.data import GnssStream, ZeroVelocityStream
+    from flexobs.datasets.h5io import open_dataset
+
+    with open_dataset(data) as ds:
+        fixed = ds.fixed_position
+        zv = ds.zero_velocity
+    assert fixed is not None and zv is not None
+    if case == "empty zero velocity":
+        empty = ZeroVelocityStream(zv.t[:0], zv.sigma[:0])
+        odd = _copy_with(data, tmp_path / "odd.h5", zero_velocity=empty)
+    else:
+        k = slice(0, 0) if case == "empty GNSS" else slice(5, 6)
+        gnss = GnssStream(fixed.t[k], fixed.position[k], np.full((len(fixed.t[k]), 3), 0.5))
+        odd = _copy_with(data, tmp_path / "odd.h5", gnss=gnss)
+    result = tmp_path / "r.h5"
+    for argv in (
+        ["info", str(odd)],
+        ["plot", str(odd), "-o", str(tmp_path / "d.png")],
+        ["estimate", str(odd), "-o", str(result)],
+        ["export", str(result), "--csv", str(tmp_path / "r.csv")],
+        ["plot", str(result), "-o", str(tmp_path / "r.png")],
+    ):
+        code, _, err = _run(argv, capsys)
+        assert code == 0 and "Traceback" not in err, (argv, err)
+    assert read_result(result).attrs["status"] == "ok"
