@@ -249,6 +249,33 @@ def test_scheduler_killed_then_resume_elsewhere(
     assert (out / "runs.csv").read_bytes() == (one_worker / "runs.csv").read_bytes()
 
 
+@pytest.mark.slow
+def test_a_failing_run_is_recorded_and_the_campaign_goes_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = tmp_path / "failing.toml"
+    # 500 Hz over 300 Hz is no whole number of samples: that estimator fails on every run
+    spec.write_text(
+        SPEC.split("[[draw]]")[0].replace("runs = 3", "runs = 2")
+        + '[[estimator]]\nname = "good"\nmethod = "eskf"\n'
+        + '[[estimator]]\nname = "bad"\nmethod = "eskf"\nset = { "filter.nav_rate_hz" = 300.0 }\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    assert main(["montecarlo", str(spec), "-o", str(out), "--workers", "1", "--json"]) == 1
+    s = json.loads(capsys.readouterr().out)
+    assert (s["runs"], s["completed"], s["failed"]) == (2, 0, 2)
+    good, bad = s["estimators"]
+    assert (good["completed"], good["failed"], bad["completed"], bad["failed"]) == (2, 0, 0, 2)
+    rows = read_runs(out / "runs.csv")
+    assert [r["status"] for r in rows] == ["ok", "failed"] * 2
+    for run, r in enumerate(rows[1::2]):
+        # the reason names the run's data set, never the worker's temporary folder
+        assert r["reason"].startswith(f"p000-r{run:05d}.h5: filter.nav_rate_hz: IMU rate 500 Hz")
+        assert r["beta_xy"] is None
+    assert [f["reason"] for f in s["failures"]] == [f"bad: {r['reason']}" for r in rows[1::2]]
+
+
 # --- bad specifications ---------------------------------------------------------------------
 
 

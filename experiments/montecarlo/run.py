@@ -14,6 +14,7 @@ JSON-able record.
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass
@@ -162,11 +163,16 @@ def _execute(job: RunJob) -> dict[str, Any]:
     z = np.random.default_rng(run_sequence(job.seed, job.point, job.run, INITIAL_ERROR))
     initial_error = z.standard_normal(9)
     with tempfile.TemporaryDirectory(prefix="flexobs-run-") as tmp:
-        data = Path(tmp) / "data.h5"
+        data = Path(tmp) / f"{job.key}.h5"
+
+        def clean(reason: str) -> str:
+            # a reason names the run's data set, not the worker's temporary folder
+            return reason.replace(f"{tmp}{os.sep}", "")
+
         try:
             sm.run(sim, data)
         except Exception as exc:
-            record.update(status="failed", reason=f"simulation: {one_line(exc)}")
+            record.update(status="failed", reason=clean(f"simulation: {one_line(exc)}"))
             return record
         for plan in job.estimators:
             result_path = None
@@ -176,6 +182,7 @@ def _execute(job: RunJob) -> dict[str, Any]:
                 o = METHODS[plan.method].run(plan.options, data, initial_error, result_path)
             except Exception as exc:
                 o = Outcome("failed", one_line(exc))
+            o.reason = clean(o.reason)
             windows = free_inertial_windows(scn, o.outages_s, sim.duration)
             row, series = summarize(o, windows)
             record["rows"][plan.name] = {"row": row, "series": series}
