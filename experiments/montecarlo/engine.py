@@ -28,6 +28,7 @@ import os
 import sys
 import time
 import uuid
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -222,27 +223,23 @@ def _connect(cluster: Cluster) -> Iterator[Any]:
             client.close()
         return
     n = cluster.local_workers()
-    local = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-        env=_WORKER_ENV,
-    )
+    with warnings.catch_warnings():
+        # its HTTP server moves to a free port when the usual one is taken: nothing to report
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+        local = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            env=_WORKER_ENV,
+        )
     client = Client(local, set_as_default=False)
     try:
         yield client
     finally:
         client.close()
         local.close()
-
-
-def scheduler_reachable(cluster: Cluster) -> None:
-    """Raise :class:`EngineError` now if the given scheduler does not answer."""
-    if cluster.scheduler:
-        with connect(cluster):
-            pass
 
 
 @dataclass
