@@ -660,6 +660,7 @@ def test_increments_after_a_gap_cover_it_or_one_step(tmp_path: Path) -> None:
     summary = import_logs(path, tmp_path / "acc.h5", options=FLAT)
     assert summary.gaps == 2 and summary.samples == N
     assert any("spread evenly over it" in w for w in summary.warnings)
+    assert not any("hold about" in w for w in summary.warnings)
     with open_dataset(tmp_path / "acc.h5") as ds:
         assert ds.gaps == []  # the whole interval is covered
         c = ds.read_imu()
@@ -676,3 +677,35 @@ def test_increments_after_a_gap_cover_it_or_one_step(tmp_path: Path) -> None:
     with open_dataset(tmp_path / "lost.h5") as ds:
         assert [g[0] for g in ds.gaps] == [1, 1000 - 39]
         np.testing.assert_array_equal(ds.read_imu().dv, dv[keep])
+    assert not any("hold about" in w for w in summary.warnings)
+    # each log read the other way says which way it looks
+    summary = import_logs(path, tmp_path / "x.h5", options=FLAT)
+    assert summary.warnings[-1].endswith(
+        "2 of the velocity increments after gaps (first at line 3) hold about one step's "
+        "worth, as if the rows of the gap were lost: use --increments-after-gap step"
+    )
+    summary = import_logs(tmp_path / "acc.csv", tmp_path / "x.h5", options=options)
+    assert "hold about the whole gap's worth" in summary.warnings[-1]
+    assert "use --increments-after-gap cover" in summary.warnings[-1]
+
+
+def test_an_increment_over_a_long_gap_is_spread_in_bounded_pieces(tmp_path: Path) -> None:
+    """A counter read after 2000 s at 100 Hz: 200 000 samples, made 65536 at a time."""
+    h = 0.01
+    t = np.concatenate([h * np.arange(1, 101), 1.0 + 2000.0 + h * np.arange(0, 100)])
+    dv = np.tile([0.0, 0.0, -G * h], (t.shape[0], 1))
+    dv[100] *= 200000.0  # the row after the gap covers its 200 000 steps
+    dth = np.tile([1e-7, 0.0, 0.0], (t.shape[0], 1))
+    dth[100] *= 200000.0
+    path = write_csv(tmp_path / "imu.csv", increment_columns(t, dth, dv))
+    summary = import_logs(path, tmp_path / "run.h5", options=FLAT)
+    assert summary.samples == 100 + 200000 + 99 and summary.gaps == 1
+    with open_dataset(tmp_path / "run.h5") as ds:
+        assert ds.gaps == [] and ds.imu_count == summary.samples
+        c = ds.read_imu()
+    assert c.t[100 + 199999] == t[100]  # the spread ends at the row's own time
+    np.testing.assert_allclose(np.diff(c.t[99 : 100 + 200000]), h, rtol=1e-6)
+    # the sums of 200 000 equal shares, to their rounding
+    np.testing.assert_allclose(c.dv.sum(axis=0), dv.sum(axis=0), rtol=1e-10)
+    np.testing.assert_allclose(c.dtheta.sum(axis=0), dth.sum(axis=0), rtol=1e-10)
+    np.testing.assert_array_equal(c.dv[150], dv[100] / 200000)
