@@ -47,6 +47,10 @@ COMMANDS: Final[dict[str, Command]] = {
         "estimate", "run a navigation filter (ESKF, optional RTS smoothing) on a data set"
     ),
     "export": Command("export", "export a result's navigation solution as CSV"),
+    "montecarlo": Command(
+        "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
+    ),
+    "batch": Command("batch", "run an estimator on many data sets (files or folders)"),
 }
 """Every command, in the order of ``flexobs --help``. A module may add more than one."""
 
