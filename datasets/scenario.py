@@ -60,7 +60,15 @@ class Mission(_Model):
 
 class Imu(_Model):
     rate_hz: Annotated[float, Field(ge=50.0, le=100000.0)] = 2000.0
-    grade: Literal["navigation", "tactical", "industrial", "consumer", "perfect"] = "navigation"
+    grade: Literal[
+        "navigation",
+        "tactical",
+        "industrial",
+        "consumer",
+        "automotive-fog",
+        "automotive-mems",
+        "perfect",
+    ] = "navigation"
     flexure_arcsec_per_g: dict[
         Literal["beta_xy", "beta_xz", "beta_yx", "beta_yz", "beta_zx", "beta_zy"],
         Annotated[float, Field(ge=-100.0, le=100.0)],

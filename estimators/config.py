@@ -76,6 +76,11 @@ class NoiseSection(_Model):
     gyro_scale_factor_ppm: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
+    static_estimate: Literal["inflate", "replace", "off"] = "inflate"
+    """Noise measured on a static stretch of the log: where the grade is optimistic
+    (``inflate``), in place of the grade (``replace``), or not at all (``off``)."""
+    static_min_s: Annotated[float, Field(ge=5.0, le=3600.0)] = 20.0
+    static_search_s: Annotated[float, Field(gt=0.0, le=86400.0)] = 600.0
 
 
 class InitialSection(_Model):

@@ -42,6 +42,7 @@ from flexobs.datasets.data import (
 )
 from flexobs.datasets.errors import DataError
 from flexobs.estimators import measurements as meas
+from flexobs.estimators import static_noise
 from flexobs.estimators.alignment import coarse_alignment
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
 from flexobs.estimators.imu_model import SensorEstimates, compensate
@@ -561,6 +562,11 @@ def run_eskf(
         )
     T = N * h
     model = resolve_model(config, info.imu_model)
+    static: static_noise.StaticNoise | None = None
+    if config.noise.static_estimate != "off":
+        found = static_noise.measure(src, config, h)
+        if found is not None:
+            model, static = static_noise.apply(model, found, config.noise.static_estimate)
     L = model.layout
     init = initial if initial is not None else _initial(src, config, h)
     feed = _Feed(src, init.index, h)
@@ -679,5 +685,6 @@ def run_eskf(
             "covariance_repairs": kf.repairs,
             "epochs": K,
             "nav_steps": steps_done,
+            "static_noise": None if static is None else static.report(),
         },
     )

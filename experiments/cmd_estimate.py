@@ -18,6 +18,7 @@ from flexobs.datasets.atomic import write_bytes_atomic, write_text_atomic
 from flexobs.datasets.tomlconfig import parse_override
 from flexobs.estimators.config import load_config
 from flexobs.experiments.commands import (
+    PROG,
     Subparsers,
     UsageError,
     add_progress_option,
@@ -91,6 +92,11 @@ def _run_estimate(args: argparse.Namespace) -> int:
         est = estimate(args.data, config, smooth=args.smooth)
     write_result(args.output, est.file)
     elapsed = time.perf_counter() - start
+    static = est.summary["counts"].get("static_noise")
+    if static:
+        from flexobs.estimators.static_noise import report_line
+
+        print(f"{PROG}: note: {args.data}: {report_line(static)}", file=sys.stderr)
     if args.json:
         json.dump(_finite(est.summary), sys.stdout, indent=2)
         sys.stdout.write("\n")

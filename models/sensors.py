@@ -421,7 +421,11 @@ class ImuErrorSpec:
         default_factory=_no_sensor_level
     )
 
-    PRESETS: ClassVar[tuple[str, ...]] = ("navigation", "tactical", "industrial", "consumer")
+    GRADES: ClassVar[tuple[str, ...]] = ("navigation", "tactical", "industrial", "consumer")
+    """The general grades, best first: every error grows from one to the next."""
+    PRESETS: ClassVar[tuple[str, ...]] = (*GRADES, "automotive-fog", "automotive-mems")
+    """Every preset: the general grades and the vehicle units (:meth:`automotive_fog`,
+    :meth:`automotive_mems`)."""
 
     def __post_init__(self) -> None:
         _check_flexure(self.flexure, "ImuErrorSpec")
@@ -445,6 +449,8 @@ class ImuErrorSpec:
             "tactical": cls.tactical,
             "industrial": cls.industrial,
             "consumer": cls.consumer,
+            "automotive-fog": cls.automotive_fog,
+            "automotive-mems": cls.automotive_mems,
         }
         if name not in makers:
             raise ValueError(f"unknown IMU preset {name!r}; expected one of {', '.join(makers)}")
@@ -603,6 +609,101 @@ class ImuErrorSpec:
                 vrw_micro_g_per_sqrt_hz=200.0,
                 scale_factor_ppm=5000.0,
                 misalignment_arcsec=3600.0,
+            ),
+            flexure=FlexureCoefficients() if flexure is None else flexure,
+            sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
+        )
+
+    @classmethod
+    def automotive_fog(
+        cls,
+        *,
+        flexure: FlexureCoefficients | None = None,
+        sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
+        | None = None,
+    ) -> ImuErrorSpec:
+        """Vehicle IMU with fibre-optic gyros and MEMS accelerometers (land navigation, survey).
+
+        The class of compact three-axis FOG units with MEMS or quartz
+        accelerometers sold for land vehicles and mobile mapping (such as the
+        KVH 1750 / 1775 class): data sheets give a gyro bias instability of
+        0.05-0.1 deg/hr (Allan minimum), ARW 0.012-0.02 deg/sqrt(hr), bias
+        offset of 1-2 deg/hr; accelerometer bias instability about 50 micro-g,
+        VRW about 120 micro-g/sqrt(Hz), offset about 1 mg. Rounded, 1-sigma:
+
+        Gyro: bias 2 deg/hr, Gauss-Markov 0.1 deg/hr over 300 s (an Allan
+        minimum of about 0.06 deg/hr), ARW 0.015 deg/sqrt(hr), scale factor
+        200 ppm, misalignment 200 arcsec (1 mrad), g-sensitivity
+        0.1 deg/hr/g. Accelerometer: bias 1000 micro-g, Gauss-Markov
+        80 micro-g over 300 s (Allan minimum about 50 micro-g), VRW
+        120 micro-g/sqrt(Hz), scale factor 500 ppm, misalignment 200 arcsec.
+        No quantization; flexure off unless given.
+        """
+        return cls(
+            gyro=GyroSpec.from_datasheet(
+                bias_deg_per_hr=2.0,
+                bias_instability_deg_per_hr=0.1,
+                bias_correlation_time_s=300.0,
+                arw_deg_per_sqrt_hr=0.015,
+                scale_factor_ppm=200.0,
+                misalignment_arcsec=200.0,
+                g_sensitivity_deg_per_hr_per_g=0.1,
+            ),
+            accel=AccelSpec.from_datasheet(
+                bias_micro_g=1000.0,
+                bias_instability_micro_g=80.0,
+                bias_correlation_time_s=300.0,
+                vrw_micro_g_per_sqrt_hz=120.0,
+                scale_factor_ppm=500.0,
+                misalignment_arcsec=200.0,
+            ),
+            flexure=FlexureCoefficients() if flexure is None else flexure,
+            sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
+        )
+
+    @classmethod
+    def automotive_mems(
+        cls,
+        *,
+        flexure: FlexureCoefficients | None = None,
+        sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure]
+        | None = None,
+    ) -> ImuErrorSpec:
+        """Automotive six-axis MEMS IMU (dead reckoning, driver assistance, telematics).
+
+        The class of factory-calibrated automotive and industrial MEMS IMUs
+        (such as the ADIS16470 or ASM330 class): data sheets give a gyro in-run
+        bias stability of about 8 deg/hr, ARW about 0.3 deg/sqrt(hr), a
+        linear-g sensitivity of about 0.01 deg/s/g, an offset of a few
+        hundredths of a deg/s after calibration; accelerometer bias stability
+        about 15 micro-g, VRW about 0.04 m/s/sqrt(hr) (65 micro-g/sqrt(Hz)),
+        offset of a few mg. Rounded, 1-sigma:
+
+        Gyro: bias 100 deg/hr (0.03 deg/s), Gauss-Markov 12 deg/hr over 100 s
+        (an Allan minimum of about 8 deg/hr), ARW 0.35 deg/sqrt(hr), scale
+        factor 1000 ppm, misalignment 360 arcsec (0.1 deg), g-sensitivity
+        30 deg/hr/g. Accelerometer: bias 2000 micro-g, Gauss-Markov
+        25 micro-g over 100 s, VRW 65 micro-g/sqrt(Hz), scale factor 1000 ppm,
+        misalignment 360 arcsec. No quantization; flexure off unless given.
+        Its gyro bias is several times the Earth's rate: it cannot gyrocompass.
+        """
+        return cls(
+            gyro=GyroSpec.from_datasheet(
+                bias_deg_per_hr=100.0,
+                bias_instability_deg_per_hr=12.0,
+                bias_correlation_time_s=100.0,
+                arw_deg_per_sqrt_hr=0.35,
+                scale_factor_ppm=1000.0,
+                misalignment_arcsec=360.0,
+                g_sensitivity_deg_per_hr_per_g=30.0,
+            ),
+            accel=AccelSpec.from_datasheet(
+                bias_micro_g=2000.0,
+                bias_instability_micro_g=25.0,
+                bias_correlation_time_s=100.0,
+                vrw_micro_g_per_sqrt_hz=65.0,
+                scale_factor_ppm=1000.0,
+                misalignment_arcsec=360.0,
             ),
             flexure=FlexureCoefficients() if flexure is None else flexure,
             sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,

@@ -16,6 +16,7 @@ from scipy.stats import chi2
 
 from flexobs.models import units
 from flexobs.models.closed_forms import sensor_level_drift
+from flexobs.models.earth import OMEGA_IE
 from flexobs.models.flexure import FlexureCoefficients, sensed_rate_first_order
 from flexobs.models.sensors import (
     AccelSpec,
@@ -479,7 +480,7 @@ def test_navigation_preset_lies_in_the_typical_ranges() -> None:
 
 
 def test_presets_get_worse_grade_by_grade() -> None:
-    specs = [ImuErrorSpec.preset(name) for name in ImuErrorSpec.PRESETS]
+    specs = [ImuErrorSpec.preset(name) for name in ImuErrorSpec.GRADES]
     for attr in ("bias_sigma", "arw", "scale_factor_sigma"):
         values = [getattr(s.gyro, attr) for s in specs]
         assert values == sorted(values) and len(set(values)) == len(values), attr
@@ -561,3 +562,19 @@ def test_compiled_model_is_the_array_form_bit_for_bit(grade: str) -> None:
     expected = _array_model(truth, np.random.SeedSequence(11), dtheta, dv, dphi)
     got = _run(truth, dtheta, dv, dphi, seed=11, chunk=333)
     assert np.array_equal(got[0], expected[0]) and np.array_equal(got[1], expected[1])
+
+
+def test_vehicle_presets_sit_where_their_data_sheets_put_them() -> None:
+    # the figures the docstrings quote from the data sheets of each class (rounded)
+    fog, mems = ImuErrorSpec.preset("automotive-fog"), ImuErrorSpec.preset("automotive-mems")
+    assert 0.01 <= fog.gyro.arw / units.DEG_PER_SQRT_HR <= 0.02
+    assert 1.0 <= fog.gyro.bias_sigma / units.DEG_PER_HR <= 3.0
+    assert 0.25 <= mems.gyro.arw / units.DEG_PER_SQRT_HR <= 0.4
+    assert 50 <= mems.accel.vrw / units.MICRO_G_PER_SQRT_HZ <= 80
+    # a FOG unit gyrocompasses (bias well below the Earth's rate), a MEMS one cannot
+    assert fog.gyro.bias_sigma < 0.2 * OMEGA_IE < mems.gyro.bias_sigma
+    # both between the tactical and the consumer grade in accelerometer bias
+    tactical, consumer = ImuErrorSpec.tactical(), ImuErrorSpec.consumer()
+    for spec in (fog, mems):
+        assert tactical.accel.bias_sigma <= spec.accel.bias_sigma < consumer.accel.bias_sigma
+        assert spec.flexure == FlexureCoefficients()
