@@ -65,7 +65,7 @@ from flexobs.models.earth import OMEGA_IE, normal_gravity
 
 if TYPE_CHECKING:
     from flexobs.estimators.config import EskfConfig, FilterModel
-    from flexobs.estimators.eskf import DataSource
+    from flexobs.estimators.problem import DataSource
 
 FloatArray = NDArray[np.float64]
 
