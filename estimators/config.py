@@ -93,11 +93,15 @@ class InitialSection(_Model):
 
 class GatingSection(_Model):
     probability: Prob = 0.9999
+    reanchor_after: Annotated[int, Field(ge=0)] = 3
+    """Rejections in a row of a position or velocity stream after which the filter
+    re-anchors to it with inflated covariance (0: never)."""
 
 
 class WatchdogSection(_Model):
     max_attitude_sigma_deg: Pos = 10.0
     max_consecutive_rejections: Annotated[int, Field(ge=1)] = 30
+    max_consecutive_reanchors: Annotated[int, Field(ge=1)] = 5
 
 
 class GapsSection(_Model):

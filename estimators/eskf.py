@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from filterpy.kalman import predict as kf_predict
@@ -261,16 +261,39 @@ class Eskf:
         return applied
 
 
+REANCHOR_STREAMS: Final = {
+    "gnss_position": "position",
+    "fixed_position": "position",
+    "gnss_velocity": "velocity",
+    "zero_velocity": "velocity",
+}
+"""The aiding streams a filter can re-anchor to, and what each observes."""
+
+REANCHOR_MAX_TILT: Final = 2.0 * units.DEG
+"""Largest tilt 1-sigma a re-anchor states, rad: a position that jumps within a few
+seconds (an aiding that changed, not a drift) would otherwise read as a tilt of tens
+of degrees."""
+
+
 class Gate:
     """The innovation gate: accept a measurement whose NIS is inside the chi-square bound.
 
     The bound is the ``gating.probability`` quantile of chi-square with the
-    measurement's dimension as degrees of freedom.
+    measurement's dimension as degrees of freedom. A gate alone locks itself
+    out once the prediction has drifted further than its covariance says
+    (every later innovation is larger still), so after
+    ``gating.reanchor_after`` rejections in a row of a stream that observes
+    position or velocity (:data:`REANCHOR_STREAMS`) it asks for a re-anchor
+    instead (:func:`reanchor_covariance`): one outlier is rejected, a run of
+    them means the filter, not the aiding, is wrong.
     """
 
-    def __init__(self, probability: float) -> None:
+    def __init__(self, probability: float, reanchor_after: int = 0) -> None:
         self.probability = probability
+        self.reanchor_after = reanchor_after
         self._threshold: dict[int, float] = {}
+        self.consecutive: dict[str, int] = {}
+        self.last_used: dict[str, float] = {}
 
     def threshold(self, dim: int) -> float:
         if dim not in self._threshold:
@@ -278,8 +301,92 @@ class Gate:
         return self._threshold[dim]
 
     def accepts(self, stream: str, t: float, innovation: Innovation, dim: int) -> bool:
-        """Whether to use a measurement of ``stream`` at ``t`` with this innovation."""
+        """Whether the NIS of a measurement of ``stream`` at ``t`` is inside the bound."""
         return innovation.nis <= self.threshold(dim)
+
+    def decide(self, stream: str, t: float, innovation: Innovation, dim: int) -> str:
+        """``"accept"``, ``"reject"`` or ``"reanchor"`` a measurement of ``stream`` at ``t``."""
+        if self.accepts(stream, t, innovation, dim):
+            self.consecutive[stream] = 0
+            self.last_used[stream] = t
+            return "accept"
+        run = self.consecutive[stream] = self.consecutive.get(stream, 0) + 1
+        if (
+            self.reanchor_after
+            and stream in REANCHOR_STREAMS
+            and run >= self.reanchor_after
+            and math.isfinite(innovation.nis)
+        ):
+            self.consecutive[stream] = 0
+            self.last_used[stream] = t
+            return "reanchor"
+        return "reject"
+
+
+def reanchor_covariance(
+    P: FloatArray,
+    layout: StateLayout,
+    observes: str,
+    y: FloatArray,
+    R: FloatArray,
+    dt: float,
+    gravity: float = 0.0,
+) -> FloatArray:
+    """The covariance to re-anchor from: position and velocity inflated to fit the innovation.
+
+    The filter has drifted by about the innovation ``y`` (NED m for a position,
+    m/s for a velocity) over the ``dt`` seconds since the stream was last used.
+    Each axis of the observed block gets the variance ``y_i^2 + R_ii`` (so the
+    update that follows moves it most of the way to the aiding), the other
+    block that of the velocity error that drifts the position by ``y_i`` over
+    ``dt`` from a constant acceleration error, ``(2 y_i / dt)^2``, or the
+    position error a velocity error ``y_i`` builds over ``dt``, ``(y_i dt)^2``;
+    neither ever less than it had. Both are decorrelated from every other
+    state, whose covariance is kept. A position drift that large also means a
+    tilt: with ``gravity`` given, the north and east tilt variances are raised
+    to that of the tilt whose gravity error ``g psi`` is that acceleration
+    error (at most :data:`REANCHOR_MAX_TILT`), so the fixes that follow can
+    correct the tilt as well.
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, n)
+    layout : StateLayout
+    observes : {"position", "velocity"}
+    y : ndarray, shape (3,)
+    R : ndarray, shape (3, 3)
+    dt : float
+        s, > 0.
+    gravity : float
+        m/s^2; 0 leaves the attitude alone.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    out = P.copy()
+    pos, vel = layout.slice("position"), layout.slice("velocity")
+    y2 = np.square(np.asarray(y, dtype=float))
+    fit = y2 + np.diag(R)
+    if observes == "position":
+        var = [(pos, fit), (vel, 4.0 * y2 / (dt * dt))]
+    else:
+        var = [(vel, fit), (pos, y2 * dt * dt)]
+    for block, v in var:
+        old = np.diag(P[block, block]).copy()
+        out[block, :] = 0.0
+        out[:, block] = 0.0
+        out[block, block] = np.diag(np.maximum(old, v))
+    if observes == "position" and gravity > 0.0:
+        # the acceleration error 2 y / dt^2 that drifted the position, as a tilt (the
+        # g x psi term of the velocity-error equation): north from a tilt about east,
+        # east from one about north
+        tilt2 = np.minimum(4.0 * y2 / dt**4 / gravity**2, REANCHOR_MAX_TILT**2)
+        att = layout.slice("attitude")
+        i_n, i_e = att.start, att.start + 1
+        out[i_n, i_n] = max(out[i_n, i_n], tilt2[1])
+        out[i_e, i_e] = max(out[i_e, i_e], tilt2[0])
+    return out
 
 
 class Watchdog:
@@ -292,6 +399,10 @@ class Watchdog:
 
     def __init__(self, config: WatchdogSection, layout: StateLayout) -> None:
         self.max_consecutive = config.max_consecutive_rejections
+        self.max_reanchors = config.max_consecutive_reanchors
+        self.reanchors: dict[str, int] = {}
+        self.reanchors_in_a_row: dict[str, int] = {}
+        self.reanchor_log: list[dict[str, Any]] = []
         self.max_attitude_sigma = config.max_attitude_sigma_deg * units.DEG
         self.attitude = layout.slice("attitude")
         self.rejected: dict[str, int] = {}
@@ -314,6 +425,7 @@ class Watchdog:
         """Count a gated innovation; too many rejections in a row of one stream is divergence."""
         if accepted:
             self.consecutive[stream] = 0
+            self.reanchors_in_a_row[stream] = 0
             return
         self.rejected[stream] = self.rejected.get(stream, 0) + 1
         run = self.consecutive[stream] = self.consecutive.get(stream, 0) + 1
@@ -321,6 +433,31 @@ class Watchdog:
             self.reasons.append(
                 f"diverged: {run} consecutive {stream} innovations "
                 f"rejected at t = {t:.3f} s (NIS {nis:.3g})"
+            )
+
+    def reanchored(self, stream: str, t: float, nis: float, sigma: FloatArray) -> None:
+        """Count and log a re-anchor; re-anchors in a row with no fix accepted between fail.
+
+        ``sigma`` is the 1-sigma of the re-anchored velocity and position, shape (6,).
+        The rejections that led to it are forgiven (the re-anchor is the answer to
+        them); re-anchoring over and over with nothing accepted between is not.
+        """
+        self.consecutive[stream] = 0
+        self.reanchors[stream] = self.reanchors.get(stream, 0) + 1
+        run = self.reanchors_in_a_row[stream] = self.reanchors_in_a_row.get(stream, 0) + 1
+        self.reanchor_log.append(
+            {
+                "t": t,
+                "stream": stream,
+                "nis": nis,
+                "velocity_sigma_m_per_s": [float(x) for x in sigma[0:3]],
+                "position_sigma_m": [float(x) for x in sigma[3:6]],
+            }
+        )
+        if run == self.max_reanchors:
+            self.reasons.append(
+                f"diverged: {run} re-anchors to {stream} in a row at t = {t:.3f} s, "
+                f"no fix accepted between them (NIS {nis:.3g})"
             )
 
     def covariance(self, t: float, P: FloatArray) -> FloatArray | None:
@@ -434,6 +571,8 @@ class _Recorder:
             initialization=p.initial.method,
             counts={
                 "rejected": watchdog.rejected,
+                "reanchors": watchdog.reanchors,
+                "reanchor_log": watchdog.reanchor_log,
                 "outside_navigated_span": {
                     k: v for k, v in sched.outside_navigated_span.items() if v
                 },
@@ -462,11 +601,32 @@ def _aid(
         ob = problem.observation(a)
         mz = _measurement(ob, kf.layout, kf.earth, kf.point(t_k), kf.vibration_var)
         inn = kf.innovation(mz)
-        ok = gate.accepts(a.stream, a.t, inn, mz.y.shape[0])
-        if ok:
+        last = gate.last_used.get(a.stream, problem.t0)
+        decision = gate.decide(a.stream, a.t, inn, mz.y.shape[0])
+        if decision == "reanchor":
+            dt = max(a.t - last, problem.timing.T)
+            kf.P = reanchor_covariance(
+                kf.P,
+                kf.layout,
+                REANCHOR_STREAMS[a.stream],
+                mz.y - mz.H @ kf.x,
+                mz.R,
+                dt,
+                units.G0,
+            )
+            L = kf.layout
+            sig = np.sqrt(np.diag(kf.P))
+            watchdog.reanchored(
+                a.stream,
+                a.t,
+                inn.nis,
+                np.concatenate([sig[L.slice("velocity")], sig[L.slice("position")]]),
+            )
+        if decision != "reject":
             kf.update(mz)
-        logs.record(a.stream, a.t, mz.y, inn.sigma, inn.nis, ok)
-        watchdog.innovation(a.stream, a.t, inn.nis, ok)
+        logs.record(a.stream, a.t, mz.y, inn.sigma, inn.nis, decision != "reject")
+        if decision != "reanchor":
+            watchdog.innovation(a.stream, a.t, inn.nis, decision == "accept")
 
 
 def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> EskfResult:
@@ -487,7 +647,8 @@ def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> E
     """
     kf = Eskf(problem)
     stage = problem.stage()
-    gate = Gate(problem.config.gating.probability)
+    gating = problem.config.gating
+    gate = Gate(gating.probability, gating.reanchor_after)
     watchdog = Watchdog(problem.config.watchdog, kf.layout)
     logs = InnovationLogs()
     record = _Recorder(problem)

@@ -135,6 +135,13 @@ def _one_line(args: argparse.Namespace, s: dict[str, Any], elapsed: float) -> st
     rejected = sum(s["counts"]["rejected"].values())
     if rejected:
         parts.append(f"{rejected} measurements rejected by the gate")
+    log = s["counts"].get("reanchor_log") or []
+    if log:
+        first = log[0]
+        parts.append(
+            f"{len(log)} re-anchor{'s' if len(log) > 1 else ''} to the aiding (first at "
+            f"t = {first['t']:.1f} s to {first['stream']}, NIS {first['nis']:.3g})"
+        )
     parts.append(f"{elapsed:.1f} s")
     return ", ".join(parts)
 
