@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 
-from flexobs.datasets.atomic import write_text_atomic
+from flexobs.atomic import write_text_atomic
 from flexobs.datasets.data import FloatArray, GnssStream
 from flexobs.datasets.h5io import DatasetReader
 from flexobs.models import units
