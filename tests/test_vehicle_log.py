@@ -1,0 +1,120 @@
+"""A car's recorded logs through ``flexobs import`` and ``flexobs estimate`` on default settings.
+
+The truth is the built-in ``vehicle`` scenario (645 s: a minute idling, then
+accelerations, braking, turns, a roundabout, three stops, road vibration and
+three bumps) with an automotive MEMS unit three to five times worse than the
+``automotive-mems`` data sheet (ARW 1.4 against 0.35 deg/sqrt(hr), VRW 260
+against 65 micro-g/sqrt(Hz), biases three times the sheet's). It is written as
+the logs a vehicle's recorder gives (``flexobs.datasets.csvlog``): rates in
+deg/s and m/s^2 at 100 Hz with a start-up gap of 1.92 s after the first
+sample, and GNSS positions (1.5 m, 3 m vertical) kept every 10 s except in two
+stretches at 1 Hz. Every other fix of that log is withheld from the import.
+
+The user states only the preset (``--imu-grade automotive-mems``) and the gyro
+unit. ``flexobs estimate`` with no configuration must run to the end, measure
+the unit's noise at rest, and predict each withheld fix: its horizontal
+residual within 4 of the combined sigmas ``sqrt(sigma_gnss^2 +
+sigma_filter^2)`` per axis (a normal exceeds 4 sigma with probability 6e-5,
+0.7 % over the 116 values here), and their RMS within 1.5 (a consistent
+filter gives 1; the default state carries no scale-factor or misalignment
+states, whose 1000 ppm and 0.1 deg of the grade show in turns). Measured:
+max 3.3, RMS 1.25 and 1.18 (north, east); within the 1-Hz stretches (10 s after the
+filter starts) every residual under 6 m, 4 GNSS sigmas (measured 5.8 m).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets import simulate as sm
+from flexobs.datasets.csvlog import LogShape, write_logs
+from flexobs.datasets.h5io import open_dataset
+from flexobs.experiments.cli import main
+from flexobs.experiments.results import read_result
+from flexobs.models import units
+from flexobs.models.earth import Wgs84
+
+GAP_S = 1.92
+DENSE = ((200.0, 260.0), (480.0, 520.0))
+TRUE_ARW = 1.4  # deg/sqrt(hr), the scenario's
+TRUE_VRW = 260.0  # micro-g/sqrt(Hz)
+
+
+def _logs(folder: Path) -> tuple[Path, Path, np.ndarray]:
+    """The IMU log, the GNSS log given to the import, and the withheld fixes (k, 7)."""
+    scn, text = sc.load("vehicle")
+    data = folder / "truth.h5"
+    sm.run(sm.prepare(scn, text), data)
+    imu, gnss_all = folder / "imu.csv", folder / "gnss_all.csv"
+    shape = LogShape(startup_gap_s=GAP_S, gnss_interval_s=10.0, dense_windows_s=DENSE)
+    with open_dataset(data) as src:
+        write_logs(src, imu, gnss_all, shape)
+    header, *rows = gnss_all.read_text().splitlines()
+    used = folder / "gnss.csv"
+    used.write_text("\n".join([header, *rows[0::2]]) + "\n")
+    withheld = np.array([[float(x) for x in r.split(",")] for r in rows[1::2]])
+    return imu, used, withheld
+
+
+@pytest.mark.slow
+def test_vehicle_log_on_default_settings_predicts_withheld_fixes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    imu, gnss, withheld = _logs(tmp_path)
+    lines = imu.read_text().splitlines()
+    assert float(lines[2].split(",")[0]) - float(lines[1].split(",")[0]) == pytest.approx(GAP_S)
+    data = tmp_path / "drive.h5"
+    args = ["import", str(imu), "--gnss", str(gnss), "-o", str(data)]
+    assert main([*args, "--gyro-unit", "deg/s", "--imu-grade", "automotive-mems"]) == 0
+    err = capsys.readouterr().err
+    assert "starts with a gap" in err
+    result = tmp_path / "result.h5"
+    assert main(["estimate", str(data), "-o", str(result), "--json"]) == 0
+    out, err = capsys.readouterr()
+    summary = json.loads(out)
+    assert summary["status"] == "ok", summary["reason"]
+    counts = summary["counts"]
+    # the start-up gap is in the data set as one gap of its own length (the filter starts
+    # after its alignment, so it bridges it only when it starts before it)
+    with open_dataset(data) as src:
+        ((k, a, b),) = src.gaps
+        assert k == 1 and b - a == pytest.approx(GAP_S)
+    # the noise at rest, measured after the gap and used in place of the optimistic sheet
+    static = counts["static_noise"]
+    assert "static stretch" in err
+    assert static["t_start_s"] == pytest.approx(GAP_S, abs=0.02) and static["t_end_s"] > 50.0
+    for key, truth, sheet in (("arw", TRUE_ARW, 0.35), ("vrw", TRUE_VRW, 65.0)):
+        v = static[key]
+        assert v["grade"] == pytest.approx(sheet)
+        assert abs(v["measured"] - truth) < 3.0 * v["sigma"], key
+        assert v["used"] == v["measured"]
+    r = read_result(result)
+    nav = r.nav
+    assert nav["t"][-1] == pytest.approx(645.0, abs=0.02)  # to the end, no watchdog stop
+
+    earth = Wgs84()
+    z, dense_res = [], []
+    for row in withheld:
+        t = row[0]
+        if t < nav["t"][0]:
+            continue  # before the filter starts (after its alignment)
+        k = int(np.argmin(np.abs(nav["t"] - t)))
+        assert abs(nav["t"][k] - t) < 1e-6
+        fix = np.array([row[1] * units.DEG, row[2] * units.DEG, row[3]])
+        res = earth.offset(nav["position"][k], fix)[:2]
+        sigma = np.hypot(row[4:6], nav["sigma"][k, 6:8])
+        z.append(res / sigma)
+        if any(a < t < b for a, b in DENSE) and t > nav["t"][0] + 10.0:
+            dense_res.append(res)
+    z_all = np.array(z)
+    assert z_all.shape[0] >= 40
+    assert np.abs(z_all).max() < 4.0
+    assert np.all(np.sqrt(np.mean(z_all**2, axis=0)) < 1.5)
+    # one second from the last fix (and 10 s after the filter's start): within 4 GNSS
+    # sigmas (6 m)
+    assert np.abs(np.array(dense_res)).max() < 4.0 * 1.5
