@@ -649,12 +649,12 @@ def prepare(src: DataSource, config: EskfConfig, *, initial: InitialState | None
     info = src.info
     timing = nav_timing(info, config)
     model = resolve_model(config, info.imu_model)
+    init = initial if initial is not None else _initial(src, config, timing.h)
     static: StaticNoise | None = None
     if config.noise.static_estimate != "off":
-        found = measure_static(src, config, timing.h)
+        found = measure_static(src, config, timing.h, init.position)
         if found is not None:
             model, static = apply_static(model, found, config.noise.static_estimate)
-    init = initial if initial is not None else _initial(src, config, timing.h)
     steps = _Feed(src, init.index, timing.h).available() // timing.samples
     if steps < 1:
         raise DataError("fewer IMU samples than one navigation interval after the start")

@@ -316,8 +316,13 @@ def _gnss_at_rest(gnss: GnssStream | None, t0: float, t1: float, frame: str) -> 
     return bool(np.all(np.abs(d) <= limit))
 
 
-def measure(src: DataSource, config: EskfConfig, h: float) -> StaticNoise | None:
+def measure(
+    src: DataSource, config: EskfConfig, h: float, position: FloatArray
+) -> StaticNoise | None:
     """Find the longest static stretch in the first ``noise.static_search_s`` and measure it.
+
+    ``position`` is where the filter starts (``(lat, lon, h)`` in rad, rad, m on
+    WGS-84), for the normal gravity there.
 
     Each run of samples between gaps is searched on its own, so a start-up gap
     (or any other) never falls inside the stretch.
@@ -357,8 +362,7 @@ def measure(src: DataSource, config: EskfConfig, h: float) -> StaticNoise | None
     if src.info.frame == "flat":
         g = float(src.info.gravity)
     else:
-        lat, alt = _latitude_height(src)
-        g = float(normal_gravity(lat, alt))
+        g = float(normal_gravity(float(position[0]), float(position[2])))
     arw, arw_sigma = allan_white_noise(d, h)
     vrw, vrw_sigma = allan_white_noise(u, h)
     return StaticNoise(
@@ -373,16 +377,6 @@ def measure(src: DataSource, config: EskfConfig, h: float) -> StaticNoise | None
         grade={},
         used={},
     )
-
-
-def _latitude_height(src: DataSource) -> tuple[float, float]:
-    """Latitude (rad) and height (m): stated start, else the first GNSS fix, else 45 deg, 0 m."""
-    ini = src.info.initial
-    if ini and "position" in ini:
-        return float(ini["position"][0]), float(ini["position"][2])
-    if src.gnss is not None and src.gnss.t.size:
-        return float(src.gnss.position[0, 0]), float(src.gnss.position[0, 2])
-    return 45.0 * units.DEG, 0.0
 
 
 def apply(model: FilterModel, found: StaticNoise, mode: str) -> tuple[FilterModel, StaticNoise]:

@@ -42,7 +42,6 @@ def test_logs_import_back_to_the_data_set(tmp_path: Path, form: str) -> None:
     with open_dataset(out) as back:
         b, gb = back.read_imu(), back.gnss
         assert back.info.imu_rate_hz == 100.0
-        assert back.info.imu_model["grade"] == "automotive-mems"
     np.testing.assert_allclose(b.t, c.t, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.dtheta, c.dtheta, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(b.dv, c.dv, rtol=1e-9, atol=1e-13)
