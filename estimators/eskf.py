@@ -587,6 +587,30 @@ class _Recorder:
         )
 
 
+def _reanchor(
+    kf: Eskf, watchdog: Watchdog, mz: meas.Measurement, inn: Innovation, dt: float
+) -> None:
+    """Inflate the filter's covariance to re-anchor to ``mz`` (:func:`reanchor_covariance`),
+    ``dt`` seconds after its stream was last used; count and log it."""
+    L = kf.layout
+    kf.P = reanchor_covariance(
+        kf.P,
+        L,
+        REANCHOR_STREAMS[mz.stream],
+        mz.y - mz.H @ kf.x,
+        mz.R,
+        dt,
+        kf.gravity if kf.flat else units.G0,
+    )
+    sig = np.sqrt(np.diag(kf.P))
+    watchdog.reanchored(
+        mz.stream,
+        mz.t,
+        inn.nis,
+        np.concatenate([sig[L.slice("velocity")], sig[L.slice("position")]]),
+    )
+
+
 def _aid(
     problem: Problem,
     kf: Eskf,
@@ -604,24 +628,7 @@ def _aid(
         last = gate.last_used.get(a.stream, problem.t0)
         decision = gate.decide(a.stream, a.t, inn, mz.y.shape[0])
         if decision == "reanchor":
-            dt = max(a.t - last, problem.timing.T)
-            kf.P = reanchor_covariance(
-                kf.P,
-                kf.layout,
-                REANCHOR_STREAMS[a.stream],
-                mz.y - mz.H @ kf.x,
-                mz.R,
-                dt,
-                units.G0,
-            )
-            L = kf.layout
-            sig = np.sqrt(np.diag(kf.P))
-            watchdog.reanchored(
-                a.stream,
-                a.t,
-                inn.nis,
-                np.concatenate([sig[L.slice("velocity")], sig[L.slice("position")]]),
-            )
+            _reanchor(kf, watchdog, mz, inn, max(a.t - last, problem.timing.T))
         if decision != "reject":
             kf.update(mz)
         logs.record(a.stream, a.t, mz.y, inn.sigma, inn.nis, decision != "reject")
