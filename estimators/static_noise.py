@@ -87,6 +87,10 @@ Turns are degrees per second; the 1-s mean of a poor MEMS gyro's white noise
 GNSS_STATIC_SLACK: Final = 0.5
 """Added to three GNSS sigmas in the no-motion check of the fixes, m."""
 
+ANALYSIS_MAX_S: Final = 120.0
+"""At most this much of the stretch (its start) goes into the Allan fit, s: two minutes
+measure a random walk to a few percent, and the cost stays that of two minutes of samples."""
+
 SIGNIFICANCE: Final = 3.0
 """How many of its own sigmas a measured figure must exceed the grade's by to replace it."""
 
@@ -237,10 +241,33 @@ def allan_variance(x: FloatArray, h: float, m: int) -> float:
 
     Unit: that of ``x`` squared per s^2 (the variance of the mean rate over ``m h``).
     """
-    s = np.concatenate([np.zeros((1, 3)), np.cumsum(x, axis=0)])
+    return _allan_from_sums(np.concatenate([np.zeros((1, 3)), np.cumsum(x, axis=0)]), h, m)
+
+
+def _allan_from_sums(s: FloatArray, h: float, m: int) -> float:
+    """:func:`allan_variance` from the running sums ``s`` (n + 1, 3), starting at zero."""
     d = s[2 * m :] - 2.0 * s[m:-m] + s[: -2 * m]
     tau = m * h
     return float(np.mean(d * d)) / (2.0 * tau * tau)
+
+
+def _nnls2(A: FloatArray, b: FloatArray) -> FloatArray:
+    """Non-negative least squares with two unknowns: ``min |A c - b|, c >= 0``, A (k, 2).
+
+    The unconstrained solution when it is feasible, else the better of the two
+    one-unknown fits with the other at zero (the optimum then lies on an edge).
+    """
+    c, *_ = np.linalg.lstsq(A, b, rcond=None)
+    if np.all(c >= 0.0):
+        return np.asarray(c, dtype=float)
+    best, best_r = np.zeros(2), float(b @ b)
+    for j in range(2):
+        a = A[:, j]
+        cj = max(0.0, float(a @ b) / float(a @ a))
+        r = float(np.sum((b - cj * a) ** 2))
+        if r < best_r:
+            best, best_r = np.eye(2)[j] * cj, r
+    return best
 
 
 def allan_white_noise(x: FloatArray, h: float, tau: float = ALLAN_TAU) -> tuple[float, float]:
@@ -273,20 +300,19 @@ def allan_white_noise(x: FloatArray, h: float, tau: float = ALLAN_TAU) -> tuple[
         swamps the white part, ``N`` is small against ``sigma``: the data
         cannot show it.
     """
-    from scipy.optimize import nnls
-
     n = x.shape[0]
     T = n * h
     ms = sorted({max(1, round(tau * f / h)) for f in (0.25, 0.5, 1.0, 2.0, 4.0)})
     ms = [m for m in ms if n // m >= 10] or [max(1, n // 10)]
     taus = np.array([m * h for m in ms])
-    y = np.array([allan_variance(x, h, m) for m in ms]) * taus**2
+    sums = np.concatenate([np.zeros((1, 3)), np.cumsum(x, axis=0)])
+    y = np.array([_allan_from_sums(sums, h, m) for m in ms]) * taus**2
     A = np.column_stack([taus, np.ones_like(taus)])
     rel = np.sqrt(2.0 * taus / (4.5 * T))
     model = y
     for _ in range(2):
         w = 1.0 / (np.maximum(model, 1e-300) * rel)
-        coef, _ = nnls(A * w[:, None], y * w)
+        coef = _nnls2(A * w[:, None], y * w)
         model = A @ coef
     Aw = A * w[:, None]
     cov = np.linalg.pinv(Aw.T @ Aw)
@@ -354,6 +380,8 @@ def measure(
         return None
     a, b, c = best
     d, u = c.dtheta[a:b], c.dv[a:b]
+    fit = min(b - a, round(ANALYSIS_MAX_S / h))
+    df, uf = d[:fit], u[:fit]
     T = (b - a) * h
     w_mean = d.sum(axis=0) / T
     f_mean = np.linalg.norm(u.sum(axis=0) / T)
@@ -363,8 +391,8 @@ def measure(
         g = float(src.info.gravity)
     else:
         g = float(normal_gravity(float(position[0]), float(position[2])))
-    arw, arw_sigma = allan_white_noise(d, h)
-    vrw, vrw_sigma = allan_white_noise(u, h)
+    arw, arw_sigma = allan_white_noise(df, h)
+    vrw, vrw_sigma = allan_white_noise(uf, h)
     return StaticNoise(
         t_start=float(c.t[a]) - h,
         t_end=float(c.t[b - 1]),
