@@ -12,9 +12,11 @@ them, counts and logs it, and runs to the end.
 from __future__ import annotations
 
 import dataclasses
+import shutil
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 import pytest
 
@@ -31,6 +33,7 @@ from flexobs.estimators.eskf import (
     run_eskf,
 )
 from flexobs.estimators.state import StateLayout
+from flexobs.experiments.cli import main
 from flexobs.models import units
 from flexobs.models.earth import Wgs84
 
@@ -165,3 +168,20 @@ def test_reanchor_follows_the_aiding_and_runs_to_the_end(drive: Path) -> None:
     assert inn["accepted"][later].all()
     z = inn["residual"][later] / inn["sigma"][later]
     assert np.abs(z).max() < 4.0 and np.sqrt(np.mean(z**2)) < 1.5
+
+
+def test_estimate_command_says_how_often_it_reanchored(
+    drive: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = tmp_path / "jumped.h5"
+    shutil.copyfile(drive, data)
+    with h5py.File(data, "r+") as f:
+        t = f["gnss"]["t"][...]
+        pos = f["gnss"]["position"]
+        shift = np.zeros(pos.shape)
+        shift[t > JUMP_T, 1] = JUMP_EAST_M
+        pos[...] = Wgs84().displace(pos[...], shift)
+    assert main(["estimate", str(data), "-o", str(tmp_path / "r.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "1 re-anchor to the aiding (first at t = 83.0 s to gnss_position" in out
+    assert "2 measurements rejected by the gate" in out
