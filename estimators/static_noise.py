@@ -15,9 +15,11 @@ samples free of gaps) is cut into 1-s windows. Summing the increments over a
 window averages broadband vibration (engine, road) out; motion does not
 average out. A static stretch is a run of windows whose mean specific force
 stays within :data:`FORCE_TOLERANCE` and whose mean rate stays within
-:data:`RATE_TOLERANCE` of the run's mean; the first and the last window of a
-run are dropped (they hold the start and end of the motion), and the longest
-run of at least ``noise.static_min_s`` is taken. Where GNSS fixes fall in it,
+:data:`RATE_TOLERANCE` of the run's mean, and whose per-sample scatter (noise
+and vibration) stays within :data:`ROUGHNESS_RATIO` of the run's; the first
+and the last window of a run are dropped (they hold the start and end of the
+motion), and of the runs of at least ``noise.static_min_s`` the quietest (the
+least scatter of the specific force) is taken. Where GNSS fixes fall in it,
 they must stay within three of their sigmas (plus
 :data:`GNSS_STATIC_SLACK`) of their mean, or the stretch is not at rest (a
 vehicle cruising straight on a smooth road looks static to an IMU).
@@ -83,6 +85,14 @@ RATE_TOLERANCE: Final = 0.2 * units.DEG
 
 Turns are degrees per second; the 1-s mean of a poor MEMS gyro's white noise
 (2 deg/sqrt(hr)) is 0.03 deg/s."""
+
+ROUGHNESS_RATIO: Final = 1.5
+"""Largest ratio between a window's per-sample scatter about its mean and the stretch's.
+
+At rest the scatter is the white noise plus steady vibration (an idling engine) and
+stays within a few percent from window to window; a shaker dwell or a road switched
+on changes it by far more: the log is then not at the same rest, and the Allan
+variance of a vibration that starts and stops is no sensor noise."""
 
 GNSS_STATIC_SLACK: Final = 0.5
 """Added to three GNSS sigmas in the no-motion check of the fixes, m."""
@@ -188,7 +198,10 @@ def find_static(
     rate_tolerance: float = RATE_TOLERANCE,
     force_tolerance: float = FORCE_TOLERANCE,
 ) -> tuple[int, int] | None:
-    """The longest run of samples at rest, as ``(start, stop)`` sample indices, or None.
+    """The quietest run of samples at rest, as ``(start, stop)`` sample indices, or None.
+
+    Of the runs of at least ``min_s``, the one whose specific force scatters least
+    about its 1-s means (a shaker dwell or a rough road is steady too, but louder).
 
     Parameters
     ----------
@@ -210,28 +223,43 @@ def find_static(
     m = dtheta.shape[0] // n1
     if m < 3:
         return None
-    w = dtheta[: m * n1].reshape(m, n1, 3).sum(axis=1) / (n1 * h)
-    f = dv[: m * n1].reshape(m, n1, 3).sum(axis=1) / (n1 * h)
-    best: tuple[int, int] | None = None
+    d3 = dtheta[: m * n1].reshape(m, n1, 3) / h
+    v3 = dv[: m * n1].reshape(m, n1, 3) / h
+    w, f = d3.mean(axis=1), v3.mean(axis=1)
+    # per-sample scatter about the window's mean: white noise plus vibration
+    rough = np.column_stack(
+        [
+            np.sqrt(np.mean(np.square(d3 - w[:, None, :]), axis=(1, 2))),
+            np.sqrt(np.mean(np.square(v3 - f[:, None, :]), axis=(1, 2))),
+        ]
+    )
+    best: tuple[int, int, float] | None = None
     i = 0
     while i < m:
-        # grow a run from window i while every window stays near the run's running mean
-        j, sw, sf = i + 1, w[i].copy(), f[i].copy()
+        # grow a run from window i while every window stays near the run's running mean,
+        # and its scatter near the run's (a vibration switched on is not the same rest)
+        j, sw, sf, sr = i + 1, w[i].copy(), f[i].copy(), rough[i].copy()
         while j < m:
-            mw, mf = sw / (j - i), sf / (j - i)
+            k = j - i
+            mw, mf, mr = sw / k, sf / k, sr / k
             if (
                 np.max(np.abs(w[j] - mw)) > rate_tolerance
                 or np.max(np.abs(f[j] - mf)) > force_tolerance
+                or np.any(rough[j] > ROUGHNESS_RATIO * mr)
+                or np.any(rough[j] * ROUGHNESS_RATIO < mr)
             ):
                 break
             sw += w[j]
             sf += f[j]
+            sr += rough[j]
             j += 1
         a, b = (i + 1 if i > 0 else i), j - 1 if j < m else j
-        if b - a >= 1 and (best is None or b - a > best[1] - best[0]):
-            best = (a, b)
+        if (b - a) * n1 * h >= min_s:
+            quiet = float(np.mean(rough[a:b, 1]))
+            if best is None or quiet < best[2]:
+                best = (a, b, quiet)
         i = j
-    if best is None or (best[1] - best[0]) * n1 * h < min_s:
+    if best is None:
         return None
     return best[0] * n1, best[1] * n1
 
@@ -345,7 +373,7 @@ def _gnss_at_rest(gnss: GnssStream | None, t0: float, t1: float, frame: str) -> 
 def measure(
     src: DataSource, config: EskfConfig, h: float, position: FloatArray
 ) -> StaticNoise | None:
-    """Find the longest static stretch in the first ``noise.static_search_s`` and measure it.
+    """Find the quietest static stretch in the first ``noise.static_search_s``; measure it.
 
     ``position`` is where the filter starts (``(lat, lon, h)`` in rad, rad, m on
     WGS-84), for the normal gravity there.
@@ -362,7 +390,7 @@ def measure(
     n = config.noise
     end = min(src.imu_count, round(n.static_search_s / h))
     cuts = [0, *sorted(k for k, _, _ in src.gaps if 0 < k < end), end]
-    best: tuple[int, int, Any] | None = None
+    best: tuple[int, int, Any, float] | None = None
     for lo, hi in itertools.pairwise(cuts):
         if (hi - lo) * h < n.static_min_s:
             continue
@@ -374,11 +402,12 @@ def measure(
         t0, t1 = float(c.t[a]) - h, float(c.t[b - 1])
         if not _gnss_at_rest(src.gnss, t0, t1, src.info.frame):
             continue
-        if best is None or b - a > best[1] - best[0]:
-            best = (a, b, c)
+        quiet = float(np.std(c.dv[a:b] / h))
+        if best is None or quiet < best[3]:
+            best = (a, b, c, quiet)
     if best is None:
         return None
-    a, b, c = best
+    a, b, c, _ = best
     d, u = c.dtheta[a:b], c.dv[a:b]
     fit = min(b - a, round(ANALYSIS_MAX_S / h))
     df, uf = d[:fit], u[:fit]

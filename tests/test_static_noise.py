@@ -85,15 +85,28 @@ def test_detector_finds_the_rest_before_the_motion() -> None:
     t = H * np.arange(1, n + 1)
     dth = 0.5 * units.DEG_PER_SQRT_HR * math.sqrt(H) * rng.standard_normal((n, 3))
     dv = np.tile([0.0, 0.0, -G * H], (n, 1)) + 1e-4 * rng.standard_normal((n, 3))
-    # at rest for 40 s, then an acceleration of 0.5 m/s^2 and a turn at 5 deg/s from 60 s
-    dv[:, 0] += np.where(t > 40.0, 0.5 * H, 0.0)
-    dth[:, 2] += np.where(t > 60.0, 5.0 * units.DEG * H, 0.0)
+    # at rest for 40 s, then stop-and-go (0.5 m/s^2 over 8 s cycles) and weaving turns
+    # (5 deg/s over 11 s cycles): a constant acceleration or turn would look like rest
+    # to an IMU alone (the GNSS check of ``measure`` tells them apart)
+    dv[:, 0] += np.where(t > 40.0, 0.5 * H * np.sin(2 * np.pi * (t - 40.0) / 8.0), 0.0)
+    dth[:, 2] += np.where(t > 40.0, 5.0 * units.DEG * H * np.sin(2 * np.pi * t / 11.0), 0.0)
     found = sn.find_static(dth, dv, H, 20.0)
     assert found is not None
     a, b = found
     assert a == 0 and 39.0 <= b * H <= 40.0
     # nothing at rest of 50 s
     assert sn.find_static(dth, dv, H, 50.0) is None
+
+
+def test_detector_ends_the_rest_where_a_vibration_starts() -> None:
+    # a shaker dwell from 40 s: 1 g at 80 Hz, which the 1-s means do not see
+    dth, dv = _static_log(100.0, 0.5 * units.DEG_PER_SQRT_HR, 50 * units.MICRO_G_PER_SQRT_HZ, 4)
+    t = H * np.arange(dv.shape[0] + 1)
+    v = np.where(t > 40.0, G / (2 * np.pi * 80.0), 0.0) * np.sin(2 * np.pi * 80.0 * t)
+    dv[:, 0] += np.diff(v)
+    found = sn.find_static(dth, dv, H, 20.0)
+    assert found is not None
+    assert found[0] == 0 and 38.0 <= found[1] * H <= 40.0
 
 
 def _model_for(grade: str, config: EskfConfig | None = None):  # type: ignore[no-untyped-def]
