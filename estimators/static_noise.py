@@ -191,17 +191,25 @@ def report_line(r: dict[str, Any]) -> str:
 
 
 def find_static(
+    dtheta: FloatArray, dv: FloatArray, h: float, min_s: float
+) -> tuple[int, int] | None:
+    """The stretch at rest to measure, as ``(start, stop)`` sample indices, or None.
+
+    :func:`quietest` of :func:`static_runs` (same parameters).
+    """
+    best = quietest(static_runs(dtheta, dv, h, min_s))
+    return None if best is None else (best[0], best[1])
+
+
+def static_runs(
     dtheta: FloatArray,
     dv: FloatArray,
     h: float,
     min_s: float,
     rate_tolerance: float = RATE_TOLERANCE,
     force_tolerance: float = FORCE_TOLERANCE,
-) -> tuple[int, int] | None:
-    """The quietest run of samples at rest, as ``(start, stop)`` sample indices, or None.
-
-    Of the runs of at least ``min_s``, the one whose specific force scatters least
-    about its 1-s means (a shaker dwell or a rough road is steady too, but louder).
+) -> list[tuple[int, int, float]]:
+    """Every run of samples at rest of at least ``min_s``, with its scatter.
 
     Parameters
     ----------
@@ -216,13 +224,16 @@ def find_static(
 
     Returns
     -------
-    (int, int) or None
-        Whole windows of :data:`WINDOW_S`, the runs' end windows dropped.
+    list of (int, int, float)
+        ``(start, stop)`` sample indices in whole windows of :data:`WINDOW_S` (the
+        runs' end windows dropped) and the mean per-sample scatter of the specific
+        force about its window means, m/s^2 (a shaker dwell or a rough road is steady
+        too, but louder).
     """
     n1 = max(1, round(WINDOW_S / h))
     m = dtheta.shape[0] // n1
     if m < 3:
-        return None
+        return []
     d3 = dtheta[: m * n1].reshape(m, n1, 3) / h
     v3 = dv[: m * n1].reshape(m, n1, 3) / h
     w, f = d3.mean(axis=1), v3.mean(axis=1)
@@ -233,7 +244,7 @@ def find_static(
             np.sqrt(np.mean(np.square(v3 - f[:, None, :]), axis=(1, 2))),
         ]
     )
-    best: tuple[int, int, float] | None = None
+    found: list[tuple[int, int, float]] = []
     i = 0
     while i < m:
         # grow a run from window i while every window stays near the run's running mean,
@@ -255,13 +266,22 @@ def find_static(
             j += 1
         a, b = (i + 1 if i > 0 else i), j - 1 if j < m else j
         if (b - a) * n1 * h >= min_s:
-            quiet = float(np.mean(rough[a:b, 1]))
-            if best is None or quiet < best[2]:
-                best = (a, b, quiet)
+            found.append((a, b, float(np.mean(rough[a:b, 1]))))
         i = j
-    if best is None:
+    return [(a * n1, b * n1, q) for a, b, q in found]
+
+
+def quietest(runs: list[tuple[int, int, float]]) -> tuple[int, int, float] | None:
+    """Of runs ``(start, stop, scatter)``, the longest of those about as quiet as the quietest.
+
+    "About as quiet": a scatter within :data:`ROUGHNESS_RATIO` of the smallest, so
+    an engine idling at two stops is one kind of rest and the longer one is taken,
+    while a shaker dwell, however long, is not rest.
+    """
+    if not runs:
         return None
-    return best[0] * n1, best[1] * n1
+    least = min(r[2] for r in runs)
+    return max((r for r in runs if r[2] <= ROUGHNESS_RATIO * least), key=lambda r: r[1] - r[0])
 
 
 def allan_variance(x: FloatArray, h: float, m: int) -> float:
@@ -390,28 +410,22 @@ def measure(
     n = config.noise
     end = min(src.imu_count, round(n.static_search_s / h))
     cuts = [0, *sorted(k for k, _, _ in src.gaps if 0 < k < end), end]
-    best: tuple[int, int, Any, float] | None = None
+    runs: list[tuple[int, int, float]] = []
     for lo, hi in itertools.pairwise(cuts):
         if (hi - lo) * h < n.static_min_s:
             continue
         c = src.read_imu(lo, hi)
-        found = find_static(c.dtheta, c.dv, h, n.static_min_s)
-        if found is None:
-            continue
-        a, b = found
-        t0, t1 = float(c.t[a]) - h, float(c.t[b - 1])
-        if not _gnss_at_rest(src.gnss, t0, t1, src.info.frame):
-            continue
-        quiet = float(np.std(c.dv[a:b] / h))
-        if best is None or quiet < best[3]:
-            best = (a, b, c, quiet)
+        for a, b, q in static_runs(c.dtheta, c.dv, h, n.static_min_s):
+            if _gnss_at_rest(src.gnss, float(c.t[a]) - h, float(c.t[b - 1]), src.info.frame):
+                runs.append((lo + a, lo + b, q))
+    best = quietest(runs)
     if best is None:
         return None
-    a, b, c, _ = best
-    d, u = c.dtheta[a:b], c.dv[a:b]
-    fit = min(b - a, round(ANALYSIS_MAX_S / h))
+    c = src.read_imu(best[0], best[1])
+    d, u = c.dtheta, c.dv
+    fit = min(len(c), round(ANALYSIS_MAX_S / h))
     df, uf = d[:fit], u[:fit]
-    T = (b - a) * h
+    T = len(c) * h
     w_mean = d.sum(axis=0) / T
     f_mean = np.linalg.norm(u.sum(axis=0) / T)
     # a real log in a flat frame still turns with the Earth: subtracting its rate keeps
@@ -423,8 +437,8 @@ def measure(
     arw, arw_sigma = allan_white_noise(df, h)
     vrw, vrw_sigma = allan_white_noise(uf, h)
     return StaticNoise(
-        t_start=float(c.t[a]) - h,
-        t_end=float(c.t[b - 1]),
+        t_start=float(c.t[0]) - h,
+        t_end=float(c.t[-1]),
         arw=arw,
         arw_sigma=arw_sigma,
         vrw=vrw,
