@@ -36,11 +36,11 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from flexobs.estimators import measurements as meas
+from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.compensation import SensorEstimates
 from flexobs.estimators.config import EskfConfig, WatchdogSection
-from flexobs.estimators.imu_model import SensorEstimates
 from flexobs.estimators.problem import (
     DataSource,
-    InitialState,
     Intervals,
     Observation,
     Problem,
@@ -568,7 +568,7 @@ class _Recorder:
             innovations=logs.arrays(),
             status=watchdog.status,
             reason=watchdog.reason,
-            initialization=p.initial.method,
+            initialization=p.initial.summary,
             counts={
                 "rejected": watchdog.rejected,
                 "reanchors": watchdog.reanchors,

@@ -14,9 +14,10 @@ bound leaves room for that and little else.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from flexobs.estimators.imu_model import SensorEstimates
-from flexobs.estimators.problem import Intervals, compensate
+from flexobs.estimators.compensation import SensorEstimates, compensate
+from flexobs.estimators.problem import Intervals
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate_stretch
 from flexobs.estimators.state import NAV, NAV_ERROR_SIZE, NAV_SIZE, StateLayout
 from flexobs.models import units
@@ -64,6 +65,7 @@ def _run(
     return nav, st.Phi @ P0 @ st.Phi.T + st.Q, st.sigma[-1]
 
 
+@pytest.mark.slow
 def test_propagated_covariance_matches_monte_carlo() -> None:
     layout = StateLayout(["beta"])
     n = layout.size

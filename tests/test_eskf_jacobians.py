@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from flexobs.estimators import measurements as meas
-from flexobs.estimators.imu_model import SensorEstimates
-from flexobs.estimators.problem import Intervals, compensate
+from flexobs.estimators.compensation import SensorEstimates, compensate
+from flexobs.estimators.problem import Intervals
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate_stretch
 from flexobs.estimators.state import NAV, NAV_ERROR, NAV_ERROR_SIZE, NAV_SIZE, OPTIONAL, StateLayout
 from flexobs.models import units

@@ -15,14 +15,10 @@ from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
 from flexobs.datasets.data import DatasetInfo, ImuChunk
 from flexobs.datasets.h5io import open_dataset
+from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.compensation import SensorEstimates
 from flexobs.estimators.config import load_config
-from flexobs.estimators.imu_model import SensorEstimates
-from flexobs.estimators.problem import (
-    Aiding,
-    InitialState,
-    observation,
-    prepare,
-)
+from flexobs.estimators.problem import Aiding, observation, prepare
 from flexobs.models import units
 from flexobs.models.strapdown import navigation_increments
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from flexobs.datasets.importer import imu_model
+from flexobs.datasets.importer import stated_sensor_model
 from flexobs.estimators import static_noise as sn
 from flexobs.estimators.config import EskfConfig, load_config, resolve_model
 from flexobs.models import units
@@ -110,7 +110,7 @@ def test_detector_ends_the_rest_where_a_vibration_starts() -> None:
 
 
 def _model_for(grade: str, config: EskfConfig | None = None):  # type: ignore[no-untyped-def]
-    return resolve_model(config or load_config(None), imu_model(grade))
+    return resolve_model(config or load_config(None), stated_sensor_model(grade))
 
 
 def _found(arw: float, vrw: float, g_bias: float, a_bias: float) -> sn.StaticNoise:
