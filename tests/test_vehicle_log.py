@@ -10,16 +10,19 @@ deg/s and m/s^2 at 100 Hz with a start-up gap of 1.92 s after the first
 sample, and GNSS positions (1.5 m, 3 m vertical) kept every 10 s except in two
 stretches at 1 Hz. Every other fix of that log is withheld from the import.
 
-The user states only the preset (``--imu-grade automotive-mems``) and the gyro
-unit. ``flexobs estimate`` with no configuration must run to the end, measure
-the unit's noise at rest, and predict each withheld fix: its horizontal
-residual within 4 of the combined sigmas ``sqrt(sigma_gnss^2 +
-sigma_filter^2)`` per axis (a normal exceeds 4 sigma with probability 6e-5,
-0.7 % over the 116 values here), and their RMS within 1.5 (a consistent
-filter gives 1; the default state carries no scale-factor or misalignment
-states, whose 1000 ppm and 0.1 deg of the grade show in turns). Measured:
-max 3.3, RMS 1.25 and 1.18 (north, east); within the 1-Hz stretches (10 s after the
-filter starts) every residual under 6 m, 4 GNSS sigmas (measured 5.8 m).
+The user states the preset (``--imu-grade automotive-mems``), the gyro unit
+and the parked car's attitude as its driver would know it (to 0.1 deg, stated
+with 0.2 deg of tilt and 1 deg of heading), so the filter starts at the first
+sample and bridges the start-up gap. ``flexobs estimate`` with no
+configuration must run to the end, measure the unit's noise at rest, and
+predict each withheld fix: its horizontal residual within 4 of the combined
+sigmas ``sqrt(sigma_gnss^2 + sigma_filter^2)`` per axis (a normal exceeds 4
+sigma with probability 6e-5, 1 % over the 154 values here), and their RMS
+within 1.5 (a consistent filter gives 1; the default state carries no
+scale-factor or misalignment states, whose 1000 ppm and 0.1 deg of the grade
+show in turns). Measured: max 3.2, RMS 1.21 and 1.17 (north, east), no fix
+rejected; within the 1-Hz stretches every residual under 6 m, 4 GNSS sigmas
+(measured 5.3 m).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from flexobs.experiments.cli import main
 from flexobs.experiments.results import read_result
 from flexobs.models import units
 from flexobs.models.earth import Wgs84
+from flexobs.models.rotations import dcm_to_euler, quat_to_dcm
 
 GAP_S = 1.92
 DENSE = ((200.0, 260.0), (480.0, 520.0))
@@ -45,8 +49,9 @@ TRUE_ARW = 1.4  # deg/sqrt(hr), the scenario's
 TRUE_VRW = 260.0  # micro-g/sqrt(Hz)
 
 
-def _logs(folder: Path) -> tuple[Path, Path, np.ndarray]:
-    """The IMU log, the GNSS log given to the import, and the withheld fixes (k, 7)."""
+def _logs(folder: Path) -> tuple[Path, Path, np.ndarray, np.ndarray]:
+    """The IMU log, the GNSS log given to the import, the withheld fixes (k, 7), and the
+    car's roll, pitch and yaw at the start (deg), from the truth."""
     scn, text = sc.load("vehicle")
     data = folder / "truth.h5"
     sm.run(sm.prepare(scn, text), data)
@@ -54,23 +59,30 @@ def _logs(folder: Path) -> tuple[Path, Path, np.ndarray]:
     shape = LogShape(startup_gap_s=GAP_S, gnss_interval_s=10.0, dense_windows_s=DENSE)
     with open_dataset(data) as src:
         write_logs(src, imu, gnss_all, shape)
+        assert src.info.initial is not None and src.info.initial.q_nb is not None
+        euler = dcm_to_euler(quat_to_dcm(src.info.initial.q_nb)) / units.DEG
     header, *rows = gnss_all.read_text().splitlines()
     used = folder / "gnss.csv"
     used.write_text("\n".join([header, *rows[0::2]]) + "\n")
     withheld = np.array([[float(x) for x in r.split(",")] for r in rows[1::2]])
-    return imu, used, withheld
+    return imu, used, withheld, euler
 
 
 @pytest.mark.slow
 def test_vehicle_log_on_default_settings_predicts_withheld_fixes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    imu, gnss, withheld = _logs(tmp_path)
+    imu, gnss, withheld, euler = _logs(tmp_path)
     lines = imu.read_text().splitlines()
     assert float(lines[2].split(",")[0]) - float(lines[1].split(",")[0]) == pytest.approx(GAP_S)
     data = tmp_path / "drive.h5"
     args = ["import", str(imu), "--gnss", str(gnss), "-o", str(data)]
-    assert main([*args, "--gyro-unit", "deg/s", "--imu-grade", "automotive-mems"]) == 0
+    args += ["--gyro-unit", "deg/s", "--imu-grade", "automotive-mems"]
+    # the parked car's attitude as its driver knows it: to a tenth of a degree, stated
+    # with 0.2 deg of tilt and 1 deg of heading; at rest; at the first fix
+    args += ["--initial-attitude-deg", *(f"{x:.1f}" for x in euler)]
+    args += ["--initial-attitude-sigma-deg", "0.2", "0.2", "1.0"]
+    assert main(args) == 0
     err = capsys.readouterr().err
     assert "starts with a gap" in err
     result = tmp_path / "result.h5"
@@ -79,11 +91,10 @@ def test_vehicle_log_on_default_settings_predicts_withheld_fixes(
     summary = json.loads(out)
     assert summary["status"] == "ok", summary["reason"]
     counts = summary["counts"]
-    # the start-up gap is in the data set as one gap of its own length (the filter starts
-    # after its alignment, so it bridges it only when it starts before it)
-    with open_dataset(data) as src:
-        ((k, a, b),) = src.gaps
-        assert k == 1 and b - a == pytest.approx(GAP_S)
+    assert summary["initialization"].startswith("stated")
+    # the filter starts at the first sample and bridges the start-up gap over its own
+    # length: 1.92 s is 191 missing steps of 0.01 s
+    assert counts["gaps"] == 1 and counts["bridged_samples"] == 191
     # the noise at rest, measured after the gap and used in place of the optimistic sheet
     static = counts["static_noise"]
     assert "static stretch" in err
@@ -101,20 +112,17 @@ def test_vehicle_log_on_default_settings_predicts_withheld_fixes(
     z, dense_res = [], []
     for row in withheld:
         t = row[0]
-        if t < nav["t"][0]:
-            continue  # before the filter starts (after its alignment)
         k = int(np.argmin(np.abs(nav["t"] - t)))
         assert abs(nav["t"][k] - t) < 1e-6
         fix = np.array([row[1] * units.DEG, row[2] * units.DEG, row[3]])
         res = earth.offset(nav["position"][k], fix)[:2]
         sigma = np.hypot(row[4:6], nav["sigma"][k, 6:8])
         z.append(res / sigma)
-        if any(a < t < b for a, b in DENSE) and t > nav["t"][0] + 10.0:
+        if any(a < t < b for a, b in DENSE):
             dense_res.append(res)
     z_all = np.array(z)
-    assert z_all.shape[0] >= 40
+    assert z_all.shape[0] == 77
     assert np.abs(z_all).max() < 4.0
     assert np.all(np.sqrt(np.mean(z_all**2, axis=0)) < 1.5)
-    # one second from the last fix (and 10 s after the filter's start): within 4 GNSS
-    # sigmas (6 m)
+    # one second from the last fix: within 4 GNSS sigmas (6 m)
     assert np.abs(np.array(dense_res)).max() < 4.0 * 1.5
