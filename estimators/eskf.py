@@ -270,6 +270,9 @@ REANCHOR_STREAMS: Final = {
 }
 """The aiding streams a filter can re-anchor to, and what each observes."""
 
+START_SIGMA_MARGIN: Final = 1.5
+"""The watchdog's attitude-sigma bound is at least this times the largest initial 1-sigma."""
+
 REANCHOR_MAX_TILT: Final = 2.0 * units.DEG
 """Largest tilt 1-sigma a re-anchor states, rad: a position that jumps within a few
 seconds (an aiding that changed, not a drift) would otherwise read as a tilt of tens
@@ -398,13 +401,19 @@ class Watchdog:
     are from that epoch, the first one first.
     """
 
-    def __init__(self, config: WatchdogSection, layout: StateLayout) -> None:
+    def __init__(
+        self, config: WatchdogSection, layout: StateLayout, start_attitude_sigma: float = 0.0
+    ) -> None:
         self.max_consecutive = config.max_consecutive_rejections
         self.max_reanchors = config.max_consecutive_reanchors
         self.reanchors: dict[str, int] = {}
         self.reanchors_in_a_row: dict[str, int] = {}
         self.reanchor_log: list[dict[str, Any]] = []
-        self.max_attitude_sigma = config.max_attitude_sigma_deg * units.DEG
+        # a run that starts less certain (a heading from a few sparse fixes) has not
+        # diverged by starting so: its bound is half as much again as its start
+        self.max_attitude_sigma = max(
+            config.max_attitude_sigma_deg * units.DEG, START_SIGMA_MARGIN * start_attitude_sigma
+        )
         self.attitude = layout.slice("attitude")
         self.rejected: dict[str, int] = {}
         self.consecutive: dict[str, int] = {}
@@ -476,7 +485,8 @@ class Watchdog:
         if worst > self.max_attitude_sigma:
             self.reasons.append(
                 f"diverged: attitude 1-sigma {worst / units.DEG:.3g} deg "
-                f"at t = {t:.3f} s exceeds watchdog.max_attitude_sigma_deg"
+                f"at t = {t:.3f} s exceeds watchdog.max_attitude_sigma_deg (or 1.5 times "
+                "the initial 1-sigma, whichever is larger)"
             )
         return sigma
 
@@ -657,7 +667,9 @@ def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> E
     stage = problem.stage()
     gating = problem.config.gating
     gate = Gate(gating.probability, gating.reanchor_after)
-    watchdog = Watchdog(problem.config.watchdog, kf.layout)
+    watchdog = Watchdog(
+        problem.config.watchdog, kf.layout, float(np.max(problem.initial.attitude_sigma))
+    )
     logs = InnovationLogs()
     record = _Recorder(problem)
     N = problem.timing.samples

@@ -108,21 +108,59 @@ def test_vehicle_log_on_default_settings_predicts_withheld_fixes(
     nav = r.nav
     assert nav["t"][-1] == pytest.approx(645.0, abs=0.02)  # to the end, no watchdog stop
 
-    earth = Wgs84()
-    z, dense_res = [], []
-    for row in withheld:
-        t = row[0]
-        k = int(np.argmin(np.abs(nav["t"] - t)))
-        assert abs(nav["t"][k] - t) < 1e-6
-        fix = np.array([row[1] * units.DEG, row[2] * units.DEG, row[3]])
-        res = earth.offset(nav["position"][k], fix)[:2]
-        sigma = np.hypot(row[4:6], nav["sigma"][k, 6:8])
-        z.append(res / sigma)
-        if any(a < t < b for a, b in DENSE):
-            dense_res.append(res)
-    z_all = np.array(z)
+    z_all, dense_res = _withheld_scores(nav, withheld)
     assert z_all.shape[0] == 77
     assert np.abs(z_all).max() < 4.0
     assert np.all(np.sqrt(np.mean(z_all**2, axis=0)) < 1.5)
     # one second from the last fix: within 4 GNSS sigmas (6 m)
-    assert np.abs(np.array(dense_res)).max() < 4.0 * 1.5
+    assert np.abs(dense_res).max() < 4.0 * 1.5
+
+
+def _withheld_scores(
+    nav: dict[str, np.ndarray], withheld: np.ndarray, after: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per withheld fix after ``after`` s: the horizontal residual over the combined sigma,
+    (k, 2); and the residuals (m) of those inside the 1-Hz stretches."""
+    earth = Wgs84()
+    z, dense = [], []
+    for row in withheld:
+        t = row[0]
+        if t < max(after, nav["t"][0]):
+            continue
+        k = int(np.argmin(np.abs(nav["t"] - t)))
+        assert abs(nav["t"][k] - t) < 1e-6
+        fix = np.array([row[1] * units.DEG, row[2] * units.DEG, row[3]])
+        res = earth.offset(nav["position"][k], fix)[:2]
+        z.append(res / np.hypot(row[4:6], nav["sigma"][k, 6:8]))
+        if any(a < t < b for a, b in DENSE):
+            dense.append(res)
+    return np.array(z), np.array(dense).reshape(-1, 2)
+
+
+@pytest.mark.slow
+def test_vehicle_log_without_a_stated_attitude_recovers_and_runs_to_the_end(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No attitude stated: the filter aligns from the track of the first fixes (20 s apart
+    here, so its heading 1-sigma is 13 deg), drifts by a kilometre through the first turns,
+    re-anchors to the fixes and runs to the end; from 300 s on (after the re-anchors,
+    measured at 190 and 207 s) the withheld fixes meet the bounds of the stated start
+    (measured: 36 fixes, max 3.3, RMS 1.40 and 1.26)."""
+    imu, gnss, withheld, _ = _logs(tmp_path)
+    data = tmp_path / "drive.h5"
+    args = ["import", str(imu), "--gnss", str(gnss), "-o", str(data)]
+    assert main([*args, "--gyro-unit", "deg/s", "--imu-grade", "automotive-mems"]) == 0
+    capsys.readouterr()
+    result = tmp_path / "result.h5"
+    assert main(["estimate", str(data), "-o", str(result), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "ok", summary["reason"]
+    assert summary["initialization"].startswith("coarse alignment: gnss-track")
+    log = summary["counts"]["reanchor_log"]
+    assert 1 <= len(log) < 5 and all(e["t"] < 300.0 for e in log)
+    nav = read_result(result).nav
+    assert nav["t"][-1] == pytest.approx(645.0, abs=0.02)
+    z, _ = _withheld_scores(nav, withheld, after=300.0)
+    assert z.shape[0] >= 30
+    assert np.abs(z).max() < 4.0
+    assert np.all(np.sqrt(np.mean(z**2, axis=0)) < 1.5)
