@@ -271,7 +271,7 @@ REANCHOR_STREAMS: Final = {
 """The aiding streams a filter can re-anchor to, and what each observes."""
 
 START_SIGMA_MARGIN: Final = 1.5
-"""The watchdog's attitude-sigma bound is at least this times the largest initial 1-sigma."""
+"""The watchdog's heading-sigma bound is at least this times the initial heading 1-sigma."""
 
 REANCHOR_MAX_TILT: Final = 2.0 * units.DEG
 """Largest tilt 1-sigma a re-anchor states, rad: a position that jumps within a few
@@ -402,17 +402,19 @@ class Watchdog:
     """
 
     def __init__(
-        self, config: WatchdogSection, layout: StateLayout, start_attitude_sigma: float = 0.0
+        self, config: WatchdogSection, layout: StateLayout, start_heading_sigma: float = 0.0
     ) -> None:
         self.max_consecutive = config.max_consecutive_rejections
         self.max_reanchors = config.max_consecutive_reanchors
         self.reanchors: dict[str, int] = {}
         self.reanchors_in_a_row: dict[str, int] = {}
         self.reanchor_log: list[dict[str, Any]] = []
-        # a run that starts less certain (a heading from a few sparse fixes) has not
-        # diverged by starting so: its bound is half as much again as its start
-        self.max_attitude_sigma = max(
-            config.max_attitude_sigma_deg * units.DEG, START_SIGMA_MARGIN * start_attitude_sigma
+        # tilt always, heading against the larger of the bound and half as much again as
+        # its start: a heading from a few sparse fixes may start above the bound, which is
+        # no divergence
+        bound = config.max_attitude_sigma_deg * units.DEG
+        self.max_attitude_sigma = np.array(
+            [bound, bound, max(bound, START_SIGMA_MARGIN * start_heading_sigma)]
         )
         self.attitude = layout.slice("attitude")
         self.rejected: dict[str, int] = {}
@@ -481,12 +483,14 @@ class Watchdog:
             np.linalg.cholesky(P)
         except np.linalg.LinAlgError:
             self.reasons.append(f"covariance not positive definite at t = {t:.3f} s")
-        worst = float(np.max(sigma[self.attitude]))
-        if worst > self.max_attitude_sigma:
+        over = sigma[self.attitude] / self.max_attitude_sigma
+        if np.max(over) > 1.0:
+            i = int(np.argmax(over))
+            which = "heading" if i == 2 else "tilt"
             self.reasons.append(
-                f"diverged: attitude 1-sigma {worst / units.DEG:.3g} deg "
-                f"at t = {t:.3f} s exceeds watchdog.max_attitude_sigma_deg (or 1.5 times "
-                "the initial 1-sigma, whichever is larger)"
+                f"diverged: attitude 1-sigma {sigma[self.attitude][i] / units.DEG:.3g} deg "
+                f"({which}) at t = {t:.3f} s exceeds watchdog.max_attitude_sigma_deg"
+                + (" (or 1.5 times the initial heading 1-sigma)" if i == 2 else "")
             )
         return sigma
 
@@ -668,7 +672,7 @@ def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> E
     gating = problem.config.gating
     gate = Gate(gating.probability, gating.reanchor_after)
     watchdog = Watchdog(
-        problem.config.watchdog, kf.layout, float(np.max(problem.initial.attitude_sigma))
+        problem.config.watchdog, kf.layout, float(problem.initial.attitude_sigma[2])
     )
     logs = InnovationLogs()
     record = _Recorder(problem)

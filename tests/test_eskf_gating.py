@@ -185,3 +185,24 @@ def test_estimate_command_says_how_often_it_reanchored(
     out = capsys.readouterr().out
     assert "1 re-anchor to the aiding (first at t = 83.0 s to gnss_position" in out
     assert "2 measurements rejected by the gate" in out
+
+
+def test_watchdog_lets_a_run_start_with_a_coarse_heading_but_not_a_coarse_tilt() -> None:
+    cfg = load_config(None).watchdog  # 10 deg
+    L = StateLayout()
+    w = Watchdog(cfg, L, start_heading_sigma=13.3 * units.DEG)
+
+    def P(tilt_deg: float, heading_deg: float) -> np.ndarray:
+        out = np.eye(L.size) * 1e-6
+        out[0, 0] = out[1, 1] = (tilt_deg * units.DEG) ** 2
+        out[2, 2] = (heading_deg * units.DEG) ** 2
+        return out
+
+    w.covariance(1.0, P(1.8, 13.3))
+    w.covariance(2.0, P(1.8, 19.9))  # under 1.5 times its start
+    assert not w.failed
+    w.covariance(3.0, P(1.8, 20.1))
+    assert w.failed and "(heading)" in w.reason
+    tilt = Watchdog(cfg, L, start_heading_sigma=13.3 * units.DEG)
+    tilt.covariance(1.0, P(10.5, 5.0))
+    assert tilt.failed and "(tilt)" in tilt.reason
