@@ -12,6 +12,7 @@ from typing import Any
 
 from flexobs.estimators.config import load_config
 from flexobs.experiments.commands import (
+    PROG,
     Subparsers,
     UsageError,
     add_progress_option,
@@ -74,6 +75,11 @@ def _run_estimate(args: argparse.Namespace) -> int:
         est = estimate(args.data, config, smooth=args.smooth)
     write_result(args.output, est.file)
     elapsed = time.perf_counter() - start
+    static = est.summary["counts"].get("static_noise")
+    if static:
+        from flexobs.estimators.static_noise import report_line
+
+        print(f"{PROG}: note: {args.data}: {report_line(static)}", file=sys.stderr)
     if args.json:
         json.dump(_finite(est.summary), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -111,5 +117,12 @@ def _one_line(args: argparse.Namespace, s: dict[str, Any], elapsed: float) -> st
     rejected = sum(s["counts"]["rejected"].values())
     if rejected:
         parts.append(f"{rejected} measurements rejected by the gate")
+    log = s["counts"].get("reanchor_log") or []
+    if log:
+        first = log[0]
+        parts.append(
+            f"{len(log)} re-anchor{'s' if len(log) > 1 else ''} to the aiding (first at "
+            f"t = {first['t']:.1f} s to {first['stream']}, NIS {first['nis']:.3g})"
+        )
     parts.append(f"{elapsed:.1f} s")
     return ", ".join(parts)
