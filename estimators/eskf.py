@@ -170,10 +170,8 @@ class Eskf:
         self.nav[NAV.quaternion] = init.q_nb
         self.sensors = init.sensors or SensorEstimates()
         P = np.zeros((n, n))
-        nav = np.concatenate(
-            [np.arange(n)[L.slice(b)] for b in ("attitude", "velocity", "position")]
-        )
-        P[np.ix_(nav, nav)] = init.covariance()
+        # attitude, velocity, position: the order of the navigation errors in every layout
+        P[L.navigation, L.navigation] = init.covariance()
         P[L.sensors, L.sensors] = np.diag(np.square(model.prior_sigma))
         self.P = P
         self.x = np.zeros(n)
