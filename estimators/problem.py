@@ -17,7 +17,9 @@ disagree about preprocessing. What a :class:`Problem` holds (SI throughout):
     Whole navigation intervals after the start. Navigation step ``k`` (1 ...
     ``steps``) ends at ``t0 + k T``; :meth:`Problem.nav_times` gives them all.
 ``model`` : :class:`~flexobs.estimators.config.FilterModel`
-    The state layout, ARW, VRW, sensor priors and random walks.
+    The state layout, ARW, VRW, sensor priors and random walks: the data
+    set's grade, with the noise measured on a static stretch where the grade
+    is optimistic (``static_noise``, :mod:`flexobs.estimators.static_noise`).
 ``gap_noise`` : (float, float)
     1-sigma rate (rad/s) and acceleration (m/s^2) of a bridged sample.
 ``schedule`` : :class:`AidingSchedule`
@@ -67,6 +69,9 @@ from flexobs.errors import DataError
 from flexobs.estimators.alignment import InitialState, initial_state
 from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
+from flexobs.estimators.static_noise import StaticNoise
+from flexobs.estimators.static_noise import apply as apply_static
+from flexobs.estimators.static_noise import measure as measure_static
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
 from flexobs.models.earth import FlatEarth, Wgs84
@@ -433,6 +438,7 @@ class Problem:
     epochs: list[int]
     gap_noise: tuple[float, float]
     earth: Wgs84 | FlatEarth = field(repr=False)
+    static_noise: StaticNoise | None = None
 
     @property
     def t0(self) -> float:
@@ -483,6 +489,11 @@ def prepare(src: DataSource, config: EskfConfig, *, initial: InitialState | None
     timing = nav_timing(info, config)
     model = resolve_model(config, info.sensor_model)
     init = initial if initial is not None else initial_state(src, config, timing.h)
+    static: StaticNoise | None = None
+    if config.noise.static_estimate != "off":
+        found = measure_static(src, config, timing.h, init.position)
+        if found is not None:
+            model, static = apply_static(model, found, config.noise.static_estimate)
     steps = _Feed(src, init.index, timing.h).available() // timing.samples
     if steps < 1:
         raise DataError("fewer IMU samples than one navigation interval after the start")
@@ -502,4 +513,5 @@ def prepare(src: DataSource, config: EskfConfig, *, initial: InitialState | None
         epochs=epochs,
         gap_noise=(gaps.rate_sigma_deg_per_s * units.DEG, gaps.accel_sigma_m_per_s2),
         earth=_earth(info),
+        static_noise=static,
     )
