@@ -118,6 +118,18 @@ class AidingSection(_Model):
         return v
 
 
+class SmootherSection(_Model):
+    """The GTSAM smoother (``--method gtsam``)."""
+
+    mode: Literal["batch", "incremental", "fixed-lag"] = "batch"
+    lag_s: Pos = 30.0
+    """Lag of the fixed-lag smoother, s."""
+    robust: bool = False
+    """Huber kernel on every aiding factor, at the chi-square quantile of ``gating.probability``."""
+    max_iterations: Annotated[int, Field(ge=1, le=10000)] = 100
+    """Levenberg-Marquardt iterations before a batch run is reported as not converged."""
+
+
 class EskfConfig(_Model):
     filter: FilterSection = FilterSection()
     noise: NoiseSection = NoiseSection()
@@ -126,6 +138,7 @@ class EskfConfig(_Model):
     watchdog: WatchdogSection = WatchdogSection()
     gaps: GapsSection = GapsSection()
     aiding: AidingSection = AidingSection()
+    smoother: SmootherSection = SmootherSection()
 
     @model_validator(mode="after")
     def _consistent(self) -> EskfConfig:

@@ -152,6 +152,8 @@ class EskfResult:
     initialization: str
     counts: dict[str, Any]
     smoothed: dict[str, FloatArray] | None = None
+    method: str = "eskf"
+    """Which estimator made it: ``"eskf"`` or ``"gtsam"``."""
 
     @property
     def ok(self) -> bool:
@@ -429,10 +431,7 @@ class Eskf:
         # velocity of the isolated block about the airframe's smooth motion: what the
         # stretch's velocities scatter about a quadratic in time
         if m >= 8:
-            s = np.linspace(-1.0, 1.0, m)
-            V = np.vander(s, 3)
-            coef, *_ = np.linalg.lstsq(V, out_nav[:, 3:6], rcond=None)
-            self.vibration_var = np.mean((out_nav[:, 3:6] - V @ coef) ** 2, axis=0) * m / (m - 3)
+            self.vibration_var = meas.vibration_variance(out_nav[:, 3:6])
         prev_v = self.nav[10:13] if v_before is None else v_before
         self.last_a = (self.nav[3:6] - prev_v) / self.T
         return out_nav, out_sig, Phi

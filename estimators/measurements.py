@@ -65,6 +65,23 @@ class NavPoint:
     w_nb_b: FloatArray
 
 
+def vibration_variance(v_n: FloatArray) -> FloatArray:
+    """Variance of the velocities of a stretch about a quadratic in time, (3,), (m/s)^2.
+
+    The instrument block's vibration velocity about the airframe's smooth
+    motion, which an antenna on the airframe does not see; zero for fewer than
+    8 navigation steps (``v_n`` shape (m, 3)).
+    """
+    m = v_n.shape[0]
+    if m < 8:
+        return np.zeros(3)
+    s = np.linspace(-1.0, 1.0, m)
+    V = np.vander(s, 3)
+    coef, *_ = np.linalg.lstsq(V, v_n, rcond=None)
+    out: FloatArray = np.mean((v_n - V @ coef) ** 2, axis=0) * m / (m - 3)
+    return out
+
+
 def _H(layout: StateLayout, rows: int) -> FloatArray:
     return np.zeros((rows, layout.size))
 

@@ -1,0 +1,565 @@
+r"""The GTSAM smoother run: graph, Levenberg-Marquardt with QR, marginals, the shared result.
+
+:func:`run_smoother` builds the graph of :mod:`flexobs.estimators.smoother.graph`
+over a prepared :class:`~flexobs.estimators.smoother.inputs.SmootherInput`,
+solves it in batch (Levenberg-Marquardt, multifrontal QR), checks the
+convergence (iterations, final error against the initial one), and returns
+the same :class:`~flexobs.estimators.eskf.EskfResult` as the filter with
+``method = "gtsam"``:
+
+- ``epoch_*`` at the keyframes: the smoothed sensor estimates (the physical
+  biases ``B - G beta``) and the marginal 1-sigma of every state in the
+  filter's error convention, from :mod:`flexobs.estimators.smoother.marginals`;
+  ``P_post`` holds the full marginal covariance of each keyframe's state
+  (beta's joint covariance and its cross-covariance with the gyro biases at
+  the last one);
+- ``nav_*`` at the navigation rate: each keyframe's smoothed state carried
+  over its interval by the mechanization with the smoothed sensor estimates
+  (an interval's last step is the next keyframe's own solution only to within
+  the process noise between them); the navigation 1-sigma is interpolated
+  linearly between keyframes;
+- the residuals of every aiding factor at the solution as ``innovations``
+  (``sigma`` the measurement's own, ``nis`` its whitened squared norm).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from flexobs.datasets.errors import DataError
+from flexobs.estimators import eskf
+from flexobs.estimators.config import EskfConfig
+from flexobs.estimators.imu_model import Compensated
+from flexobs.estimators.measurements import vibration_variance
+from flexobs.estimators.propagation import noise_vector, propagate
+from flexobs.estimators.smoother.graph import (
+    Chart,
+    F,
+    Interval,
+    Preintegrator,
+    earth_model,
+    make_chart,
+)
+from flexobs.estimators.smoother.inputs import SmootherInput, prepare
+from flexobs.estimators.smoother.marginals import backward_covariances
+from flexobs.estimators.state import StateLayout
+from flexobs.models import units
+from flexobs.models.rotations import dcm_to_quat, dcm_to_rotvec, quat_to_dcm, rotvec_to_dcm
+from flexobs.models.strapdown import NavigationIncrements
+
+FloatArray = NDArray[np.float64]
+
+SUPPORTED_BLOCKS = ("beta",)
+"""Optional state blocks the smoother carries; the others are refused by name."""
+
+POSE_FREE_SIGMA = 1e5
+"""1-sigma (m) of the position part of an attitude-only pose prior: no information."""
+
+
+@dataclass
+class _Factor:
+    """An aiding factor and what its residual is reported with."""
+
+    stream: str
+    t: float
+    factor: Any
+    sigma: FloatArray
+    keyframe: int
+
+
+def _check_layout(layout: StateLayout) -> None:
+    for b in layout.optional:
+        if b not in SUPPORTED_BLOCKS:
+            raise DataError(
+                f"the gtsam smoother does not carry the state block {b!r}; "
+                f"it supports {', '.join(SUPPORTED_BLOCKS)}",
+                field="filter.states",
+            )
+
+
+def _noise(sigma: FloatArray, robust: float | None) -> Any:
+    base = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma, dtype=float))
+    if robust is None:
+        return base
+    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust), base)
+
+
+class _Builder:
+    """The graph and initial values over a prepared input."""
+
+    def __init__(self, src: eskf.DataSource, inp: SmootherInput, config: EskfConfig) -> None:
+        self.src, self.inp, self.config = src, inp, config
+        self.layout = L = inp.model.layout
+        _check_layout(L)
+        self.has_beta = L.has("beta")
+        self.chart: Chart = make_chart(inp)
+        self.earth = earth_model(inp.frame, inp.gravity)
+        m = inp.model
+        self.pre = Preintegrator(
+            inp,
+            self.chart,
+            m.arw,
+            m.vrw,
+            config.gaps.rate_sigma_deg_per_s * units.DEG,
+            config.gaps.accel_sigma_m_per_s2,
+        )
+        self.K = inp.keyframes.size
+        self.intervals: list[Interval] = []
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.values = gtsam.Values()
+        self.aiding: list[_Factor] = []
+        sl_g, sl_a = L.slice("gyro_bias"), L.slice("accel_bias")
+        self.sig_g = m.prior_sigma[sl_g.start - 9 : sl_g.stop - 9]
+        self.sig_a = m.prior_sigma[sl_a.start - 9 : sl_a.stop - 9]
+        self.q_g = m.random_walk[sl_g.start - 9 : sl_g.stop - 9]
+        self.q_a = m.random_walk[sl_a.start - 9 : sl_a.stop - 9]
+        self.sig_beta = m.prior_sigma[L.slice("beta").start - 9 :][:6] if self.has_beta else None
+        prob = config.gating.probability
+        self.huber = (
+            {d: math.sqrt(float(chi2.ppf(prob, d))) for d in (3,)}
+            if config.smoother.robust
+            else None
+        )
+
+    def G(self, e: int) -> FloatArray:
+        """``[0; g_e]``: effective bias (GTSAM order) per beta, (6, 6)."""
+        out = np.zeros((6, 6))
+        out[3:6] = self.intervals[e].g
+        return out
+
+    def build(self, progress: Callable[[int], None] | None = None) -> None:
+        inp = self.inp
+        K = self.K
+        for e in range(K - 1):
+            self.intervals.append(self.pre.interval(e))
+            if progress is not None:
+                progress(int(inp.keyframes[e + 1] - inp.keyframes[e]))
+        self._initial_values()
+        self._prior()
+        for e, iv in enumerate(self.intervals):
+            self.graph.add(gtsam.ImuFactor(X(e), V(e), X(e + 1), V(e + 1), B(e), iv.pim))
+        self._bias_factors()
+        for e in range(1, K):
+            for a in inp.aiding.get(int(inp.keyframes[e]), []):
+                self._aiding(e, a)
+
+    # --- values and priors ---------------------------------------------------------------
+    def _residual_params(self, k: int) -> FloatArray:
+        """The filter's sensor estimates at step ``k`` minus the fixed ones, (n - 9,)."""
+        return self.inp.nominal_params[k] - self.inp.sensors.vector(self.layout)
+
+    def _initial_values(self) -> None:
+        inp, ch, L = self.inp, self.chart, self.layout
+        zero = gtsam.Values()
+        beta0 = np.zeros(6)
+        if self.has_beta:
+            beta0 = self._residual_params(inp.steps)[L.slice("beta").start - 9 :][:6]
+            self.values.insert(F, beta0)
+            zero.insert(F, np.zeros(6))
+        for e in range(self.K):
+            self.values.insert(X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
+            self.values.insert(V(e), ch.v[e])
+            if e < self.K - 1:
+                r = self._residual_params(int(inp.keyframes[e]))
+                bg = r[L.slice("gyro_bias").start - 9 : L.slice("gyro_bias").stop - 9]
+                ba = r[L.slice("accel_bias").start - 9 : L.slice("accel_bias").stop - 9]
+                eff = np.concatenate([ba, bg]) + self.G(e) @ beta0
+                self.values.insert(B(e), gtsam.imuBias.ConstantBias(eff[0:3], eff[3:6]))
+                zero.insert(B(e), gtsam.imuBias.ConstantBias())
+        self.zero = zero
+
+    def _prior(self) -> None:
+        inp, ch = self.inp, self.chart
+        ini = inp.initial
+        C = ch.C[0]
+        cov = np.zeros((6, 6))
+        cov[0:3, 0:3] = C.T @ np.diag(np.square(ini.attitude_sigma)) @ C
+        cov[3:6, 3:6] = C.T @ np.diag(np.square(ini.position_sigma)) @ C
+        self.graph.add(
+            gtsam.PriorFactorPose3(
+                X(0), gtsam.Pose3(gtsam.Rot3(C), ch.p[0]), gtsam.noiseModel.Gaussian.Covariance(cov)
+            )
+        )
+        self.graph.add(
+            gtsam.PriorFactorVector(
+                V(0), ch.v[0], gtsam.noiseModel.Diagonal.Sigmas(ini.velocity_sigma)
+            )
+        )
+        if self.has_beta:
+            assert self.sig_beta is not None
+            self.graph.add(
+                gtsam.PriorFactorVector(
+                    F, np.zeros(6), gtsam.noiseModel.Diagonal.Sigmas(self.sig_beta)
+                )
+            )
+
+    def _linear(self, keys: list[tuple[int, FloatArray]], sigma: FloatArray) -> None:
+        """A linear factor ``sum A_k x_k ~ N(0, diag sigma^2)`` about the zero point."""
+        b = np.zeros(6)
+        model = gtsam.noiseModel.Diagonal.Sigmas(sigma)
+        if len(keys) == 1:
+            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], b, model)
+        elif len(keys) == 2:
+            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], keys[1][0], keys[1][1], b, model)
+        else:
+            (k1, A1), (k2, A2), (k3, A3) = keys
+            jf = gtsam.JacobianFactor(k1, A1, k2, A2, k3, A3, b, model)
+        self.graph.add(gtsam.LinearContainerFactor(jf, self.zero))
+
+    def _bias_factors(self) -> None:
+        I6 = np.eye(6)
+        sig0 = np.concatenate([self.sig_a, self.sig_g])
+        q = np.concatenate([self.q_a, self.q_g])
+        # constant parts get a random walk far below their prior instead of none
+        floor = 1e-6 * sig0
+        E = len(self.intervals)
+        if self.has_beta:
+            self._linear([(B(0), I6), (F, -self.G(0))], sig0)
+        else:
+            self._linear([(B(0), I6)], sig0)
+        for e in range(E - 1):
+            dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
+            sig = np.maximum(np.sqrt(q * dt), floor)
+            if self.has_beta:
+                self._linear([(B(e + 1), I6), (B(e), -I6), (F, -(self.G(e + 1) - self.G(e)))], sig)
+            else:
+                self._linear([(B(e + 1), I6), (B(e), -I6)], sig)
+
+    # --- aiding ----------------------------------------------------------------------------
+    def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Nominal ``C``, velocity, acceleration and body rate at keyframe ``e``."""
+        inp, ch = self.inp, self.chart
+        k = int(inp.keyframes[e])
+        k_prev = int(inp.keyframes[e - 1])
+        a = (inp.nominal[k, 3:6] - inp.nominal[k - 1, 3:6]) / inp.T
+        n = inp.nominal[k]
+        lat, h = self.earth.lat_h(n[0:3])
+        w_in = self.earth.earth_rate_n(lat) + self.earth.transport_rate_n(lat, h, n[3:6])
+        mean_rate = inp.phi[k_prev:k].sum(axis=0) / ((k - k_prev) * inp.T)
+        w_nb_b = mean_rate - ch.C[e].T @ w_in
+        return ch.C[e], ch.v[e], a, w_nb_b
+
+    def _aiding(self, e: int, a: Any) -> None:
+        inp, ch = self.inp, self.chart
+        src = self.src
+        k = int(inp.keyframes[e])
+        dt = a.t - (inp.t0 + k * inp.T)
+        C, v, acc, w = self._nav_point(e)
+        hub = None if self.huber is None else self.huber[3]
+        if a.stream == "gnss_position":
+            g = src.gnss
+            z = ch.p[e] + self.earth.offset(ch.position[e], g.position[a.row])
+            z = z - v * dt - 0.5 * acc * dt * dt
+            sig = np.asarray(g.position_sigma[a.row], dtype=float)
+            fac = gtsam.GPSFactorArm(X(e), z, np.asarray(g.lever_arm_b, float), _noise(sig, hub))
+        elif a.stream == "gnss_velocity":
+            g = src.gnss
+            k_prev = int(inp.keyframes[e - 1])
+            vib = vibration_variance(inp.nominal[k_prev + 1 : k + 1, 3:6])
+            sig = np.sqrt(np.square(g.velocity_sigma[a.row]) + vib)
+            arm_v = C @ np.cross(w, g.lever_arm_b)
+            z = g.velocity[a.row] - acc * dt - arm_v
+            fac = gtsam.PriorFactorVector(V(e), z, _noise(sig, hub))
+        elif a.stream == "attitude":
+            r = src.attitude_reference
+            C_ref = quat_to_dcm(r.q_nb[a.row]) @ rotvec_to_dcm(-w * dt)
+            sig = np.asarray(r.sigma[a.row], dtype=float)
+            fac = gtsam.PoseRotationPrior3D(X(e), gtsam.Rot3(C_ref), _noise(sig, hub))
+        elif a.stream == "zero_velocity":
+            s = float(src.zero_velocity.sigma[a.row])
+            sig = np.full(3, s)
+            fac = gtsam.PriorFactorVector(V(e), -acc * dt, _noise(sig, hub))
+        else:
+            fp = src.fixed_position
+            s = float(fp.sigma[a.row])
+            sig = np.full(3, s)
+            z = ch.p[e] + self.earth.offset(ch.position[e], fp.position[a.row]) - v * dt
+            fac = gtsam.GPSFactor(X(e), z, _noise(sig, hub))
+        self.graph.add(fac)
+        self.aiding.append(_Factor(a.stream, a.t, fac, sig, e))
+
+
+def _optimize(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int
+) -> tuple[gtsam.Values, dict[str, Any], str]:
+    params = gtsam.LevenbergMarquardtParams()
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-12)
+    e0 = graph.error(values)
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = opt.optimize()
+    it, e1 = int(opt.iterations()), float(graph.error(result))
+    info = {"iterations": it, "initial_error": float(e0), "final_error": e1}
+    reason = ""
+    if not math.isfinite(e1):
+        reason = f"Levenberg-Marquardt ended with a non-finite error after {it} iterations"
+    elif it >= max_iterations:
+        reason = (
+            f"Levenberg-Marquardt did not converge in {it} iterations (error {e1:.6g}); "
+            "raise smoother.max_iterations"
+        )
+    elif e1 > e0 * (1.0 + 1e-9):
+        reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {e1:.6g}"
+    elif it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
+        reason = f"Levenberg-Marquardt made no step from an initial error of {e0:.6g}"
+    return result, info, reason
+
+
+def _error_jacobian(b: _Builder, e: int, C: FloatArray) -> FloatArray:
+    """Tangent of ``(X, V, B, F)`` at keyframe ``e`` to the error state, (n, 21 or 15)."""
+    L = b.layout
+    n = L.size
+    d = 15 + (6 if b.has_beta else 0)
+    J = np.zeros((n, d))
+    J[L.slice("attitude"), 0:3] = C
+    J[L.slice("position"), 3:6] = C
+    J[L.slice("velocity"), 6:9] = np.eye(3)
+    J[L.slice("accel_bias"), 9:12] = np.eye(3)
+    J[L.slice("gyro_bias"), 12:15] = np.eye(3)
+    if b.has_beta:
+        ei = min(e, len(b.intervals) - 1)
+        J[L.slice("gyro_bias"), 15:21] = -b.intervals[ei].g
+        J[L.slice("beta"), 15:21] = np.eye(6)
+    return J
+
+
+def run_smoother(
+    src: eskf.DataSource,
+    config: EskfConfig,
+    *,
+    initial: eskf.InitialState | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> eskf.EskfResult:
+    """Smooth a data set in batch with GTSAM (see the module docstring).
+
+    Parameters
+    ----------
+    src : DataSource
+    config : EskfConfig
+        ``config.smoother`` selects the mode; only ``"batch"`` is implemented.
+    initial : InitialState, optional
+        Start here instead of where ``config.initial`` says.
+    progress : callable, optional
+        Called with the number of navigation steps preintegrated since the last call.
+
+    Returns
+    -------
+    EskfResult
+        ``method = "gtsam"``; ``status = "failed"`` with the reason when the
+        optimizer did not converge.
+    """
+    if config.smoother.mode != "batch":
+        raise DataError(
+            f"smoother mode {config.smoother.mode!r} is not available; use 'batch'",
+            field="smoother.mode",
+        )
+    _check_layout(config.layout())
+    inp = prepare(src, config, initial)
+    b = _Builder(src, inp, config)
+    b.build(progress)
+    sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
+    status = "failed" if reason else "ok"
+    return _result(b, sol, info, status, reason)
+
+
+def _result(
+    b: _Builder, sol: gtsam.Values, info: dict[str, Any], status: str, reason: str
+) -> eskf.EskfResult:
+    inp, ch, L = b.inp, b.chart, b.layout
+    K, n = b.K, L.size
+    # --- keyframe states ---------------------------------------------------------------------
+    C = np.empty((K, 3, 3))
+    pos, vel = np.empty((K, 3)), np.empty((K, 3))
+    for e in range(K):
+        pose = sol.atPose3(X(e))
+        C[e] = pose.rotation().matrix()
+        pos[e] = ch.geodetic(e, np.asarray(pose.translation()), b.earth)
+        vel[e] = sol.atVector(V(e))
+    beta = sol.atVector(F) if b.has_beta else np.zeros(6)
+    fixed = inp.sensors.vector(L)
+    params = np.empty((K, n - 9))
+    for e in range(K):
+        bias = sol.atConstantBias(B(min(e, K - 2)))
+        eff = np.concatenate([bias.accelerometer(), bias.gyroscope()])
+        phys = eff - b.G(min(e, K - 2)) @ beta
+        r = np.zeros(n)
+        r[L.slice("accel_bias")] = phys[0:3]
+        r[L.slice("gyro_bias")] = phys[3:6]
+        if b.has_beta:
+            r[L.slice("beta")] = beta
+        params[e] = fixed + r[9:]
+    # --- marginals ---------------------------------------------------------------------------
+    P = np.full((K, n, n), np.nan)
+    sigma = np.full((K, n), np.nan)
+    if status == "ok":
+        try:
+            _marginals(b, sol, C, P)
+            sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
+            if not np.all(np.isfinite(sigma)):
+                raise np.linalg.LinAlgError("non-finite marginal covariance")
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            status, reason = "failed", f"marginal covariances failed: {exc}"
+    # --- navigation rate ---------------------------------------------------------------------
+    nav_pos, nav_v, nav_q = _carry(b, C, pos, vel, sol)
+    steps = inp.steps
+    nav_t = inp.t0 + inp.T * np.arange(1, steps + 1, dtype=np.float64)
+    kt = inp.t0 + inp.T * inp.keyframes
+    nav_sigma = np.empty((steps, 9))
+    for c in range(9):
+        nav_sigma[:, c] = np.interp(nav_t, kt, sigma[:, c])
+    # --- what the smoother changed from its initial values, in the error convention -----------
+    dx = np.zeros((K, n))
+    dx[:, L.slice("attitude")] = dcm_to_rotvec(C @ np.transpose(ch.C, (0, 2, 1)))
+    dx[:, L.slice("velocity")] = vel - ch.v
+    dx[:, L.slice("position")] = b.earth.offset(ch.position, pos)
+    dx[:, 9:] = params - inp.nominal_params[inp.keyframes]
+    innovations = _residuals(b, sol)
+    gate = b.config.gating.probability
+    rejected: dict[str, int] = {}
+    if b.huber is not None:
+        for s, v in innovations.items():
+            r = int(np.count_nonzero(~v["accepted"]))
+            if r:
+                rejected[s] = r
+    counts: dict[str, Any] = {
+        "rejected": rejected,
+        **inp.counts,
+        "covariance_repairs": 0,
+        "epochs": K,
+        "nav_steps": steps,
+        "keyframes": K,
+        "lm_iterations": info["iterations"],
+        "lm_initial_error": info["initial_error"],
+        "lm_final_error": info["final_error"],
+        "max_frame_correction": float(
+            max((np.abs(i.correction).max() for i in b.intervals), default=0.0)
+        ),
+        "gate_probability": gate,
+    }
+    return eskf.EskfResult(
+        layout=L,
+        frame=inp.frame,
+        nav_t=nav_t,
+        nav_position=nav_pos,
+        nav_v=nav_v,
+        nav_q=nav_q,
+        nav_sigma=nav_sigma,
+        epoch_t=kt,
+        epoch_index=inp.keyframes.copy(),
+        epoch_dx=dx,
+        epoch_params=params,
+        epoch_sigma=sigma,
+        P_post=P,
+        P_prior=np.zeros((0, n, n)),
+        Phi=np.zeros((0, n, n)),
+        innovations=innovations,
+        status=status,
+        reason=reason,
+        initialization=inp.initial.method,
+        counts=counts,
+        method="gtsam",
+    )
+
+
+def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> None:
+    K = b.K
+    lin = b.graph.linearize(sol)
+    order: list[int] = []
+    dims: dict[int, int] = {}
+    groups: list[list[int]] = []
+    for e in range(K):
+        keys = [X(e), V(e)]
+        dims[X(e)], dims[V(e)] = 6, 3
+        if e < K - 1:
+            keys.append(B(e))
+            dims[B(e)] = 6
+        order += keys
+        g = [X(e), V(e), B(min(e, K - 2))]
+        if b.has_beta:
+            g.append(F)
+        groups.append(g)
+    if b.has_beta:
+        order.append(F)
+        dims[F] = 6
+
+    def joint(e: int, cov: FloatArray) -> None:
+        # GTSAM's Pose3 tangent is (rotation, translation) in body axes
+        J = _error_jacobian(b, e, C[e])
+        P[e] = J @ cov @ J.T
+        P[e] = 0.5 * (P[e] + P[e].T)
+
+    backward_covariances(lin, order, dims, groups, joint)
+
+
+def _carry(
+    b: _Builder,
+    C: FloatArray,
+    pos: FloatArray,
+    vel: FloatArray,
+    sol: gtsam.Values,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The navigation-rate solution: each keyframe carried over its interval."""
+    inp = b.inp
+    steps = inp.steps
+    out = np.empty((steps, 10))
+    layout = StateLayout([])
+    for e in range(b.K - 1):
+        k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
+        bias = sol.atConstantBias(B(e))
+        sl = slice(k0, k1)
+        phi = inp.phi[sl] - bias.gyroscope() * inp.T
+        dv = inp.dv_b[sl] - bias.accelerometer() * inp.T
+        dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * bias.accelerometer()
+        nav = np.zeros(14)
+        nav[0:3], nav[3:6], nav[6:10] = pos[e], vel[e], dcm_to_quat(C[e])
+        if k0 > 0:
+            nav[10:13] = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6])
+            nav[13] = 1.0
+        c = Compensated(NavigationIncrements(phi, dv, dp), inp.regressor[sl], (np.zeros(3),) * 2)
+        st = propagate(
+            flat=inp.frame == "flat",
+            gravity=inp.gravity if inp.frame == "flat" else 0.0,
+            T=inp.T,
+            nav=nav,
+            c=c,
+            gap=np.zeros(k1 - k0),
+            noise=noise_vector(0.0, 0.0, inp.h),
+            q_sensor=np.zeros(6),
+            layout=layout,
+            P0=np.zeros((15, 15)),
+        )
+        out[k0:k1] = st.nav
+        # the keyframe itself is the smoother's solution
+        out[k1 - 1, 0:3], out[k1 - 1, 3:6] = pos[e + 1], vel[e + 1]
+        out[k1 - 1, 6:10] = dcm_to_quat(C[e + 1])
+    return out[:, 0:3].copy(), out[:, 3:6].copy(), out[:, 6:10].copy()
+
+
+def _residuals(b: _Builder, sol: gtsam.Values) -> dict[str, dict[str, FloatArray]]:
+    logs: dict[str, eskf.InnovationLog] = {}
+    gate = {3: float(chi2.ppf(b.config.gating.probability, 3))}
+    for f in b.aiding:
+        err = np.asarray(f.factor.unwhitenedError(sol), dtype=float)
+        y = -err
+        if f.stream == "attitude":
+            y = sol.atPose3(X(f.keyframe)).rotation().matrix() @ y
+        w = err / f.sigma
+        nis = float(w @ w)
+        log = logs.setdefault(f.stream, eskf.InnovationLog())
+        log.t.append(f.t)
+        log.y.append(y)
+        log.sigma.append(f.sigma)
+        log.nis.append(nis)
+        log.accepted.append(b.huber is None or nis <= gate[3])
+    return {k: v.arrays() for k, v in logs.items()}

@@ -1,0 +1,309 @@
+r"""The factor graph of the smoother: keyframes, GTSAM preintegration, flexure as a linear term.
+
+Variables (GTSAM keys): at each keyframe ``k`` the pose ``X(k)`` (``C_nb`` and
+the position in a local north-east-down chart, below) and the velocity
+``V(k)`` (NED, m/s); over each keyframe interval the *effective* IMU bias
+``B(k)`` (GTSAM's ``[accelerometer; gyro]``), and one 6-vector ``F`` of
+flexure corrections ``beta`` (rad/(m/s^2)). Every factor is native C++:
+
+- ``ImuFactor`` between consecutive keyframes, fed with the front end's
+  compensated navigation-rate increments (``integrateMeasurement`` takes
+  rates: increment / ``T``);
+- flexure in linear factors only: over interval ``k`` its attitude effect is
+  that of an extra gyro bias ``g_k beta``, so the bias the IMU factor sees is
+  ``B_k = b_k + [0; g_k beta]`` with ``b_k`` the physical bias. ``g_k`` (3x6,
+  1/s) is exact to first order for the rotation of the interval:
+  with ``W_s = dR_(s+1) J_r(phi_s)`` (``dR_(s+1)`` the preintegrated rotation
+  after step ``s``, ``J_r`` the right Jacobian of SO(3)) and ``M_s beta`` the
+  flexure rotation of step ``s`` (``M_s[j, ij] = Phi_i``),
+
+  .. math:: g_k = \Bigl(\sum_s W_s T\Bigr)^{-1} \sum_s W_s M_s
+
+  (the first-order effect of a per-step rate error ``e_s`` on the
+  preintegrated rotation is ``sum_s dR_(s+1,j)^T J_r(phi_s) e_s``, and of a
+  bias ``-sum_s dR_(s+1,j)^T J_r(phi_s) T b``); its effect on velocity and
+  position through that rotation is left to the bias form (below 1e-8 m/s
+  per interval for navigation-grade flexure);
+- the bias random walk written on ``B``: ``(B_(k+1) - G_(k+1) beta) - (B_k -
+  G_k beta) ~ N(0, q dt)`` (``G_k = [0; g_k]``), a prior on ``B_0 - G_0
+  beta`` and on ``beta``: ``LinearContainerFactor`` over ``JacobianFactor``,
+  with the linearization point given (without it ``error()`` is zero);
+- GNSS position with lever arm (``GPSFactorArm``), GNSS velocity and zero
+  velocity (priors on ``V``), attitude reference (``PoseRotationPrior3D``,
+  body-axis sigma), fixed position (``GPSFactor``), each optionally with a
+  Huber kernel at the gate's chi-square quantile.
+
+**Frames.** GTSAM's preintegration assumes a fixed navigation frame with
+constant gravity and, optionally, a constant Coriolis rate. On WGS-84 each
+keyframe interval gets its own parameters: the frame rate
+``w_ie + w_en`` at the interval's start on the nominal path, as GTSAM's
+Coriolis rate, which gives the factor the first-order coupling of attitude
+and velocity errors with the rotating frame (gyrocompassing, Coriolis). What
+GTSAM's first-order Coriolis model leaves out over an interval (the frame's
+rotation of the specific-force integral, ``w_en x v``, the change of gravity
+with position, the curvature of the local frame, and position terms of the
+increments), is added as a correction: the filter's mechanization
+(:mod:`flexobs.estimators._kernel`) is run over the interval from the
+nominal state and the difference to GTSAM's prediction from the same state
+is put into the first and last increments. At the nominal path the factor
+therefore predicts what the mechanization does; the corrections depend on
+the state only through products of the frame rate with the state's small
+departure from the nominal. Positions are in a chart: keyframe ``k`` sits at
+``p_k`` metres, its geodetic position is the nominal one displaced by
+``p - p_nom_k`` north-east-down (``EarthModel.displace``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+
+from flexobs.estimators.imu_model import Compensated
+from flexobs.estimators.propagation import noise_vector, propagate
+from flexobs.estimators.smoother.inputs import SmootherInput
+from flexobs.estimators.state import StateLayout
+from flexobs.models import earth as E
+from flexobs.models.rotations import (
+    dcm_to_rotvec,
+    quat_cumprod,
+    quat_to_dcm,
+    rotvec_to_dcm,
+    rotvec_to_quat,
+    skew,
+)
+from flexobs.models.strapdown import NavigationIncrements
+
+FloatArray = NDArray[np.float64]
+
+F = gtsam.symbol("f", 0)
+"""Key of the flexure vector ``beta``."""
+
+BETA_I = (0, 0, 1, 1, 2, 2)
+"""Acceleration axis ``i`` of each ``beta_ij`` in ``BETA_NAMES`` order."""
+BETA_J = (1, 2, 0, 2, 0, 1)
+"""Sensing axis ``j`` of each ``beta_ij``."""
+
+INTEGRATION_SIGMA = 1e-7
+"""Root-PSD of GTSAM's integration noise, m/sqrt(s): far below the accelerometer's."""
+
+
+def flexure_rows(regressor: FloatArray) -> FloatArray:
+    """``M`` of each step: flexure rotation ``M @ beta`` (rad), shape (m, 3, 6)."""
+    m = regressor.shape[0]
+    M = np.zeros((m, 3, 6))
+    for c, (i, j) in enumerate(zip(BETA_I, BETA_J, strict=True)):
+        M[:, j, c] = regressor[:, i]
+    return M
+
+
+def right_jacobian(phi: FloatArray) -> FloatArray:
+    """``J_r(phi)`` of SO(3), shape (..., 3, 3)."""
+    a2 = np.sum(phi * phi, axis=-1)[..., None, None]
+    a = np.sqrt(a2)
+    small = a2 < 1e-8
+    safe = np.where(small, 1.0, a)
+    c1 = np.where(small, 0.5 - a2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    c2 = np.where(small, 1.0 / 6.0 - a2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    S = skew(phi)
+    return np.eye(3) - c1 * S + c2 * (S @ S)
+
+
+def flexure_gain(phi: FloatArray, regressor: FloatArray, T: float) -> FloatArray:
+    r"""``g`` of one interval (module docstring): effective gyro bias per ``beta``, (3, 6), 1/s.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (m, 3)
+        Rotation increments of the interval's navigation steps, rad.
+    regressor : ndarray, shape (m, 3)
+        ``Phi_i`` of each step, (m/s^2) rad.
+    T : float
+        Navigation interval, s.
+    """
+    cum = quat_cumprod(rotvec_to_quat(phi))
+    W = quat_to_dcm(cum) @ right_jacobian(phi)
+    A = W.sum(axis=0) * T
+    return np.linalg.solve(A, np.einsum("sab,sbc->ac", W, flexure_rows(regressor)))
+
+
+def step_offset(frame: str, p_from: FloatArray, p_to: FloatArray) -> FloatArray:
+    """NED metres from ``p_from`` to ``p_to`` measured at their midpoint, shapes (..., 3)."""
+    d = np.asarray(p_to, dtype=float) - np.asarray(p_from, dtype=float)
+    if frame == "flat":
+        return d
+    mid = 0.5 * (np.asarray(p_from) + np.asarray(p_to))
+    R_N, R_E = E.radii(mid[..., 0])
+    h = mid[..., 2]
+    return np.stack(
+        (d[..., 0] * (R_N + h), d[..., 1] * (R_E + h) * np.cos(mid[..., 0]), -d[..., 2]), axis=-1
+    )
+
+
+def earth_model(frame: str, gravity: float) -> E.Wgs84 | E.FlatEarth:
+    return E.FlatEarth(gravity) if frame == "flat" else E.Wgs84()
+
+
+@dataclass
+class Interval:
+    """One keyframe interval: its preintegration and flexure gain."""
+
+    pim: gtsam.PreintegratedImuMeasurements
+    g: FloatArray
+    """Effective gyro bias per ``beta``, (3, 6), 1/s."""
+    dt: float
+    correction: FloatArray
+    """Frame correction put into the increments: rotation (rad), velocity, position (NED)."""
+    residual: float
+    """Largest remaining difference to the mechanization at the nominal (rad, m/s, m)."""
+
+
+@dataclass
+class Chart:
+    """The nominal keyframes in GTSAM's coordinates."""
+
+    C: FloatArray
+    """``C_nb`` of each keyframe, (K, 3, 3)."""
+    p: FloatArray
+    """Chart position of each keyframe, (K, 3), m."""
+    v: FloatArray
+    """Velocity, (K, 3)."""
+    position: FloatArray
+    """Model coordinates of each keyframe, (K, 3)."""
+
+    def geodetic(self, k: int, p: FloatArray, earth: E.EarthModel) -> FloatArray:
+        return earth.displace(self.position[k], p - self.p[k])
+
+
+def make_chart(inp: SmootherInput) -> Chart:
+    nom = inp.nominal[inp.keyframes]
+    K = nom.shape[0]
+    p = np.zeros((K, 3))
+    if K > 1:
+        p[1:] = np.cumsum(step_offset(inp.frame, nom[:-1, 0:3], nom[1:, 0:3]), axis=0)
+    return Chart(quat_to_dcm(nom[:, 6:10]), p, nom[:, 3:6].copy(), nom[:, 0:3].copy())
+
+
+@dataclass
+class Preintegrator:
+    """Builds the preintegration of each keyframe interval (module docstring)."""
+
+    inp: SmootherInput
+    chart: Chart
+    arw: float
+    vrw: float
+    gap_rate: float
+    gap_accel: float
+    g0: FloatArray = field(init=False)
+    earth: E.Wgs84 | E.FlatEarth = field(init=False)
+
+    def __post_init__(self) -> None:
+        inp = self.inp
+        self.earth = earth_model(inp.frame, inp.gravity)
+        if inp.frame == "flat":
+            self.g0 = np.array([0.0, 0.0, inp.gravity])
+        else:
+            p0 = inp.nominal[0, 0:3]
+            self.g0 = E.gravity_n(p0[0], p0[2])
+
+    def params(self, k0: int, k1: int) -> gtsam.PreintegrationParams:
+        inp = self.inp
+        p = gtsam.PreintegrationParams(self.g0)
+        dt = (k1 - k0) * inp.T
+        # bridged samples: their extra noise spread over the interval
+        n_gap = float(inp.gap[k0:k1].sum())
+        q_g = self.arw**2 + self.gap_rate**2 * inp.h * n_gap / dt * inp.h
+        q_a = self.vrw**2 + self.gap_accel**2 * inp.h * n_gap / dt * inp.h
+        p.setGyroscopeCovariance(q_g * np.eye(3))
+        p.setAccelerometerCovariance(q_a * np.eye(3))
+        p.setIntegrationCovariance(INTEGRATION_SIGMA**2 * np.eye(3))
+        if inp.frame != "flat":
+            n = inp.nominal[k0]
+            w = E.earth_rate_n(n[0]) + E.transport_rate_n(n[0], n[2], n[3:6])
+            p.setOmegaCoriolis(w)
+        return p
+
+    def exact(self, k0: int, k1: int) -> FloatArray:
+        """The mechanization from the nominal state at step ``k0`` to ``k1``: (10,)."""
+        inp = self.inp
+        nav = np.zeros(14)
+        nav[0:10] = inp.nominal[k0]
+        if k0 > 0:
+            nav[10:13] = inp.nominal[k0 - 1, 3:6]
+            nav[13] = 1.0
+        sl = slice(k0, k1)
+        c = Compensated(
+            NavigationIncrements(inp.phi[sl], inp.dv_b[sl], inp.dp_b[sl]),
+            inp.regressor[sl],
+            (np.zeros(3), np.zeros(3)),
+        )
+        layout = StateLayout([])
+        st = propagate(
+            flat=inp.frame == "flat",
+            gravity=inp.gravity if inp.frame == "flat" else 0.0,
+            T=inp.T,
+            nav=nav,
+            c=c,
+            gap=np.zeros(k1 - k0),
+            noise=noise_vector(0.0, 0.0, inp.h),
+            q_sensor=np.zeros(6),
+            layout=layout,
+            P0=np.zeros((15, 15)),
+        )
+        return st.nav[-1]
+
+    def _integrate(
+        self, params: gtsam.PreintegrationParams, phi: FloatArray, dv: FloatArray
+    ) -> tuple[gtsam.PreintegratedImuMeasurements, FloatArray]:
+        T = self.inp.T
+        pim = gtsam.PreintegratedImuMeasurements(params)
+        before_last = np.eye(3)
+        m = phi.shape[0]
+        for s in range(m):
+            if s == m - 1:
+                before_last = pim.deltaRij().matrix()
+            pim.integrateMeasurement(dv[s] / T, phi[s] / T, T)
+        return pim, before_last
+
+    def interval(self, e: int) -> Interval:
+        """Preintegration of keyframe interval ``e`` with its frame correction."""
+        inp, ch = self.inp, self.chart
+        k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
+        T, m = inp.T, k1 - k0
+        params = self.params(k0, k1)
+        phi = inp.phi[k0:k1].copy()
+        dv = inp.dv_b[k0:k1].copy()
+        ex = self.exact(k0, k1)
+        R_ex = quat_to_dcm(ex[6:10])
+        p_ex = ch.p[e] + step_offset(inp.frame, ch.position[e], ex[0:3])
+        v_ex = ex[3:6]
+        start = gtsam.NavState(gtsam.Rot3(ch.C[e]), ch.p[e], ch.v[e])
+        zero = gtsam.imuBias.ConstantBias()
+        total = np.zeros(9)
+        residual = np.inf
+        pim = None
+        for _ in range(3):
+            pim, before_last = self._integrate(params, phi, dv)
+            pred = pim.predict(start, zero)
+            eps = dcm_to_rotvec(pred.attitude().matrix().T @ R_ex)
+            d_v = v_ex - pred.velocity()
+            d_p = p_ex - pred.position()
+            residual = float(max(np.abs(eps).max(), np.abs(d_v).max(), np.abs(d_p).max()))
+            if residual < 1e-12:
+                break
+            total += np.concatenate([eps, d_v, d_p])
+            Ci = ch.C[e]
+            dvb, dpb = Ci.T @ d_v, Ci.T @ d_p
+            if m >= 2:
+                x = (dpb - 0.5 * T * dvb) / ((m - 1) * T)
+                y = before_last.T @ (dvb - x)
+                dv[0] += x
+                dv[-1] += y
+            else:
+                dv[0] += dvb
+            phi[-1] = dcm_to_rotvec(rotvec_to_dcm(phi[-1]) @ rotvec_to_dcm(eps))
+        assert pim is not None
+        g = flexure_gain(phi, inp.regressor[k0:k1], T)
+        return Interval(pim, g, m * T, total, residual)
