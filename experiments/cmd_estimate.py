@@ -38,8 +38,21 @@ def register(sub: Subparsers) -> None:
         "one HDF5 result file.",
     )
     p.add_argument("data", type=Path, help="flexobs HDF5 data set")
-    p.add_argument("--method", choices=("eskf",), default="eskf", help="estimator")
-    p.add_argument("--smooth", action="store_true", help="also run the RTS smoother")
+    p.add_argument(
+        "--method",
+        choices=("eskf", "gtsam"),
+        default="eskf",
+        help="estimator: the error-state Kalman filter or the GTSAM factor-graph smoother",
+    )
+    p.add_argument("--smooth", action="store_true", help="also run the RTS smoother (eskf)")
+    p.add_argument(
+        "--mode",
+        choices=("batch", "incremental", "fixed-lag"),
+        help="GTSAM smoother mode (default: smoother.mode of the configuration, batch)",
+    )
+    p.add_argument(
+        "--lag-s", type=float, metavar="S", help="lag of the fixed-lag smoother, s (smoother.lag_s)"
+    )
     p.add_argument("--config", metavar="FILE.toml", help="filter configuration")
     add_set_option(p, "configuration")
     p.add_argument("-o", "--output", type=Path, required=True, help="result file to write")
@@ -61,6 +74,14 @@ def register(sub: Subparsers) -> None:
 
 def _run_estimate(args: argparse.Namespace) -> int:
     overrides = dict(parse_override(item) for item in args.set)
+    if args.method != "gtsam" and (args.mode is not None or args.lag_s is not None):
+        raise UsageError("--mode and --lag-s apply to --method gtsam")
+    if args.method == "gtsam" and args.smooth:
+        raise UsageError("--smooth applies to --method eskf; the gtsam smoother smooths")
+    if args.mode is not None:
+        overrides["smoother.mode"] = args.mode
+    if args.lag_s is not None:
+        overrides["smoother.lag_s"] = args.lag_s
     config = load_config(args.config, overrides)
     if args.output.is_dir():
         raise UsageError(f"{args.output}: is a folder; give a result file name")
@@ -81,6 +102,7 @@ def _run_estimate(args: argparse.Namespace) -> int:
                 args.data,
                 config,
                 smooth=args.smooth,
+                method=args.method,
                 progress=lambda n: _update(bars[0], n),
                 on_start=on_start,
             )
@@ -88,7 +110,7 @@ def _run_estimate(args: argparse.Namespace) -> int:
             for bar in bars:
                 bar.close()
     else:
-        est = estimate(args.data, config, smooth=args.smooth)
+        est = estimate(args.data, config, smooth=args.smooth, method=args.method)
     write_result(args.output, est.file)
     elapsed = time.perf_counter() - start
     if args.json:
@@ -115,7 +137,11 @@ def _finite(x: Any) -> Any:
 
 
 def _one_line(args: argparse.Namespace, s: dict[str, Any], elapsed: float) -> str:
-    parts = [f"{args.output}: eskf{' + RTS' if s['smoothed'] else ''}", s["status"]]
+    if s["method"] == "gtsam":
+        label = f"gtsam {s['counts'].get('mode', 'batch')}"
+    else:
+        label = f"eskf{' + RTS' if s['smoothed'] else ''}"
+    parts = [f"{args.output}: {label}", s["status"]]
     if s["reason"]:
         parts.append(s["reason"])
     m = s["metrics"].get("smoothed" if s["smoothed"] else "filter", {})

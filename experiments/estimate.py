@@ -20,6 +20,7 @@ from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf
 from flexobs.estimators.rts import rts_smooth
+from flexobs.estimators.smoother import run_smoother
 from flexobs.experiments.results import ResultFile
 
 
@@ -44,11 +45,12 @@ def estimate(
     config: EskfConfig,
     *,
     smooth: bool = False,
+    method: str = "eskf",
     initial: InitialState | None = None,
     progress: Callable[[int], None] | None = None,
     on_start: Callable[[int], None] | None = None,
 ) -> Estimate:
-    """Run the ESKF (and RTS smoother) on a data-set file.
+    """Run the ESKF (and RTS smoother) or the GTSAM smoother on a data-set file.
 
     Parameters
     ----------
@@ -56,7 +58,10 @@ def estimate(
         A flexobs data set (simulated or imported).
     config : EskfConfig
     smooth : bool
-        Also run the RTS smoother.
+        Also run the RTS smoother (``method = "eskf"``).
+    method : str
+        ``"eskf"`` (the filter) or ``"gtsam"`` (the factor-graph smoother,
+        mode from ``config.smoother``).
     initial : InitialState, optional
         Override the initial state (Monte Carlo).
     progress : callable, optional
@@ -67,9 +72,15 @@ def estimate(
     with open_dataset(data) as src:
         try:
             resolve_model(config, src.info.imu_model)  # configuration against the grade
-            if on_start is not None:
-                on_start(src.imu_count)
-            result = run_eskf(src, config, initial=initial, progress=progress)
+            if method == "gtsam":
+                # the smoother reads the samples twice: its initial guess, then the graph
+                if on_start is not None:
+                    on_start(2 * src.imu_count)
+                result = run_smoother(src, config, initial=initial, progress=progress)
+            else:
+                if on_start is not None:
+                    on_start(src.imu_count)
+                result = run_eskf(src, config, initial=initial, progress=progress)
         except DataError as exc:
             if exc.file is not None:
                 raise
@@ -77,7 +88,7 @@ def estimate(
         truth = src.truth
         info = src.info
         n_imu = src.imu_count
-    if smooth and result.epoch_t.size > 1:
+    if smooth and method == "eskf" and result.epoch_t.size > 1:
         rts_smooth(result)
     L = result.layout
     errors: dict[str, dict[str, Any]] = {}
@@ -87,7 +98,8 @@ def estimate(
             result.frame, truth, result.nav_t, result.nav_position, result.nav_v, result.nav_q
         )
         errors["nav"] = {k: v for k, v in e.items() if k != "index"}
-        metrics["filter"] = ev.navigation_metrics(e)
+        if result.method == "eskf":
+            metrics["filter"] = ev.navigation_metrics(e)
         if result.smoothed is not None:
             s = result.smoothed
             es = ev.errors(result.frame, truth, s["t"], s["position"], s["v_n"], s["q_nb"])
@@ -109,7 +121,7 @@ def estimate(
     summary: dict[str, Any] = {
         "status": result.status,
         "reason": result.reason,
-        "method": "eskf",
+        "method": result.method,
         "smoothed": result.smoothed is not None,
         "states": list(L.names),
         "initialization": result.initialization,
@@ -119,7 +131,7 @@ def estimate(
     }
     file = ResultFile(
         attrs={
-            "method": "eskf",
+            "method": result.method,
             "status": result.status,
             "reason": result.reason,
             "frame": result.frame,
@@ -155,6 +167,7 @@ def estimate(
             "dx": result.epoch_dx,
             "params": result.epoch_params,
             "sigma": result.epoch_sigma,
+            "covariance_last": result.P_post[-1] if result.P_post.shape[0] else np.zeros((0, 0)),
         },
         smoothed=None
         if result.smoothed is None

@@ -142,7 +142,7 @@ class _Builder:
         for e in range(K - 1):
             self.intervals.append(self.pre.interval(e))
             if progress is not None:
-                progress(int(inp.keyframes[e + 1] - inp.keyframes[e]))
+                progress(int(inp.keyframes[e + 1] - inp.keyframes[e]) * round(inp.T / inp.h))
         self._initial_values()
         self._prior()
         for e, iv in enumerate(self.intervals):
@@ -351,7 +351,9 @@ def run_smoother(
     initial : InitialState, optional
         Start here instead of where ``config.initial`` says.
     progress : callable, optional
-        Called with the number of navigation steps preintegrated since the last call.
+        Called with the number of IMU samples read since the last call (each
+        sample is read twice: by the filter pass of the initial guess, then by
+        the preintegration).
 
     Returns
     -------
@@ -365,7 +367,7 @@ def run_smoother(
             field="smoother.mode",
         )
     _check_layout(config.layout())
-    inp = prepare(src, config, initial)
+    inp = prepare(src, config, initial, progress)
     b = _Builder(src, inp, config)
     b.build(progress)
     sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
@@ -438,6 +440,7 @@ def _result(
         "covariance_repairs": 0,
         "epochs": K,
         "nav_steps": steps,
+        "mode": "batch",
         "keyframes": K,
         "lm_iterations": info["iterations"],
         "lm_initial_error": info["initial_error"],
@@ -445,6 +448,7 @@ def _result(
         "max_frame_correction": float(
             max((np.abs(i.correction).max() for i in b.intervals), default=0.0)
         ),
+        "max_frame_residual": float(max((i.residual for i in b.intervals), default=0.0)),
         "gate_probability": gate,
     }
     return eskf.EskfResult(
@@ -468,6 +472,15 @@ def _result(
         reason=reason,
         initialization=inp.initial.method,
         counts=counts,
+        smoothed={
+            "t": kt,
+            "position": pos,
+            "v_n": vel,
+            "q_nb": dcm_to_quat(C),
+            "params": params,
+            "dx": dx,
+            "sigma": sigma,
+        },
         method="gtsam",
     )
 

@@ -111,8 +111,23 @@ def right_jacobian(phi: FloatArray) -> FloatArray:
     return np.eye(3) - c1 * S + c2 * (S @ S)
 
 
-def flexure_gain(phi: FloatArray, regressor: FloatArray, T: float) -> FloatArray:
+def flexure_gain(
+    phi: FloatArray,
+    regressor: FloatArray,
+    T: float,
+    pim: gtsam.PreintegratedImuMeasurements,
+    start: gtsam.NavState | None = None,
+) -> FloatArray:
     r"""``g`` of one interval (module docstring): effective gyro bias per ``beta``, (3, 6), 1/s.
+
+    The flexure's first-order effect on the interval's rotation is taken from
+    the exact rotation products, the bias's from GTSAM's own prediction with
+    ``pim`` (whose tangent-space integration departs from the exact products
+    by about 1e-4 relative at body rates of tenths of a rad/s), both as
+    rotations of the body at the interval's end, so that the factor's bias
+    term reproduces the flexure's effect on the predicted attitude:
+    ``D g = -dR^T sum_s W_s M_s`` with ``D`` the derivative of the predicted
+    attitude by the gyro bias.
 
     Parameters
     ----------
@@ -122,11 +137,35 @@ def flexure_gain(phi: FloatArray, regressor: FloatArray, T: float) -> FloatArray
         ``Phi_i`` of each step, (m/s^2) rad.
     T : float
         Navigation interval, s.
+    pim : gtsam.PreintegratedImuMeasurements
+        The interval's preintegration (of ``phi``), bias estimate zero.
+    start : gtsam.NavState, optional
+        The state the prediction starts from (its attitude enters GTSAM's
+        Coriolis correction); identity when omitted.
     """
-    cum = quat_cumprod(rotvec_to_quat(phi))
-    W = quat_to_dcm(cum) @ right_jacobian(phi)
-    A = W.sum(axis=0) * T
-    return np.linalg.solve(A, np.einsum("sab,sbc->ac", W, flexure_rows(regressor)))
+    del T
+    cum = quat_to_dcm(quat_cumprod(rotvec_to_quat(phi)))
+    W = cum @ right_jacobian(phi)
+    effect = cum[-1].T @ np.einsum("sab,sbc->ac", W, flexure_rows(regressor))
+    return -np.linalg.solve(gyro_bias_jacobian(pim, start), effect)
+
+
+def gyro_bias_jacobian(
+    pim: gtsam.PreintegratedImuMeasurements, start: gtsam.NavState | None = None
+) -> FloatArray:
+    """Derivative of the predicted attitude (right perturbation) by the gyro bias, (3, 3)."""
+    state = start if start is not None else gtsam.NavState(gtsam.Rot3(), np.zeros(3), np.zeros(3))
+    z = np.zeros(3)
+    R0 = pim.predict(state, gtsam.imuBias.ConstantBias()).attitude()
+    d = 1e-7
+    out = np.empty((3, 3))
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = d
+        plus = R0.between(pim.predict(state, gtsam.imuBias.ConstantBias(z, e)).attitude())
+        minus = R0.between(pim.predict(state, gtsam.imuBias.ConstantBias(z, -e)).attitude())
+        out[:, a] = (gtsam.Rot3.Logmap(plus) - gtsam.Rot3.Logmap(minus)) / (2 * d)
+    return out
 
 
 def step_offset(frame: str, p_from: FloatArray, p_to: FloatArray) -> FloatArray:
@@ -305,5 +344,5 @@ class Preintegrator:
                 dv[0] += dvb
             phi[-1] = dcm_to_rotvec(rotvec_to_dcm(phi[-1]) @ rotvec_to_dcm(eps))
         assert pim is not None
-        g = flexure_gain(phi, inp.regressor[k0:k1], T)
+        g = flexure_gain(phi, inp.regressor[k0:k1], T, pim, start)
         return Interval(pim, g, m * T, total, residual)

@@ -12,6 +12,7 @@ evaluated (:mod:`flexobs.estimators.smoother.graph`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,7 +93,10 @@ class SmootherInput:
 
 
 def prepare(
-    src: eskf.DataSource, config: EskfConfig, initial: eskf.InitialState | None = None
+    src: eskf.DataSource,
+    config: EskfConfig,
+    initial: eskf.InitialState | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> SmootherInput:
     """The smoother's inputs from a data source (see the module docstring)."""
     info = src.info
@@ -111,7 +115,7 @@ def prepare(
     model = resolve_model(config, info.imu_model)
     init = initial if initial is not None else eskf._initial(src, config, h)
     # the nominal path: one filter run from the same initial state
-    nominal_run = eskf.run_eskf(src, config, initial=init)
+    nominal_run = eskf.run_eskf(src, config, initial=init, progress=progress)
     feed = eskf._Feed(src, init.index, h)
     steps = feed.available() // N
     if steps < 1:

@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 
 import gtsam
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
@@ -83,7 +82,7 @@ def backward_covariances(
             [np.arange(offset[k], offset[k] + dims[k]) for k in parents[i]]
             or [np.zeros(0, dtype=int)]
         ).astype(int)
-        Rinv = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]))
+        Rinv = np.linalg.inv(R)
         A = -Rinv @ S  # x_f = A x_P + noise
         cross = A @ cov[idx, :] if idx.size else np.zeros((R.shape[0], cov.shape[0]))
         ff = Rinv @ Rinv.T

@@ -1,0 +1,136 @@
+r"""The GTSAM batch smoother against ESKF + RTS on the same data, and through the CLI.
+
+On the first 140 s of ``shaker-sine-dwell`` (WGS-84, a lab at 37.5 deg, rest
+then an x-axis dwell with linear and angular vibration in phase, then in
+quadrature; 1 kHz IMU, seed 2 of the scenario) both estimators solve the same
+linear-Gaussian problem to first order: the same increments, the same noise,
+the same priors and measurements. The RTS smoother of the closed-loop filter
+and the batch smoother must therefore give the same beta: within 0.2 of the
+smaller sigma, and sigmas within 10% (measured: within 1e-3 sigma and 0.1%).
+What separates them is second order: the filter relinearizes at each epoch
+about its own corrected solution and predicts the covariance with the
+transition of the whole stretch, the smoother relinearizes the whole path at
+its solution; the frame corrections of the smoother are evaluated on the
+filter's path (``docs/estimation.md``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets import simulate as sm
+from flexobs.datasets.errors import DataError
+from flexobs.datasets.h5io import open_dataset
+from flexobs.estimators.config import load_config
+from flexobs.estimators.eskf import EskfResult, run_eskf
+from flexobs.estimators.rts import rts_smooth
+from flexobs.estimators.smoother import run_smoother
+from flexobs.experiments.cli import main
+from flexobs.experiments.results import read_result
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    scn, text = sc.load("shaker-sine-dwell", {"imu.rate_hz": 1000.0})
+    path = tmp_path_factory.mktemp("smoother") / "shaker.h5"
+    sm.run(sm.prepare(scn, text, duration=140.0), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def runs(data: Path) -> dict[str, Any]:
+    config = load_config(None)
+    with open_dataset(data) as src:
+        eskf = run_eskf(src, config)
+        rts_smooth(eskf)
+        gtsam = run_smoother(src, config)
+    return {"eskf": eskf, "gtsam": gtsam}
+
+
+def test_batch_smoother_converges(runs: dict[str, Any]) -> None:
+    g: EskfResult = runs["gtsam"]
+    assert g.ok, g.reason
+    assert g.method == "gtsam"
+    c = g.counts
+    assert 1 <= c["lm_iterations"] < 20
+    assert c["lm_final_error"] < c["lm_initial_error"]
+    # at the nominal path the factors predict what the mechanization does
+    assert c["max_frame_residual"] < 1e-9
+
+
+def test_beta_agrees_with_eskf_rts(runs: dict[str, Any]) -> None:
+    e: EskfResult = runs["eskf"]
+    g: EskfResult = runs["gtsam"]
+    assert e.smoothed is not None and g.smoothed is not None
+    sl = e.layout.slice("beta")
+    b_e, s_e = e.smoothed["params"][0, sl.start - 9 : sl.stop - 9], e.smoothed["sigma"][0, sl]
+    b_g, s_g = g.epoch_params[0, sl.start - 9 : sl.stop - 9], g.epoch_sigma[0, sl]
+    assert np.all(np.abs(b_g - b_e) <= 0.2 * np.minimum(s_e, s_g))
+    np.testing.assert_allclose(s_g, s_e, rtol=0.10)
+    # the dwell makes beta_xy and beta_xz observable: posterior well below the prior
+    prior = s_e[2]
+    assert s_e[0] < 0.3 * prior and s_e[1] < 0.3 * prior
+    # beta is one variable: its marginal is the same at every keyframe
+    sig = g.epoch_sigma[:, sl]
+    np.testing.assert_allclose(sig, np.broadcast_to(sig[0], sig.shape), rtol=1e-6)
+
+
+def test_biases_and_attitude_agree_with_eskf_rts(runs: dict[str, Any]) -> None:
+    e: EskfResult = runs["eskf"]
+    g: EskfResult = runs["gtsam"]
+    assert e.smoothed is not None
+    L = e.layout
+    # the same epochs; the smoother also has the initial one
+    np.testing.assert_allclose(g.epoch_t[1:], e.epoch_t)
+    for block in ("gyro_bias", "accel_bias"):
+        sl = L.slice(block)
+        p = slice(sl.start - 9, sl.stop - 9)
+        s_e, s_g = e.smoothed["sigma"][:, sl], g.epoch_sigma[1:, sl]
+        d = np.abs(g.epoch_params[1:, p] - e.smoothed["params"][:, p])
+        assert np.all(d <= 0.2 * np.minimum(s_e, s_g)), block
+        np.testing.assert_allclose(s_g, s_e, rtol=0.10)
+    # the smoothed attitudes within a tenth of their sigma
+    C_e = e.smoothed["q_nb"]
+    C_g = g.smoothed["q_nb"][1:]
+    dq = np.abs(np.sum(C_e * C_g, axis=1))
+    angle = 2.0 * np.arccos(np.clip(dq, -1.0, 1.0))
+    assert np.all(angle <= 0.1 * np.linalg.norm(e.smoothed["sigma"][:, 0:3], axis=1))
+
+
+def test_unsupported_state_block_is_refused(data: Path) -> None:
+    config = load_config(None, {"filter.states": ["beta", "gyro_scale_factor"]})
+    with open_dataset(data) as src, pytest.raises(DataError, match="gyro_scale_factor"):
+        run_smoother(src, config)
+
+
+def test_cli_gtsam_writes_the_filters_result(
+    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_g, out_e = tmp_path / "g.h5", tmp_path / "e.h5"
+    assert main(["estimate", str(data), "--method", "gtsam", "-o", str(out_g), "--json"]) == 0
+    s_g = json.loads(capsys.readouterr().out)
+    assert main(["estimate", str(data), "--smooth", "-o", str(out_e), "--json"]) == 0
+    s_e = json.loads(capsys.readouterr().out)
+    assert s_g.keys() == s_e.keys()
+    assert s_g["parameters"].keys() == s_e["parameters"].keys()
+    assert s_g["method"] == "gtsam" and s_e["method"] == "eskf"
+    assert s_g["metrics"]["smoothed"].keys() == s_e["metrics"]["smoothed"].keys()
+    r = read_result(out_g)
+    assert r.attrs["method"] == "gtsam" and r.attrs["status"] == "ok"
+    n = len(r.state_names)
+    assert r.epochs["covariance_last"].shape == (n, n)
+    assert r.epochs["sigma"].shape == (r.epochs["t"].size, n)
+    assert r.nav["t"].size == s_g["counts"]["nav_steps"]
+    csv_path = tmp_path / "g.csv"
+    assert main(["export", str(out_g), "--csv", str(csv_path)]) == 0
+    assert main(["plot", str(out_g), "-o", str(tmp_path / "g.png")]) == 0
+    capsys.readouterr()
+    # --mode and --lag-s belong to the smoother
+    assert main(["estimate", str(data), "--mode", "batch", "-o", str(tmp_path / "x.h5")]) == 2
+    assert "apply to --method gtsam" in capsys.readouterr().err
