@@ -160,8 +160,11 @@ class EskfResult:
         return self.status == "ok"
 
     def final_parameters(self, smoothed: bool = False) -> tuple[FloatArray, FloatArray]:
-        """Sensor estimates and 1-sigma at the end (or smoothed at the start), SI, (n - 9,)."""
-        if smoothed and self.smoothed is not None:
+        """Sensor estimates and 1-sigma at the end (or smoothed at the start), SI, (n - 9,).
+
+        A smoother's result (``method = "gtsam"``) gives its last keyframe.
+        """
+        if smoothed and self.smoothed is not None and self.method == "eskf":
             return self.smoothed["params"][0], self.smoothed["sigma"][0, 9:]
         return self.epoch_params[-1], self.epoch_sigma[-1, 9:]
 

@@ -34,6 +34,8 @@ from flexobs.estimators.smoother import run_smoother
 from flexobs.experiments.cli import main
 from flexobs.experiments.results import read_result
 
+LAG_S = 10.0
+
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -48,9 +50,14 @@ def runs(data: Path) -> dict[str, Any]:
     config = load_config(None)
     with open_dataset(data) as src:
         eskf = run_eskf(src, config)
-        rts_smooth(eskf)
         gtsam = run_smoother(src, config)
-    return {"eskf": eskf, "gtsam": gtsam}
+        out = {"eskf": eskf, "gtsam": gtsam}
+        # the smoother's initial guess is a filter run: the same one (before RTS) serves
+        for mode in ("incremental", "fixed-lag"):
+            c = load_config(None, {"smoother.mode": mode, "smoother.lag_s": LAG_S})
+            out[mode] = run_smoother(src, c, filter_run=eskf)
+        rts_smooth(eskf)
+    return out
 
 
 def test_batch_smoother_converges(runs: dict[str, Any]) -> None:
@@ -84,7 +91,7 @@ def test_beta_agrees_with_eskf_rts(runs: dict[str, Any]) -> None:
 def test_biases_and_attitude_agree_with_eskf_rts(runs: dict[str, Any]) -> None:
     e: EskfResult = runs["eskf"]
     g: EskfResult = runs["gtsam"]
-    assert e.smoothed is not None
+    assert e.smoothed is not None and g.smoothed is not None
     L = e.layout
     # the same epochs; the smoother also has the initial one
     np.testing.assert_allclose(g.epoch_t[1:], e.epoch_t)
@@ -101,6 +108,29 @@ def test_biases_and_attitude_agree_with_eskf_rts(runs: dict[str, Any]) -> None:
     dq = np.abs(np.sum(C_e * C_g, axis=1))
     angle = 2.0 * np.arccos(np.clip(dq, -1.0, 1.0))
     assert np.all(angle <= 0.1 * np.linalg.norm(e.smoothed["sigma"][:, 0:3], axis=1))
+
+
+@pytest.mark.parametrize("mode", ["incremental", "fixed-lag"])
+def test_incremental_modes_end_at_the_batch_beta(runs: dict[str, Any], mode: str) -> None:
+    """iSAM2 and the fixed-lag smoother end within 0.1 sigma of batch for beta."""
+    g: EskfResult = runs["gtsam"]
+    r: EskfResult = runs[mode]
+    assert r.ok, r.reason
+    assert r.counts["mode"] == mode
+    assert r.counts["update_ms_max"] >= r.counts["update_ms_median"] > 0.0
+    sl = g.layout.slice("beta")
+    p = slice(sl.start - 9, sl.stop - 9)
+    s = g.epoch_sigma[-1, sl]
+    assert np.all(np.abs(r.epoch_params[-1, p] - g.epoch_params[-1, p]) <= 0.1 * s)
+    np.testing.assert_allclose(r.epoch_sigma[-1, sl], s, rtol=0.02)
+    if mode == "incremental":
+        # the same optimum as batch
+        assert r.counts["lm_final_error"] <= g.counts["lm_final_error"] * (1 + 1e-4)
+    else:
+        # each keyframe as it left the window: less data than batch had, never more
+        att = slice(0, 3)
+        assert np.all(r.epoch_sigma[:, att] >= g.epoch_sigma[:, att] * (1 - 1e-6))
+        assert np.any(r.epoch_sigma[:-200, att] > 1.2 * g.epoch_sigma[:-200, att])
 
 
 def test_unsupported_state_block_is_refused(data: Path) -> None:

@@ -49,7 +49,8 @@ from flexobs.estimators.smoother.graph import (
     earth_model,
     make_chart,
 )
-from flexobs.estimators.smoother.inputs import SmootherInput, prepare
+from flexobs.estimators.smoother.incremental import LaggedEstimates, run_fixed_lag, run_isam2
+from flexobs.estimators.smoother.inputs import Aiding, SmootherInput, prepare
 from flexobs.estimators.smoother.marginals import backward_covariances
 from flexobs.estimators.state import StateLayout
 from flexobs.models import units
@@ -116,6 +117,9 @@ class _Builder:
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
+        # what becomes known at each keyframe, for the incremental modes
+        self.stage_graphs = [gtsam.NonlinearFactorGraph() for _ in range(self.K)]
+        self.stage_values = [gtsam.Values() for _ in range(self.K)]
         self.aiding: list[_Factor] = []
         sl_g, sl_a = L.slice("gyro_bias"), L.slice("accel_bias")
         self.sig_g = m.prior_sigma[sl_g.start - 9 : sl_g.stop - 9]
@@ -129,6 +133,14 @@ class _Builder:
             if config.smoother.robust
             else None
         )
+
+    def _add(self, stage: int, factor: Any) -> None:
+        self.graph.add(factor)
+        self.stage_graphs[stage].add(factor)
+
+    def _insert(self, stage: int, key: int, value: Any) -> None:
+        self.values.insert(key, value)
+        self.stage_values[stage].insert(key, value)
 
     def G(self, e: int) -> FloatArray:
         """``[0; g_e]``: effective bias (GTSAM order) per beta, (6, 6)."""
@@ -146,7 +158,7 @@ class _Builder:
         self._initial_values()
         self._prior()
         for e, iv in enumerate(self.intervals):
-            self.graph.add(gtsam.ImuFactor(X(e), V(e), X(e + 1), V(e + 1), B(e), iv.pim))
+            self._add(e + 1, gtsam.ImuFactor(X(e), V(e), X(e + 1), V(e + 1), B(e), iv.pim))
         self._bias_factors()
         for e in range(1, K):
             for a in inp.aiding.get(int(inp.keyframes[e]), []):
@@ -163,17 +175,17 @@ class _Builder:
         beta0 = np.zeros(6)
         if self.has_beta:
             beta0 = self._residual_params(inp.steps)[L.slice("beta").start - 9 :][:6]
-            self.values.insert(F, beta0)
+            self._insert(0, F, beta0)
             zero.insert(F, np.zeros(6))
         for e in range(self.K):
-            self.values.insert(X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
-            self.values.insert(V(e), ch.v[e])
+            self._insert(e, X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
+            self._insert(e, V(e), ch.v[e])
             if e < self.K - 1:
                 r = self._residual_params(int(inp.keyframes[e]))
                 bg = r[L.slice("gyro_bias").start - 9 : L.slice("gyro_bias").stop - 9]
                 ba = r[L.slice("accel_bias").start - 9 : L.slice("accel_bias").stop - 9]
                 eff = np.concatenate([ba, bg]) + self.G(e) @ beta0
-                self.values.insert(B(e), gtsam.imuBias.ConstantBias(eff[0:3], eff[3:6]))
+                self._insert(e + 1, B(e), gtsam.imuBias.ConstantBias(eff[0:3], eff[3:6]))
                 zero.insert(B(e), gtsam.imuBias.ConstantBias())
         self.zero = zero
 
@@ -184,25 +196,28 @@ class _Builder:
         cov = np.zeros((6, 6))
         cov[0:3, 0:3] = C.T @ np.diag(np.square(ini.attitude_sigma)) @ C
         cov[3:6, 3:6] = C.T @ np.diag(np.square(ini.position_sigma)) @ C
-        self.graph.add(
+        self._add(
+            0,
             gtsam.PriorFactorPose3(
                 X(0), gtsam.Pose3(gtsam.Rot3(C), ch.p[0]), gtsam.noiseModel.Gaussian.Covariance(cov)
-            )
+            ),
         )
-        self.graph.add(
+        self._add(
+            0,
             gtsam.PriorFactorVector(
                 V(0), ch.v[0], gtsam.noiseModel.Diagonal.Sigmas(ini.velocity_sigma)
-            )
+            ),
         )
         if self.has_beta:
             assert self.sig_beta is not None
-            self.graph.add(
+            self._add(
+                0,
                 gtsam.PriorFactorVector(
                     F, np.zeros(6), gtsam.noiseModel.Diagonal.Sigmas(self.sig_beta)
-                )
+                ),
             )
 
-    def _linear(self, keys: list[tuple[int, FloatArray]], sigma: FloatArray) -> None:
+    def _linear(self, stage: int, keys: list[tuple[int, FloatArray]], sigma: FloatArray) -> None:
         """A linear factor ``sum A_k x_k ~ N(0, diag sigma^2)`` about the zero point."""
         b = np.zeros(6)
         model = gtsam.noiseModel.Diagonal.Sigmas(sigma)
@@ -213,7 +228,7 @@ class _Builder:
         else:
             (k1, A1), (k2, A2), (k3, A3) = keys
             jf = gtsam.JacobianFactor(k1, A1, k2, A2, k3, A3, b, model)
-        self.graph.add(gtsam.LinearContainerFactor(jf, self.zero))
+        self._add(stage, gtsam.LinearContainerFactor(jf, self.zero))
 
     def _bias_factors(self) -> None:
         I6 = np.eye(6)
@@ -223,16 +238,17 @@ class _Builder:
         floor = 1e-6 * sig0
         E = len(self.intervals)
         if self.has_beta:
-            self._linear([(B(0), I6), (F, -self.G(0))], sig0)
+            self._linear(1, [(B(0), I6), (F, -self.G(0))], sig0)
         else:
-            self._linear([(B(0), I6)], sig0)
+            self._linear(1, [(B(0), I6)], sig0)
         for e in range(E - 1):
             dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
             sig = np.maximum(np.sqrt(q * dt), floor)
             if self.has_beta:
-                self._linear([(B(e + 1), I6), (B(e), -I6), (F, -(self.G(e + 1) - self.G(e)))], sig)
+                dG = self.G(e + 1) - self.G(e)
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6), (F, -dG)], sig)
             else:
-                self._linear([(B(e + 1), I6), (B(e), -I6)], sig)
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6)], sig)
 
     # --- aiding ----------------------------------------------------------------------------
     def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -248,43 +264,49 @@ class _Builder:
         w_nb_b = mean_rate - ch.C[e].T @ w_in
         return ch.C[e], ch.v[e], a, w_nb_b
 
-    def _aiding(self, e: int, a: Any) -> None:
+    def _aiding(self, e: int, a: Aiding) -> None:
         inp, ch = self.inp, self.chart
         src = self.src
         k = int(inp.keyframes[e])
         dt = a.t - (inp.t0 + k * inp.T)
         C, v, acc, w = self._nav_point(e)
         hub = None if self.huber is None else self.huber[3]
-        if a.stream == "gnss_position":
+        fac: Any
+        if a.stream in ("gnss_position", "gnss_velocity"):
             g = src.gnss
-            z = ch.p[e] + self.earth.offset(ch.position[e], g.position[a.row])
-            z = z - v * dt - 0.5 * acc * dt * dt
-            sig = np.asarray(g.position_sigma[a.row], dtype=float)
-            fac = gtsam.GPSFactorArm(X(e), z, np.asarray(g.lever_arm_b, float), _noise(sig, hub))
-        elif a.stream == "gnss_velocity":
-            g = src.gnss
-            k_prev = int(inp.keyframes[e - 1])
-            vib = vibration_variance(inp.nominal[k_prev + 1 : k + 1, 3:6])
-            sig = np.sqrt(np.square(g.velocity_sigma[a.row]) + vib)
-            arm_v = C @ np.cross(w, g.lever_arm_b)
-            z = g.velocity[a.row] - acc * dt - arm_v
-            fac = gtsam.PriorFactorVector(V(e), z, _noise(sig, hub))
+            assert g is not None
+            arm = np.asarray(g.lever_arm_b, dtype=np.float64)
+            if a.stream == "gnss_position":
+                z = ch.p[e] + self.earth.offset(ch.position[e], g.position[a.row])
+                z = z - v * dt - 0.5 * acc * dt * dt
+                sig = np.asarray(g.position_sigma[a.row], dtype=np.float64)
+                fac = gtsam.GPSFactorArm(X(e), z, arm, _noise(sig, hub))
+            else:
+                assert g.velocity is not None and g.velocity_sigma is not None
+                k_prev = int(inp.keyframes[e - 1])
+                # the antenna is on the airframe: the block's vibration velocity adds to its noise
+                vib = vibration_variance(inp.nominal[k_prev + 1 : k + 1, 3:6])
+                sig = np.sqrt(np.square(g.velocity_sigma[a.row]) + vib)
+                z = g.velocity[a.row] - acc * dt - C @ np.cross(w, arm)
+                fac = gtsam.PriorFactorVector(V(e), z, _noise(sig, hub))
         elif a.stream == "attitude":
             r = src.attitude_reference
+            assert r is not None
             C_ref = quat_to_dcm(r.q_nb[a.row]) @ rotvec_to_dcm(-w * dt)
-            sig = np.asarray(r.sigma[a.row], dtype=float)
+            sig = np.asarray(r.sigma[a.row], dtype=np.float64)
             fac = gtsam.PoseRotationPrior3D(X(e), gtsam.Rot3(C_ref), _noise(sig, hub))
         elif a.stream == "zero_velocity":
-            s = float(src.zero_velocity.sigma[a.row])
-            sig = np.full(3, s)
+            zv = src.zero_velocity
+            assert zv is not None
+            sig = np.full(3, float(zv.sigma[a.row]))
             fac = gtsam.PriorFactorVector(V(e), -acc * dt, _noise(sig, hub))
         else:
             fp = src.fixed_position
-            s = float(fp.sigma[a.row])
-            sig = np.full(3, s)
+            assert fp is not None
+            sig = np.full(3, float(fp.sigma[a.row]))
             z = ch.p[e] + self.earth.offset(ch.position[e], fp.position[a.row]) - v * dt
             fac = gtsam.GPSFactor(X(e), z, _noise(sig, hub))
-        self.graph.add(fac)
+        self._add(e, fac)
         self.aiding.append(_Factor(a.stream, a.t, fac, sig, e))
 
 
@@ -340,20 +362,26 @@ def run_smoother(
     *,
     initial: eskf.InitialState | None = None,
     progress: Callable[[int], None] | None = None,
+    filter_run: eskf.EskfResult | None = None,
 ) -> eskf.EskfResult:
-    """Smooth a data set in batch with GTSAM (see the module docstring).
+    """Smooth a data set with GTSAM (see the module docstring).
 
     Parameters
     ----------
     src : DataSource
     config : EskfConfig
-        ``config.smoother`` selects the mode; only ``"batch"`` is implemented.
+        ``config.smoother`` selects the mode: ``"batch"`` (Levenberg-Marquardt),
+        ``"incremental"`` (iSAM2) or ``"fixed-lag"`` (each keyframe as the
+        incremental fixed-lag smoother had it when it left the window).
     initial : InitialState, optional
         Start here instead of where ``config.initial`` says.
     progress : callable, optional
         Called with the number of IMU samples read since the last call (each
         sample is read twice: by the filter pass of the initial guess, then by
         the preintegration).
+    filter_run : EskfResult, optional
+        A filter run of the same data, configuration and initial state: the
+        initial values and nominal path (otherwise one is run).
 
     Returns
     -------
@@ -361,22 +389,55 @@ def run_smoother(
         ``method = "gtsam"``; ``status = "failed"`` with the reason when the
         optimizer did not converge.
     """
-    if config.smoother.mode != "batch":
-        raise DataError(
-            f"smoother mode {config.smoother.mode!r} is not available; use 'batch'",
-            field="smoother.mode",
-        )
     _check_layout(config.layout())
-    inp = prepare(src, config, initial, progress)
+    mode = config.smoother.mode
+    inp = prepare(src, config, initial, progress, filter_run)
     b = _Builder(src, inp, config)
     b.build(progress)
-    sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
+    stages = list(zip(b.stage_graphs, b.stage_values, strict=True))
+    lagged: LaggedEstimates | None = None
+    if mode == "batch":
+        sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
+    elif mode == "incremental":
+        sol, info = run_isam2(stages)
+        reason = _check_error(b.graph, b.values, sol, info)
+    else:
+        t = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
+        lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_beta)
+        sol = lagged.values
+        # keyframes reported at different updates do not form one solution of the whole
+        # graph, so only the last window's own error is checked
+        w = info["window_error"]
+        info.update(initial_error=float(b.graph.error(b.values)), final_error=w, iterations=0)
+        reason = "" if math.isfinite(w) else "the fixed-lag window ended with a non-finite error"
+    info["mode"] = mode
     status = "failed" if reason else "ok"
-    return _result(b, sol, info, status, reason)
+    return _result(b, sol, info, status, reason, lagged)
+
+
+def _check_error(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    sol: gtsam.Values,
+    info: dict[str, Any],
+) -> str:
+    """The error of the whole graph at an incremental solution, and a reason if it is bad."""
+    e0, e1 = float(graph.error(initial)), float(graph.error(sol))
+    info.update(initial_error=e0, final_error=e1, iterations=0)
+    if not math.isfinite(e1):
+        return "the incremental solution has a non-finite error"
+    if e1 > e0 * (1.0 + 1e-9):
+        return f"the incremental solution raised the error from {e0:.6g} to {e1:.6g}"
+    return ""
 
 
 def _result(
-    b: _Builder, sol: gtsam.Values, info: dict[str, Any], status: str, reason: str
+    b: _Builder,
+    sol: gtsam.Values,
+    info: dict[str, Any],
+    status: str,
+    reason: str,
+    lagged: LaggedEstimates | None = None,
 ) -> eskf.EskfResult:
     inp, ch, L = b.inp, b.chart, b.layout
     K, n = b.K, L.size
@@ -388,10 +449,12 @@ def _result(
         C[e] = pose.rotation().matrix()
         pos[e] = ch.geodetic(e, np.asarray(pose.translation()), b.earth)
         vel[e] = sol.atVector(V(e))
-    beta = sol.atVector(F) if b.has_beta else np.zeros(6)
+    beta_end = sol.atVector(F) if b.has_beta else np.zeros(6)
     fixed = inp.sensors.vector(L)
     params = np.empty((K, n - 9))
     for e in range(K):
+        # a fixed-lag run reports each keyframe with the beta it had then
+        beta = lagged.beta[e] if lagged is not None and b.has_beta else beta_end
         bias = sol.atConstantBias(B(min(e, K - 2)))
         eff = np.concatenate([bias.accelerometer(), bias.gyroscope()])
         phys = eff - b.G(min(e, K - 2)) @ beta
@@ -406,7 +469,12 @@ def _result(
     sigma = np.full((K, n), np.nan)
     if status == "ok":
         try:
-            _marginals(b, sol, C, P)
+            if lagged is None:
+                _marginals(b, sol, C, P)
+            else:
+                for e in range(K):
+                    J = _error_jacobian(b, e, C[e])
+                    P[e] = J @ lagged.covariance[e] @ J.T
             sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
             if not np.all(np.isfinite(sigma)):
                 raise np.linalg.LinAlgError("non-finite marginal covariance")
@@ -416,7 +484,7 @@ def _result(
     nav_pos, nav_v, nav_q = _carry(b, C, pos, vel, sol)
     steps = inp.steps
     nav_t = inp.t0 + inp.T * np.arange(1, steps + 1, dtype=np.float64)
-    kt = inp.t0 + inp.T * inp.keyframes
+    kt: FloatArray = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
     nav_sigma = np.empty((steps, 9))
     for c in range(9):
         nav_sigma[:, c] = np.interp(nav_t, kt, sigma[:, c])
@@ -430,21 +498,22 @@ def _result(
     gate = b.config.gating.probability
     rejected: dict[str, int] = {}
     if b.huber is not None:
-        for s, v in innovations.items():
-            r = int(np.count_nonzero(~v["accepted"]))
-            if r:
-                rejected[s] = r
+        for stream, log in innovations.items():
+            n_out = int(np.count_nonzero(~log["accepted"].astype(bool)))
+            if n_out:
+                rejected[stream] = n_out
     counts: dict[str, Any] = {
         "rejected": rejected,
         **inp.counts,
         "covariance_repairs": 0,
         "epochs": K,
         "nav_steps": steps,
-        "mode": "batch",
+        "mode": info["mode"],
         "keyframes": K,
         "lm_iterations": info["iterations"],
         "lm_initial_error": info["initial_error"],
         "lm_final_error": info["final_error"],
+        **{k: v for k, v in info.items() if k.startswith("update_ms")},
         "max_frame_correction": float(
             max((np.abs(i.correction).max() for i in b.intervals), default=0.0)
         ),

@@ -97,8 +97,13 @@ def prepare(
     config: EskfConfig,
     initial: eskf.InitialState | None = None,
     progress: Callable[[int], None] | None = None,
+    filter_run: eskf.EskfResult | None = None,
 ) -> SmootherInput:
-    """The smoother's inputs from a data source (see the module docstring)."""
+    """The smoother's inputs from a data source (see the module docstring).
+
+    ``filter_run`` is a filter run of the same data, configuration and initial
+    state to use instead of running one.
+    """
     info = src.info
     h = 1.0 / info.imu_rate_hz
     f = config.filter
@@ -115,7 +120,11 @@ def prepare(
     model = resolve_model(config, info.imu_model)
     init = initial if initial is not None else eskf._initial(src, config, h)
     # the nominal path: one filter run from the same initial state
-    nominal_run = eskf.run_eskf(src, config, initial=init, progress=progress)
+    nominal_run = (
+        filter_run
+        if filter_run is not None
+        else eskf.run_eskf(src, config, initial=init, progress=progress)
+    )
     feed = eskf._Feed(src, init.index, h)
     steps = feed.available() // N
     if steps < 1:

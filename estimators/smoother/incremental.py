@@ -1,0 +1,160 @@
+"""The incremental modes: iSAM2 fed keyframe by keyframe, and the incremental fixed-lag smoother.
+
+Both take the graph the batch smoother builds, in the stages in which it
+becomes known (what each keyframe adds: its IMU factor, bias random walk,
+new variables and aiding), and use QR factorization (the Cholesky path of
+GTSAM 4.3 rejects well-posed IMU graphs as indeterminate). The flexure vector
+``beta`` appears in linear factors only, so it is never relinearized; in the
+fixed-lag smoother its timestamp is refreshed at every update so that it is
+never marginalized.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+from numpy.typing import NDArray
+
+from flexobs.estimators.smoother.graph import F
+
+FloatArray = NDArray[np.float64]
+
+
+RELINEARIZE_THRESHOLD = 0.1
+"""Tangent step (rad, m, m/s) above which a variable is relinearized: GTSAM's default of 0.1
+leaves navigation-grade IMU factors, whose information is far tighter, off their optimum."""
+
+
+def _params() -> gtsam.ISAM2Params:
+    p = gtsam.ISAM2Params()
+    p.setFactorization("QR")
+    p.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
+    p.relinearizeSkip = 1
+    # back-substitute every variable: GTSAM's default wildfire threshold (1e-3) leaves the
+    # biases and flexure coefficients, whose steps are far smaller, at stale values
+    p.setOptimizationParams(gtsam.ISAM2GaussNewtonParams(0.0))
+    return p
+
+
+def _timing(times: list[float]) -> dict[str, float]:
+    t = np.asarray(times) * 1e3
+    return {
+        "update_ms_median": float(np.median(t)) if t.size else 0.0,
+        "update_ms_max": float(t.max()) if t.size else 0.0,
+    }
+
+
+def run_isam2(
+    stages: list[tuple[gtsam.NonlinearFactorGraph, gtsam.Values]],
+    progress: Callable[[int], None] | None = None,
+) -> tuple[gtsam.Values, dict[str, Any]]:
+    """Feed the stages to iSAM2 one by one; the estimate after the last.
+
+    Returns the estimate and ``update_ms_median`` / ``update_ms_max`` (wall
+    time of each keyframe's update).
+    """
+    isam = gtsam.ISAM2(_params())
+    times = []
+    for e, (graph, values) in enumerate(stages):
+        t = time.perf_counter()
+        isam.update(graph, values)
+        times.append(time.perf_counter() - t)
+        if progress is not None:
+            progress(e)
+    # let the last relinearizations settle
+    for _ in range(3):
+        isam.update()
+    return isam.calculateEstimate(), _timing(times)
+
+
+@dataclass
+class LaggedEstimates:
+    """What a fixed-lag smoother gave for each keyframe as it left the window."""
+
+    values: gtsam.Values = field(default_factory=gtsam.Values)
+    """``X``, ``V``, ``B`` of each keyframe (``F``: its final estimate)."""
+    beta: dict[int, FloatArray] = field(default_factory=dict)
+    """``beta`` at the time each keyframe was reported."""
+    covariance: dict[int, FloatArray] = field(default_factory=dict)
+    """Joint covariance of ``X, V, B(, F)`` of each keyframe then (GTSAM tangent order)."""
+    reported_at: dict[int, int] = field(default_factory=dict)
+    """The keyframe at whose update each keyframe was reported."""
+
+
+def run_fixed_lag(
+    stages: list[tuple[gtsam.NonlinearFactorGraph, gtsam.Values]],
+    t: FloatArray,
+    lag: float,
+    has_beta: bool,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[LaggedEstimates, dict[str, Any]]:
+    """Run GTSAM's incremental fixed-lag smoother over the stages (keyframe times ``t``).
+
+    Each keyframe is reported by the last update before it leaves the window
+    (``t_e - lag`` passes it), with the joint marginal covariance of its
+    variables and beta: what an online user would have had then. The
+    keyframes still in the window at the end are reported by the last update.
+    """
+    smoother = gtsam.IncrementalFixedLagSmoother(lag, _params())
+    K = len(stages)
+    last_error = float("nan")
+    out = LaggedEstimates()
+    times = []
+    reported = 0
+    for e, (graph, values) in enumerate(stages):
+        stamps: dict[Any, Any] = {}
+        for k in values.keys():
+            stamps[int(k)] = float(t[e])
+        if has_beta:
+            stamps[int(F)] = float(t[e])
+        tic = time.perf_counter()
+        res = smoother.update(graph, values, stamps)
+        times.append(time.perf_counter() - tic)
+        last_error = float(res.getError())
+        nxt = t[e + 1] - lag if e + 1 < K else np.inf
+        est = None
+        while reported < K and reported <= e and (t[reported] < nxt or e == K - 1):
+            if reported == K - 1 and e < K - 1:
+                break
+            if est is None:
+                est = smoother.calculateEstimate()
+            j = reported
+            bj = B(min(j, K - 2))
+            if not est.exists(bj):
+                break
+            keys = [X(j), V(j), bj] + ([F] if has_beta else [])
+            out.values.insert(X(j), est.atPose3(X(j)))
+            out.values.insert(V(j), est.atVector(V(j)))
+            if j < K - 1:
+                out.values.insert(bj, est.atConstantBias(bj))
+            if has_beta:
+                out.beta[j] = np.asarray(est.atVector(F), dtype=float)
+            out.covariance[j] = _joint(smoother.getISAM2(), keys)
+            out.reported_at[j] = e
+            reported += 1
+        if progress is not None:
+            progress(e)
+    if has_beta:
+        out.values.insert(F, smoother.calculateEstimate().atVector(F))
+    return out, {**_timing(times), "window_error": last_error}
+
+
+def _joint(isam: gtsam.ISAM2, keys: list[int]) -> FloatArray:
+    dims = {X: 6, V: 3, B: 6}
+    del dims
+    kv = gtsam.KeyVector(keys)
+    jm = isam.jointMarginalCovariance(kv)
+    sizes = [jm.at(k, k).shape[0] for k in keys]
+    n = sum(sizes)
+    cov = np.empty((n, n))
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    for a, ka in enumerate(keys):
+        for b, kb in enumerate(keys):
+            cov[off[a] : off[a + 1], off[b] : off[b + 1]] = jm.at(ka, kb)
+    return cov
