@@ -14,11 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
+from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
+from flexobs.estimators.alignment import InitialState
 from flexobs.estimators.config import EskfConfig, resolve_model
-from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf
+from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.estimators.rts import rts_smooth
 from flexobs.estimators.smoother import run_smoother
 from flexobs.experiments.results import ResultFile
@@ -71,7 +72,7 @@ def estimate(
     """
     with open_dataset(data) as src:
         try:
-            resolve_model(config, src.info.imu_model)  # configuration against the grade
+            resolve_model(config, src.info.sensor_model)  # configuration against the grade
             if method == "gtsam":
                 # the smoother reads the samples twice: its initial guess, then the graph
                 if on_start is not None:
