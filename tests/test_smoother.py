@@ -25,8 +25,8 @@ import pytest
 
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
-from flexobs.datasets.errors import DataError
 from flexobs.datasets.h5io import open_dataset
+from flexobs.errors import DataError
 from flexobs.estimators.config import load_config
 from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.estimators.rts import rts_smooth

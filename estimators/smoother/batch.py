@@ -35,10 +35,11 @@ from gtsam.symbol_shorthand import B, V, X
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.estimators import eskf
+from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.compensation import Compensated
 from flexobs.estimators.config import EskfConfig
-from flexobs.estimators.imu_model import Compensated
 from flexobs.estimators.measurements import vibration_variance
 from flexobs.estimators.propagation import noise_vector, propagate
 from flexobs.estimators.smoother.graph import (
@@ -360,7 +361,7 @@ def run_smoother(
     src: eskf.DataSource,
     config: EskfConfig,
     *,
-    initial: eskf.InitialState | None = None,
+    initial: InitialState | None = None,
     progress: Callable[[int], None] | None = None,
     filter_run: eskf.EskfResult | None = None,
 ) -> eskf.EskfResult:

@@ -61,7 +61,7 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.estimators.imu_model import Compensated
+from flexobs.estimators.compensation import Compensated
 from flexobs.estimators.propagation import noise_vector, propagate
 from flexobs.estimators.smoother.inputs import SmootherInput
 from flexobs.estimators.state import StateLayout

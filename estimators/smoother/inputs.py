@@ -2,7 +2,7 @@ r"""What the smoother reads: navigation-rate increments, regressors, aiding, a n
 
 :func:`prepare` builds a :class:`SmootherInput` from a data source and a
 configuration with the filter's own pieces: the gap-bridging feed, the kHz
-stage of :func:`~flexobs.estimators.imu_model.compensate` (with the *fixed*
+stage of :func:`~flexobs.estimators.compensation.compensate` (with the *fixed*
 starting sensor estimates, so the smoother estimates corrections to them),
 the aiding schedule with its outages and the initial state. It also runs the
 filter once: its navigation solution is the smoother's initial guess and the
@@ -18,10 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.datasets.errors import DataError
+from flexobs.errors import DataError
 from flexobs.estimators import eskf
+from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
-from flexobs.estimators.imu_model import SensorEstimates, compensate
 from flexobs.models.attitude import CONING_ALGORITHMS
 
 FloatArray = NDArray[np.float64]
@@ -84,7 +85,7 @@ class SmootherInput:
     nominal_params: FloatArray
     sensors: SensorEstimates
     model: FilterModel
-    initial: eskf.InitialState
+    initial: InitialState
     counts: dict[str, object]
 
     @property
@@ -95,7 +96,7 @@ class SmootherInput:
 def prepare(
     src: eskf.DataSource,
     config: EskfConfig,
-    initial: eskf.InitialState | None = None,
+    initial: InitialState | None = None,
     progress: Callable[[int], None] | None = None,
     filter_run: eskf.EskfResult | None = None,
 ) -> SmootherInput:
@@ -117,7 +118,7 @@ def prepare(
             field="filter.nav_rate_hz",
         )
     T = N * h
-    model = resolve_model(config, info.imu_model)
+    model = resolve_model(config, info.sensor_model)
     init = initial if initial is not None else eskf._initial(src, config, h)
     # the nominal path: one filter run from the same initial state
     nominal_run = (
