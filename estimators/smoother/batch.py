@@ -404,6 +404,13 @@ def run_smoother(
         reason = _check_error(b.graph, b.values, sol, info)
     else:
         t = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
+        longest = float(np.diff(t).max()) if t.size > 1 else 0.0
+        if config.smoother.lag_s < 2.0 * longest:
+            raise DataError(
+                f"smoother.lag_s = {config.smoother.lag_s:g} s is shorter than two keyframe "
+                f"intervals ({longest:g} s each at most); raise it",
+                field="smoother.lag_s",
+            )
         lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_beta)
         sol = lagged.values
         # keyframes reported at different updates do not form one solution of the whole
@@ -597,6 +604,7 @@ def _carry(
     steps = inp.steps
     out = np.empty((steps, 10))
     layout = StateLayout([])
+    q = dcm_to_quat(C)
     for e in range(b.K - 1):
         k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
         bias = sol.atConstantBias(B(e))
@@ -605,7 +613,7 @@ def _carry(
         dv = inp.dv_b[sl] - bias.accelerometer() * inp.T
         dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * bias.accelerometer()
         nav = np.zeros(14)
-        nav[0:3], nav[3:6], nav[6:10] = pos[e], vel[e], dcm_to_quat(C[e])
+        nav[0:3], nav[3:6], nav[6:10] = pos[e], vel[e], q[e]
         if k0 > 0:
             nav[10:13] = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6])
             nav[13] = 1.0
@@ -625,7 +633,7 @@ def _carry(
         out[k0:k1] = st.nav
         # the keyframe itself is the smoother's solution
         out[k1 - 1, 0:3], out[k1 - 1, 3:6] = pos[e + 1], vel[e + 1]
-        out[k1 - 1, 6:10] = dcm_to_quat(C[e + 1])
+        out[k1 - 1, 6:10] = q[e + 1]
     return out[:, 0:3].copy(), out[:, 3:6].copy(), out[:, 6:10].copy()
 
 

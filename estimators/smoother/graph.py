@@ -67,11 +67,7 @@ from flexobs.estimators.smoother.inputs import SmootherInput
 from flexobs.estimators.state import StateLayout
 from flexobs.models import earth as E
 from flexobs.models.rotations import (
-    dcm_to_rotvec,
-    quat_cumprod,
     quat_to_dcm,
-    rotvec_to_dcm,
-    rotvec_to_quat,
     skew,
 )
 from flexobs.models.strapdown import NavigationIncrements
@@ -144,7 +140,11 @@ def flexure_gain(
         Coriolis correction); identity when omitted.
     """
     del T
-    cum = quat_to_dcm(quat_cumprod(rotvec_to_quat(phi)))
+    cum = np.empty((phi.shape[0], 3, 3))
+    R = gtsam.Rot3()
+    for s_, p in enumerate(phi):
+        R = R.compose(gtsam.Rot3.Expmap(p))
+        cum[s_] = R.matrix()
     W = cum @ right_jacobian(phi)
     effect = cum[-1].T @ np.einsum("sab,sbc->ac", W, flexure_rows(regressor))
     return -np.linalg.solve(gyro_bias_jacobian(pim, start), effect)
@@ -315,7 +315,7 @@ class Preintegrator:
         phi = inp.phi[k0:k1].copy()
         dv = inp.dv_b[k0:k1].copy()
         ex = self.exact(k0, k1)
-        R_ex = quat_to_dcm(ex[6:10])
+        R_ex = gtsam.Rot3(quat_to_dcm(ex[6:10]))
         p_ex = ch.p[e] + step_offset(inp.frame, ch.position[e], ex[0:3])
         v_ex = ex[3:6]
         start = gtsam.NavState(gtsam.Rot3(ch.C[e]), ch.p[e], ch.v[e])
@@ -326,7 +326,7 @@ class Preintegrator:
         for _ in range(3):
             pim, before_last = self._integrate(params, phi, dv)
             pred = pim.predict(start, zero)
-            eps = dcm_to_rotvec(pred.attitude().matrix().T @ R_ex)
+            eps = gtsam.Rot3.Logmap(pred.attitude().between(R_ex))
             d_v = v_ex - pred.velocity()
             d_p = p_ex - pred.position()
             residual = float(max(np.abs(eps).max(), np.abs(d_v).max(), np.abs(d_p).max()))
@@ -342,7 +342,7 @@ class Preintegrator:
                 dv[-1] += y
             else:
                 dv[0] += dvb
-            phi[-1] = dcm_to_rotvec(rotvec_to_dcm(phi[-1]) @ rotvec_to_dcm(eps))
+            phi[-1] = gtsam.Rot3.Logmap(gtsam.Rot3.Expmap(phi[-1]).compose(gtsam.Rot3.Expmap(eps)))
         assert pim is not None
         g = flexure_gain(phi, inp.regressor[k0:k1], T, pim, start)
         return Interval(pim, g, m * T, total, residual)

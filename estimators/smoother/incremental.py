@@ -146,8 +146,6 @@ def run_fixed_lag(
 
 
 def _joint(isam: gtsam.ISAM2, keys: list[int]) -> FloatArray:
-    dims = {X: 6, V: 3, B: 6}
-    del dims
     kv = gtsam.KeyVector(keys)
     jm = isam.jointMarginalCovariance(kv)
     sizes = [jm.at(k, k).shape[0] for k in keys]
