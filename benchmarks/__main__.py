@@ -21,6 +21,7 @@ from benchmarks import (  # noqa: E402
     bench_estimation,
     bench_rotations,
     bench_simulation,
+    bench_smoother,
     bench_startup,
 )
 from benchmarks.common import Figure, machine, print_figure  # noqa: E402
@@ -34,6 +35,7 @@ SUITES = {
     "exact-kinematics simulation": bench_simulation,
     "data-set generation": bench_datasets,
     "estimation": bench_estimation,
+    "smoother": bench_smoother,
     "consistency": bench_consistency,
 }
 

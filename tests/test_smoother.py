@@ -6,7 +6,9 @@ quadrature; 1 kHz IMU, seed 2 of the scenario) both estimators solve the same
 linear-Gaussian problem to first order: the same increments, the same noise,
 the same priors and measurements. The RTS smoother of the closed-loop filter
 and the batch smoother must therefore give the same beta: within 0.2 of the
-smaller sigma, and sigmas within 10% (measured: within 1e-3 sigma and 0.1%).
+smaller sigma, and sigmas within 10% (measured: beta within 3e-5 sigma and
+its sigmas within 3e-5; gyro biases within 1e-4 sigma; accelerometer biases
+within 2e-3 sigma, their sigmas within 0.5%; attitude within 0.005 sigma).
 What separates them is second order: the filter relinearizes at each epoch
 about its own corrected solution and predicts the covariance with the
 transition of the whole stretch, the smoother relinearizes the whole path at
