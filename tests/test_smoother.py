@@ -18,6 +18,7 @@ filter's path (``docs/estimation.md``).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -133,6 +134,47 @@ def test_incremental_modes_end_at_the_batch_beta(runs: dict[str, Any], mode: str
         att = slice(0, 3)
         assert np.all(r.epoch_sigma[:, att] >= g.epoch_sigma[:, att] * (1 - 1e-6))
         assert np.any(r.epoch_sigma[:-200, att] > 1.2 * g.epoch_sigma[:-200, att])
+
+
+class _Outliers:
+    """A data source whose fixed-position fixes in a time window are moved by ``offset`` m north."""
+
+    def __init__(self, src: Any, window: tuple[float, float], offset: float) -> None:
+        self._src, self._window, self._offset = src, window, offset
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._src, name)
+
+    @property
+    def fixed_position(self) -> Any:
+        fp = self._src.fixed_position
+        pos = np.array(fp.position, dtype=float)
+        sel = (fp.t >= self._window[0]) & (fp.t <= self._window[1])
+        pos[sel, 0] += self._offset / 6.37e6  # latitude, rad
+        return dataclasses.replace(fp, position=pos)
+
+
+def test_huber_kernel_downweights_outliers(data: Path, runs: dict[str, Any]) -> None:
+    """Two seconds of fixed-position fixes 5 cm off (their sigma is 1 mm): with the Huber kernel
+    at the gate's quantile they are flagged and beta stays where the clean data put it."""
+    clean: EskfResult = runs["gtsam"]
+    config = load_config(None, {"smoother.robust": True})
+    window = (100.0, 102.0)
+    with open_dataset(data) as src:
+        bad = _Outliers(src, window, 0.05)
+        robust = run_smoother(bad, config, filter_run=runs["eskf"])
+        plain = run_smoother(bad, load_config(None), filter_run=runs["eskf"])
+    assert robust.ok and plain.ok
+    inn = robust.innovations["fixed_position"]
+    inside = (inn["t"] >= window[0]) & (inn["t"] <= window[1])
+    assert not np.any(inn["accepted"][inside])
+    assert np.mean(inn["accepted"][~inside]) > 0.99
+    assert robust.counts["rejected"]["fixed_position"] >= int(inside.sum())
+    assert plain.counts["rejected"] == {}
+    k = np.searchsorted(clean.epoch_t, 101.0)
+    d_robust = abs(robust.epoch_dx[k, 6] - clean.epoch_dx[k, 6])
+    d_plain = abs(plain.epoch_dx[k, 6] - clean.epoch_dx[k, 6])
+    assert d_robust < 0.2 * d_plain
 
 
 def test_unsupported_state_block_is_refused(data: Path) -> None:
