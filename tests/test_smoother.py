@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _smoother_checks import assert_agrees_with_rts
 
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
@@ -92,25 +93,7 @@ def test_beta_agrees_with_eskf_rts(runs: dict[str, Any]) -> None:
 
 
 def test_biases_and_attitude_agree_with_eskf_rts(runs: dict[str, Any]) -> None:
-    e: EskfResult = runs["eskf"]
-    g: EskfResult = runs["gtsam"]
-    assert e.smoothed is not None and g.smoothed is not None
-    L = e.layout
-    # the same epochs; the smoother also has the initial one
-    np.testing.assert_allclose(g.epoch_t[1:], e.epoch_t)
-    for block in ("gyro_bias", "accel_bias"):
-        sl = L.slice(block)
-        p = slice(sl.start - 9, sl.stop - 9)
-        s_e, s_g = e.smoothed["sigma"][:, sl], g.epoch_sigma[1:, sl]
-        d = np.abs(g.epoch_params[1:, p] - e.smoothed["params"][:, p])
-        assert np.all(d <= 0.2 * np.minimum(s_e, s_g)), block
-        np.testing.assert_allclose(s_g, s_e, rtol=0.10)
-    # the smoothed attitudes within a tenth of their sigma
-    C_e = e.smoothed["q_nb"]
-    C_g = g.smoothed["q_nb"][1:]
-    dq = np.abs(np.sum(C_e * C_g, axis=1))
-    angle = 2.0 * np.arccos(np.clip(dq, -1.0, 1.0))
-    assert np.all(angle <= 0.1 * np.linalg.norm(e.smoothed["sigma"][:, 0:3], axis=1))
+    assert_agrees_with_rts(runs["eskf"], runs["gtsam"], ("gyro_bias", "accel_bias"), 0.1)
 
 
 @pytest.mark.parametrize("mode", ["incremental", "fixed-lag"])
