@@ -160,6 +160,21 @@ def test_huber_kernel_downweights_outliers(data: Path, runs: dict[str, Any]) -> 
     assert d_robust < 0.2 * d_plain
 
 
+def test_unconverged_run_is_failed_with_its_reason(
+    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One Levenberg-Marquardt iteration is not enough here (batch needs 2 or more): the run
+    is marked failed with the reason, the result is still written, the exit status is 1."""
+    out = tmp_path / "failed.h5"
+    argv = ["estimate", str(data), "--method", "gtsam", "--set", "smoother.max_iterations=1"]
+    assert main([*argv, "-o", str(out), "--json"]) == 1
+    s = json.loads(capsys.readouterr().out)
+    assert s["status"] == "failed"
+    assert "did not converge in 1 iterations" in s["reason"]
+    r = read_result(out)
+    assert r.attrs["status"] == "failed" and r.attrs["reason"] == s["reason"]
+
+
 def test_unsupported_state_block_is_refused(data: Path) -> None:
     config = load_config(None, {"filter.states": ["beta", "gyro_scale_factor"]})
     with open_dataset(data) as src, pytest.raises(DataError, match="gyro_scale_factor"):

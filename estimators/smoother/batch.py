@@ -397,27 +397,38 @@ def run_smoother(
     b.build(progress)
     stages = list(zip(b.stage_graphs, b.stage_values, strict=True))
     lagged: LaggedEstimates | None = None
-    if mode == "batch":
-        sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
-    elif mode == "incremental":
-        sol, info = run_isam2(stages)
-        reason = _check_error(b.graph, b.values, sol, info)
-    else:
-        t = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
-        longest = float(np.diff(t).max()) if t.size > 1 else 0.0
-        if config.smoother.lag_s < 2.0 * longest:
-            raise DataError(
-                f"smoother.lag_s = {config.smoother.lag_s:g} s is shorter than two keyframe "
-                f"intervals ({longest:g} s each at most); raise it",
-                field="smoother.lag_s",
+    try:
+        if mode == "batch":
+            sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
+        elif mode == "incremental":
+            sol, info = run_isam2(stages)
+            reason = _check_error(b.graph, b.values, sol, info)
+        else:
+            t = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
+            longest = float(np.diff(t).max()) if t.size > 1 else 0.0
+            if config.smoother.lag_s < 2.0 * longest:
+                raise DataError(
+                    f"smoother.lag_s = {config.smoother.lag_s:g} s is shorter than two keyframe "
+                    f"intervals ({longest:g} s each at most); raise it",
+                    field="smoother.lag_s",
+                )
+            lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_beta)
+            sol = lagged.values
+            # keyframes reported at different updates do not form one solution of the whole
+            # graph, so only the last window's own error is checked
+            w = info["window_error"]
+            info.update(initial_error=float(b.graph.error(b.values)), final_error=w, iterations=0)
+            reason = (
+                "" if math.isfinite(w) else "the fixed-lag window ended with a non-finite error"
             )
-        lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_beta)
-        sol = lagged.values
-        # keyframes reported at different updates do not form one solution of the whole
-        # graph, so only the last window's own error is checked
-        w = info["window_error"]
-        info.update(initial_error=float(b.graph.error(b.values)), final_error=w, iterations=0)
-        reason = "" if math.isfinite(w) else "the fixed-lag window ended with a non-finite error"
+    except RuntimeError as exc:
+        # GTSAM's own failures (an indeterminate system, a missing key): the run is failed,
+        # the filter's solution stands in as the smoother's values
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        sol, lagged = b.values, None
+        info = {"iterations": 0, "initial_error": float(b.graph.error(b.values))}
+        info["final_error"] = info["initial_error"]
+        reason = f"GTSAM {mode} failed: {first}"
     info["mode"] = mode
     status = "failed" if reason else "ok"
     return _result(b, sol, info, status, reason, lagged)
