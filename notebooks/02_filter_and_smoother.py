@@ -1,0 +1,158 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # The filter and the smoother on one data set
+#
+# flexobs has two estimators of the flexure coefficients `beta_ij`: the
+# error-state Kalman filter (ESKF) with Rauch-Tung-Striebel smoothing, and a
+# GTSAM factor-graph smoother. Both read the same increments, regressors,
+# noise, priors and measurements (`docs/estimation.md`), so on data the
+# filter handles they solve the same estimation problem and must agree. This
+# notebook runs both on the laboratory shaker scenario `shaker-sine-dwell`
+# (rests, then dwells with linear and angular vibration along one axis at a
+# time, in phase and in quadrature; a surveyed position, an attitude
+# reference, zero-velocity updates at rest) and compares beta, its sigma and
+# its covariance with the gyro biases.
+#
+# Run it with `jupytext --to notebook --execute` or open it in Jupyter with
+# the jupytext extension. `FLEXOBS_NOTEBOOK_QUICK=1` keeps the x-axis dwells
+# only, at 1 kHz.
+
+# %%
+# %matplotlib inline
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets import simulate as sm
+from flexobs.estimators.config import load_config
+from flexobs.experiments.estimate import estimate
+from flexobs.models import units
+
+QUICK = os.environ.get("FLEXOBS_NOTEBOOK_QUICK", "") not in ("", "0")
+folder = Path(tempfile.mkdtemp())
+scn, text = sc.load("shaker-sine-dwell", {"imu.rate_hz": 1000.0} if QUICK else {})
+path = folder / "shaker.h5"
+sm.run(sm.prepare(scn, text, duration=200.0 if QUICK else None), path)
+config = load_config(None)
+eskf = estimate(path, config, smooth=True)
+gtsam = estimate(path, config, method="gtsam")
+print(eskf.summary["status"], gtsam.summary["status"])
+
+# %% [markdown]
+# ## beta: estimate and sigma from both
+#
+# The RTS solution of the filter and the batch smoother, in arcsec/g, with
+# the data set's true values. A dwell makes the coefficients of its
+# acceleration axis observable (`beta_x*` for an x dwell); the others stay
+# at their prior sigma of 1 arcsec/g.
+
+# %%
+names = [n for n in eskf.summary["parameters"] if n.startswith("beta_")]
+print(f"{'':8s} {'true':>8s} {'ESKF+RTS':>10s} {'sigma':>7s} {'GTSAM':>10s} {'sigma':>7s}")
+for n in names:
+    e, g = eskf.summary["parameters"][n], gtsam.summary["parameters"][n]
+    print(
+        f"{n:8s} {e['true']:8.4f} {e['value']:10.4f} {e['sigma']:7.4f} "
+        f"{g['value']:10.4f} {g['sigma']:7.4f}"
+    )
+
+
+# %%
+def beta_figure() -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    x = np.arange(len(names))
+    for off, est, label in ((-0.15, eskf, "ESKF + RTS"), (0.15, gtsam, "GTSAM batch")):
+        p = est.summary["parameters"]
+        ax.errorbar(
+            x + off,
+            [p[n]["value"] for n in names],
+            yerr=[3 * p[n]["sigma"] for n in names],
+            fmt="o",
+            capsize=3,
+            label=label,
+        )
+    truth = [eskf.summary["parameters"][n]["true"] for n in names]
+    ax.plot(x, truth, "k_", ms=14, label="true")
+    ax.set_xticks(x, names)
+    ax.set_ylabel("beta (arcsec/g), 3 sigma bars")
+    ax.set_title("beta from the filter and the smoother")
+    ax.legend()
+    return fig
+
+
+beta_figure()
+
+# %% [markdown]
+# ## Attitude error against truth
+#
+# The smoothed attitude of both estimators at their epochs, against the
+# truth of the simulation.
+
+
+# %%
+def attitude_figure() -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for est, label in ((eskf, "ESKF + RTS"), (gtsam, "GTSAM batch")):
+        err = est.file.errors["smoothed"]
+        ax.plot(err["t"], np.linalg.norm(err["attitude"], axis=1) / units.ARCSEC, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("attitude error (arcsec)")
+    ax.set_title("smoothed attitude error")
+    ax.legend()
+    return fig
+
+
+attitude_figure()
+
+# %% [markdown]
+# ## Covariance of beta with the gyro biases
+#
+# Where the rectified products stay constant only `b_j + sum_i beta_ij Phi_i`
+# is observable, so beta and the gyro biases are correlated; the dwells
+# switched on and off separate them. The correlation of each estimated beta
+# with the three gyro biases at the last epoch, from the full covariance in
+# each result file (`/epochs/covariance_last`).
+
+# %%
+state = eskf.summary["states"]
+ib = [state.index(n) for n in names]
+ig = [state.index(f"gyro_bias_{a}") for a in "xyz"]
+
+
+def correlation(P: np.ndarray) -> np.ndarray:
+    s = np.sqrt(np.diag(P))
+    return (P / np.outer(s, s))[np.ix_(ib, ig)]
+
+
+C_e = correlation(eskf.file.epochs["covariance_last"])
+C_g = correlation(gtsam.file.epochs["covariance_last"])
+print("largest difference of the correlations:", float(np.abs(C_e - C_g).max()))
+
+
+def correlation_figure() -> plt.Figure:
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3.5))
+    for ax, C, label in ((axes[0], C_e, "ESKF"), (axes[1], C_g, "GTSAM")):
+        ax.imshow(C, vmin=-1, vmax=1, cmap="RdBu")
+        ax.set_xticks(range(3), ["b_gx", "b_gy", "b_gz"])
+        ax.set_yticks(range(len(names)), names)
+        ax.set_title(f"corr(beta, gyro bias), {label}")
+    return fig
+
+
+correlation_figure()
