@@ -35,8 +35,8 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
@@ -74,8 +74,10 @@ for n in names:
 
 
 # %%
-def beta_figure() -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+def beta_figure() -> Figure:
+    # a figure outside pyplot: shown once, as the cell's value
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.subplots()
     x = np.arange(len(names))
     for off, est, label in ((-0.15, eskf, "ESKF + RTS"), (0.15, gtsam, "GTSAM batch")):
         p = est.summary["parameters"]
@@ -106,8 +108,10 @@ beta_figure()
 
 
 # %%
-def attitude_figure() -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+def attitude_figure() -> Figure:
+    # a figure outside pyplot: shown once, as the cell's value
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.subplots()
     for est, label in ((eskf, "ESKF + RTS"), (gtsam, "GTSAM batch")):
         err = est.file.errors["smoothed"]
         ax.plot(err["t"], np.linalg.norm(err["attitude"], axis=1) / units.ARCSEC, label=label)
@@ -145,8 +149,9 @@ C_g = correlation(gtsam.file.epochs["covariance_last"])
 print("largest difference of the correlations:", float(np.abs(C_e - C_g).max()))
 
 
-def correlation_figure() -> plt.Figure:
-    fig, axes = plt.subplots(1, 2, figsize=(7, 3.5))
+def correlation_figure() -> Figure:
+    fig = Figure(figsize=(7, 3.5))
+    axes = fig.subplots(1, 2)
     for ax, C, label in ((axes[0], C_e, "ESKF"), (axes[1], C_g, "GTSAM")):
         ax.imshow(C, vmin=-1, vmax=1, cmap="RdBu")
         ax.set_xticks(range(3), ["b_gx", "b_gy", "b_gz"])
