@@ -6,8 +6,9 @@ that stands for 60 s, accelerates at 1 m/s^2 for 20 s along a heading of
 40 deg and then drives straight on, and GNSS positions and velocities at
 1 Hz in local north-east-down coordinates. ``flexobs import`` makes the data
 set (flat frame, no initial state), ``flexobs estimate`` aligns it from the
-GNSS velocity and filters it, ``flexobs export`` writes the solution, which
-is compared with the known motion.
+GNSS velocity and filters it (or smooths it with ``--method gtsam``, from the
+same alignment), ``flexobs export`` writes the solution, which is compared
+with the known motion.
 """
 
 from __future__ import annotations
@@ -71,8 +72,9 @@ def _write_logs(folder: Path) -> tuple[Path, Path]:
     return imu, gnss
 
 
+@pytest.mark.parametrize("method", ["eskf", "gtsam"])
 def test_imported_flat_log_runs_end_to_end_with_coarse_alignment(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], method: str
 ) -> None:
     imu, gnss = _write_logs(tmp_path)
     data = tmp_path / "log.h5"
@@ -97,7 +99,9 @@ def test_imported_flat_log_runs_end_to_end_with_coarse_alignment(
     )
     capsys.readouterr()
     result = tmp_path / "result.h5"
-    assert main(["estimate", str(data), "-o", str(result), "--smooth", "--json"]) == 0
+    smooth = ["--smooth"] if method == "eskf" else []
+    argv = ["estimate", str(data), "--method", method, "-o", str(result), *smooth, "--json"]
+    assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["status"] == "ok"
     assert summary["initialization"].startswith("coarse alignment")

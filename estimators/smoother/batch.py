@@ -558,7 +558,7 @@ def _result(
         innovations=innovations,
         status=status,
         reason=reason,
-        initialization=inp.initial.method,
+        initialization=inp.initial.summary,
         counts=counts,
         smoothed={
             "t": kt,
