@@ -38,10 +38,9 @@ from scipy.stats import chi2
 from flexobs.errors import DataError
 from flexobs.estimators import eskf
 from flexobs.estimators.alignment import InitialState
-from flexobs.estimators.compensation import Compensated
 from flexobs.estimators.config import EskfConfig
 from flexobs.estimators.measurements import vibration_variance
-from flexobs.estimators.propagation import noise_vector, propagate
+from flexobs.estimators.problem import Aiding, DataSource
 from flexobs.estimators.smoother.graph import (
     Chart,
     F,
@@ -49,14 +48,14 @@ from flexobs.estimators.smoother.graph import (
     Preintegrator,
     earth_model,
     make_chart,
+    mechanize,
 )
 from flexobs.estimators.smoother.incremental import LaggedEstimates, run_fixed_lag, run_isam2
-from flexobs.estimators.smoother.inputs import Aiding, SmootherInput, prepare
+from flexobs.estimators.smoother.inputs import SmootherInput, prepare
 from flexobs.estimators.smoother.marginals import backward_covariances
 from flexobs.estimators.state import StateLayout
 from flexobs.models import units
 from flexobs.models.rotations import dcm_to_quat, dcm_to_rotvec, quat_to_dcm, rotvec_to_dcm
-from flexobs.models.strapdown import NavigationIncrements
 
 FloatArray = NDArray[np.float64]
 
@@ -98,8 +97,8 @@ def _noise(sigma: FloatArray, robust: float | None) -> Any:
 class _Builder:
     """The graph and initial values over a prepared input."""
 
-    def __init__(self, src: eskf.DataSource, inp: SmootherInput, config: EskfConfig) -> None:
-        self.src, self.inp, self.config = src, inp, config
+    def __init__(self, inp: SmootherInput, config: EskfConfig) -> None:
+        self.inp, self.config = inp, config
         self.layout = L = inp.model.layout
         _check_layout(L)
         self.has_beta = L.has("beta")
@@ -267,45 +266,32 @@ class _Builder:
 
     def _aiding(self, e: int, a: Aiding) -> None:
         inp, ch = self.inp, self.chart
-        src = self.src
+        ob = inp.problem.observation(a)
         k = int(inp.keyframes[e])
         dt = a.t - (inp.t0 + k * inp.T)
         C, v, acc, w = self._nav_point(e)
         hub = None if self.huber is None else self.huber[3]
+        sig = np.asarray(ob.sigma, dtype=np.float64)
         fac: Any
-        if a.stream in ("gnss_position", "gnss_velocity"):
-            g = src.gnss
-            assert g is not None
-            arm = np.asarray(g.lever_arm_b, dtype=np.float64)
-            if a.stream == "gnss_position":
-                z = ch.p[e] + self.earth.offset(ch.position[e], g.position[a.row])
-                z = z - v * dt - 0.5 * acc * dt * dt
-                sig = np.asarray(g.position_sigma[a.row], dtype=np.float64)
-                fac = gtsam.GPSFactorArm(X(e), z, arm, _noise(sig, hub))
-            else:
-                assert g.velocity is not None and g.velocity_sigma is not None
-                k_prev = int(inp.keyframes[e - 1])
-                # the antenna is on the airframe: the block's vibration velocity adds to its noise
-                vib = vibration_variance(inp.nominal[k_prev + 1 : k + 1, 3:6])
-                sig = np.sqrt(np.square(g.velocity_sigma[a.row]) + vib)
-                z = g.velocity[a.row] - acc * dt - C @ np.cross(w, arm)
-                fac = gtsam.PriorFactorVector(V(e), z, _noise(sig, hub))
+        if a.stream == "gnss_position":
+            assert ob.lever_arm_b is not None
+            z = ch.p[e] + self.earth.offset(ch.position[e], ob.value)
+            z = z - v * dt - 0.5 * acc * dt * dt
+            fac = gtsam.GPSFactorArm(X(e), z, ob.lever_arm_b, _noise(sig, hub))
+        elif a.stream == "gnss_velocity":
+            assert ob.lever_arm_b is not None
+            k_prev = int(inp.keyframes[e - 1])
+            # the antenna is on the airframe: the block's vibration velocity adds to its noise
+            sig = np.sqrt(np.square(sig) + vibration_variance(inp.nominal[k_prev + 1 : k + 1, 3:6]))
+            z = ob.value - acc * dt - C @ np.cross(w, ob.lever_arm_b)
+            fac = gtsam.PriorFactorVector(V(e), z, _noise(sig, hub))
         elif a.stream == "attitude":
-            r = src.attitude_reference
-            assert r is not None
-            C_ref = quat_to_dcm(r.q_nb[a.row]) @ rotvec_to_dcm(-w * dt)
-            sig = np.asarray(r.sigma[a.row], dtype=np.float64)
+            C_ref = quat_to_dcm(ob.value) @ rotvec_to_dcm(-w * dt)
             fac = gtsam.PoseRotationPrior3D(X(e), gtsam.Rot3(C_ref), _noise(sig, hub))
         elif a.stream == "zero_velocity":
-            zv = src.zero_velocity
-            assert zv is not None
-            sig = np.full(3, float(zv.sigma[a.row]))
-            fac = gtsam.PriorFactorVector(V(e), -acc * dt, _noise(sig, hub))
+            fac = gtsam.PriorFactorVector(V(e), ob.value - acc * dt, _noise(sig, hub))
         else:
-            fp = src.fixed_position
-            assert fp is not None
-            sig = np.full(3, float(fp.sigma[a.row]))
-            z = ch.p[e] + self.earth.offset(ch.position[e], fp.position[a.row]) - v * dt
+            z = ch.p[e] + self.earth.offset(ch.position[e], ob.value) - v * dt
             fac = gtsam.GPSFactor(X(e), z, _noise(sig, hub))
         self._add(e, fac)
         self.aiding.append(_Factor(a.stream, a.t, fac, sig, e))
@@ -358,7 +344,7 @@ def _error_jacobian(b: _Builder, e: int, C: FloatArray) -> FloatArray:
 
 
 def run_smoother(
-    src: eskf.DataSource,
+    src: DataSource,
     config: EskfConfig,
     *,
     initial: InitialState | None = None,
@@ -393,7 +379,7 @@ def run_smoother(
     _check_layout(config.layout())
     mode = config.smoother.mode
     inp = prepare(src, config, initial, progress, filter_run)
-    b = _Builder(src, inp, config)
+    b = _Builder(inp, config)
     b.build(progress)
     stages = list(zip(b.stage_graphs, b.stage_values, strict=True))
     lagged: LaggedEstimates | None = None
@@ -614,7 +600,6 @@ def _carry(
     inp = b.inp
     steps = inp.steps
     out = np.empty((steps, 10))
-    layout = StateLayout([])
     q = dcm_to_quat(C)
     for e in range(b.K - 1):
         k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
@@ -623,25 +608,9 @@ def _carry(
         phi = inp.phi[sl] - bias.gyroscope() * inp.T
         dv = inp.dv_b[sl] - bias.accelerometer() * inp.T
         dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * bias.accelerometer()
-        nav = np.zeros(14)
-        nav[0:3], nav[3:6], nav[6:10] = pos[e], vel[e], q[e]
-        if k0 > 0:
-            nav[10:13] = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6])
-            nav[13] = 1.0
-        c = Compensated(NavigationIncrements(phi, dv, dp), inp.regressor[sl], (np.zeros(3),) * 2)
-        st = propagate(
-            flat=inp.frame == "flat",
-            gravity=inp.gravity if inp.frame == "flat" else 0.0,
-            T=inp.T,
-            nav=nav,
-            c=c,
-            gap=np.zeros(k1 - k0),
-            noise=noise_vector(0.0, 0.0, inp.h),
-            q_sensor=np.zeros(6),
-            layout=layout,
-            P0=np.zeros((15, 15)),
-        )
-        out[k0:k1] = st.nav
+        start = np.concatenate([pos[e], vel[e], q[e]])
+        previous = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6]) if k0 > 0 else None
+        out[k0:k1] = mechanize(inp, start, previous, phi, dv, dp)
         # the keyframe itself is the smoother's solution
         out[k1 - 1, 0:3], out[k1 - 1, 3:6] = pos[e + 1], vel[e + 1]
         out[k1 - 1, 6:10] = q[e + 1]

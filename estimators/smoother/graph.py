@@ -61,10 +61,10 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.estimators.compensation import Compensated
-from flexobs.estimators.propagation import noise_vector, propagate
+from flexobs.estimators.problem import Intervals
+from flexobs.estimators.propagation import noise_vector, propagate_stretch
 from flexobs.estimators.smoother.inputs import SmootherInput
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.state import NAV, NAV_SIZE, StateLayout
 from flexobs.models import earth as E
 from flexobs.models.rotations import (
     quat_to_dcm,
@@ -181,6 +181,57 @@ def step_offset(frame: str, p_from: FloatArray, p_to: FloatArray) -> FloatArray:
     )
 
 
+def mechanize(
+    inp: SmootherInput,
+    start: FloatArray,
+    previous_v: FloatArray | None,
+    phi: FloatArray,
+    dv_b: FloatArray,
+    dp_b: FloatArray,
+) -> FloatArray:
+    """The filter's mechanization over navigation steps from a state, no error propagation.
+
+    Parameters
+    ----------
+    inp : SmootherInput
+        Its frame, gravity and intervals.
+    start : ndarray, shape (10,)
+        Position, velocity, quaternion at the start.
+    previous_v : ndarray, shape (3,), optional
+        The velocity one step before (the mechanization's mid-step extrapolation).
+    phi, dv_b, dp_b : ndarray, shape (m, 3)
+        Increments of the steps (rad, m/s, m).
+
+    Returns
+    -------
+    ndarray, shape (m, 10)
+        The state after each step.
+    """
+    nav = np.zeros(NAV_SIZE)
+    nav[0:10] = start
+    if previous_v is not None:
+        nav[NAV.previous_velocity] = previous_v
+        nav[NAV.has_previous] = 1.0
+    m = phi.shape[0]
+    intervals = Intervals(0, NavigationIncrements(phi, dv_b, dp_b), np.zeros((m, 3)), np.zeros(m))
+    st = propagate_stretch(
+        flat=inp.frame == "flat",
+        gravity=inp.gravity if inp.frame == "flat" else 0.0,
+        T=inp.T,
+        nav=nav,
+        intervals=intervals,
+        noise=noise_vector(0.0, 0.0, inp.h),
+        q_sensor=np.zeros(6),
+        layout=_PLAIN,
+        P0=np.zeros((_PLAIN.size, _PLAIN.size)),
+    )
+    out: FloatArray = st.nav
+    return out
+
+
+_PLAIN = StateLayout([])
+
+
 def earth_model(frame: str, gravity: float) -> E.Wgs84 | E.FlatEarth:
     return E.FlatEarth(gravity) if frame == "flat" else E.Wgs84()
 
@@ -267,31 +318,10 @@ class Preintegrator:
     def exact(self, k0: int, k1: int) -> FloatArray:
         """The mechanization from the nominal state at step ``k0`` to ``k1``: (10,)."""
         inp = self.inp
-        nav = np.zeros(14)
-        nav[0:10] = inp.nominal[k0]
-        if k0 > 0:
-            nav[10:13] = inp.nominal[k0 - 1, 3:6]
-            nav[13] = 1.0
+        previous = inp.nominal[k0 - 1, 3:6] if k0 > 0 else None
         sl = slice(k0, k1)
-        c = Compensated(
-            NavigationIncrements(inp.phi[sl], inp.dv_b[sl], inp.dp_b[sl]),
-            inp.regressor[sl],
-            (np.zeros(3), np.zeros(3)),
-        )
-        layout = StateLayout([])
-        st = propagate(
-            flat=inp.frame == "flat",
-            gravity=inp.gravity if inp.frame == "flat" else 0.0,
-            T=inp.T,
-            nav=nav,
-            c=c,
-            gap=np.zeros(k1 - k0),
-            noise=noise_vector(0.0, 0.0, inp.h),
-            q_sensor=np.zeros(6),
-            layout=layout,
-            P0=np.zeros((15, 15)),
-        )
-        return st.nav[-1]
+        out = mechanize(inp, inp.nominal[k0], previous, inp.phi[sl], inp.dv_b[sl], inp.dp_b[sl])
+        return out[-1]
 
     def _integrate(
         self, params: gtsam.PreintegrationParams, phi: FloatArray, dv: FloatArray

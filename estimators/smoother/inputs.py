@@ -1,13 +1,13 @@
-r"""What the smoother reads: navigation-rate increments, regressors, aiding, a nominal path.
+r"""What the smoother reads: the prepared problem, increments at fixed estimates, a nominal path.
 
-:func:`prepare` builds a :class:`SmootherInput` from a data source and a
-configuration with the filter's own pieces: the gap-bridging feed, the kHz
-stage of :func:`~flexobs.estimators.compensation.compensate` (with the *fixed*
-starting sensor estimates, so the smoother estimates corrections to them),
-the aiding schedule with its outages and the initial state. It also runs the
-filter once: its navigation solution is the smoother's initial guess and the
-nominal path about which the frame corrections of each keyframe interval are
-evaluated (:mod:`flexobs.estimators.smoother.graph`).
+:func:`prepare` builds a :class:`SmootherInput` over the front end of
+:mod:`flexobs.estimators.problem` (the same timing, model, initial state,
+kHz stage, aiding schedule and epochs as the filter): one pass of the kHz
+stage with the *fixed* starting sensor estimates, so the smoother estimates
+corrections to them, and one filter run (:func:`flexobs.estimators.eskf.run`)
+over the same problem, whose navigation solution is the smoother's initial
+guess and the nominal path about which the frame corrections of each
+keyframe interval are evaluated (:mod:`flexobs.estimators.smoother.graph`).
 """
 
 from __future__ import annotations
@@ -18,26 +18,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.errors import DataError
-from flexobs.estimators import eskf
+from flexobs.estimators import eskf, problem
 from flexobs.estimators.alignment import InitialState
-from flexobs.estimators.compensation import SensorEstimates, compensate
-from flexobs.estimators.config import EskfConfig, FilterModel, resolve_model
-from flexobs.models.attitude import CONING_ALGORITHMS
+from flexobs.estimators.compensation import SensorEstimates
+from flexobs.estimators.config import EskfConfig, FilterModel
+from flexobs.estimators.problem import Aiding, DataSource
 
 FloatArray = NDArray[np.float64]
 
 CHUNK_STEPS = 4096
 """Navigation intervals compensated at a time."""
-
-
-@dataclass(frozen=True)
-class Aiding:
-    """One measurement: its time, stream and row in that stream."""
-
-    t: float
-    stream: str
-    row: int
 
 
 @dataclass
@@ -87,6 +77,8 @@ class SmootherInput:
     model: FilterModel
     initial: InitialState
     counts: dict[str, object]
+    problem: problem.Problem
+    """The prepared problem (its observations give each measurement's data)."""
 
     @property
     def steps(self) -> int:
@@ -94,7 +86,7 @@ class SmootherInput:
 
 
 def prepare(
-    src: eskf.DataSource,
+    src: DataSource,
     config: EskfConfig,
     initial: InitialState | None = None,
     progress: Callable[[int], None] | None = None,
@@ -105,52 +97,31 @@ def prepare(
     ``filter_run`` is a filter run of the same data, configuration and initial
     state to use instead of running one.
     """
-    info = src.info
-    h = 1.0 / info.imu_rate_hz
-    f = config.filter
-    samples = info.imu_rate_hz / f.nav_rate_hz
-    N = round(samples)
-    alg = CONING_ALGORITHMS[f.coning]
-    if abs(samples - N) > 1e-9 or N < 1 or N % alg.samples:
-        raise DataError(
-            f"IMU rate {info.imu_rate_hz:g} Hz over navigation rate {f.nav_rate_hz:g} Hz must "
-            f"be a whole number of samples and a multiple of {alg.samples} ({f.coning})",
-            field="filter.nav_rate_hz",
-        )
-    T = N * h
-    model = resolve_model(config, info.sensor_model)
-    init = initial if initial is not None else eskf._initial(src, config, h)
-    # the nominal path: one filter run from the same initial state
-    nominal_run = (
-        filter_run
-        if filter_run is not None
-        else eskf.run_eskf(src, config, initial=init, progress=progress)
-    )
-    feed = eskf._Feed(src, init.index, h)
-    steps = feed.available() // N
-    if steps < 1:
-        raise DataError("fewer IMU samples than one navigation interval after the start")
+    return from_problem(problem.prepare(src, config, initial=initial), progress, filter_run)
+
+
+def from_problem(
+    prob: problem.Problem,
+    progress: Callable[[int], None] | None = None,
+    filter_run: eskf.EskfResult | None = None,
+) -> SmootherInput:
+    """The smoother's inputs over a prepared problem (see the module docstring)."""
+    timing, init, model = prob.timing, prob.initial, prob.model
+    nominal_run = filter_run if filter_run is not None else eskf.run(prob, progress=progress)
+    steps = prob.steps
     sensors = init.sensors.copy() if init.sensors is not None else SensorEstimates()
     phi, dv_b, dp_b = (np.empty((steps, 3)) for _ in range(3))
     reg, gap = np.empty((steps, 3)), np.empty(steps)
-    previous = None
+    stage = prob.stage()
     done = 0
     while done < steps:
-        m = min(CHUNK_STEPS, steps - done)
-        d, u, fl = feed.take(m * N)
-        c = compensate(d, u, h, sensors, N, previous, f.coning)
-        previous = c.last
-        sl = slice(done, done + m)
-        phi[sl], dv_b[sl], dp_b[sl] = c.increments.phi, c.increments.dv_b, c.increments.dp_b
-        reg[sl] = c.regressor
-        gap[sl] = fl.reshape(m, N).sum(axis=1)
-        done += m
-    due, skipped, withheld = eskf._schedule(src, config, init.t, T, steps)
-    every = max(1, round(f.epoch_interval_s / T))
-    keyframes = np.array(
-        sorted({0} | set(due) | set(range(every, steps + 1, every)) | {steps}), dtype=np.int64
-    )
-    aiding = {k: [Aiding(a.t, a.stream, a.row) for a in v] for k, v in due.items()}
+        iv = stage.next(min(CHUNK_STEPS, steps - done), sensors)
+        sl = slice(done, done + iv.count)
+        inc = iv.increments
+        phi[sl], dv_b[sl], dp_b[sl] = inc.phi, inc.dv_b, inc.dp_b
+        reg[sl], gap[sl] = iv.regressor, iv.bridged
+        done += iv.count
+    keyframes = np.array([0, *prob.epochs], dtype=np.int64)
     # nominal at every step end: the filter's solution (it may have stopped early: hold it)
     nominal = np.empty((steps + 1, 10))
     nominal[0, 0:3], nominal[0, 3:6], nominal[0, 6:10] = init.position, init.v_n, init.q_nb
@@ -161,38 +132,39 @@ def prepare(
     nominal[1 : got + 1, 6:10] = r.nav_q
     if got < steps:
         nominal[got + 1 :] = nominal[got]
-    ns = model.layout.size - 9
-    params = np.zeros((steps + 1, ns))
+    params = np.zeros((steps + 1, model.layout.size - 9))
     params[0] = sensors.vector(model.layout)
     idx = np.minimum(r.epoch_index, steps)
     for k0, k1, p in zip(np.concatenate([[0], idx[:-1]]), idx, r.epoch_params, strict=True):
         params[k0 + 1 : k1 + 1] = p
     if idx.size and idx[-1] < steps:
         params[idx[-1] + 1 :] = r.epoch_params[-1]
+    sched = prob.schedule
     counts: dict[str, object] = {
-        "outside_navigated_span": {k: v for k, v in skipped.items() if v},
-        "withheld_by_outages": {k: v for k, v in withheld.items() if v},
-        "gaps": len(feed.gaps),
-        "bridged_samples": feed.filled,
+        "outside_navigated_span": {k: v for k, v in sched.outside_navigated_span.items() if v},
+        "withheld_by_outages": {k: v for k, v in sched.withheld_by_outages.items() if v},
+        "gaps": stage.gaps,
+        "bridged_samples": stage.bridged_samples,
     }
-    gravity = float(info.gravity) if info.frame == "flat" else float("nan")
+    frame = prob.info.frame
     return SmootherInput(
-        frame=info.frame,
-        gravity=gravity,
-        t0=init.t,
-        T=T,
-        h=h,
+        frame=frame,
+        gravity=float(prob.info.gravity) if frame == "flat" else float("nan"),
+        t0=prob.t0,
+        T=timing.T,
+        h=timing.h,
         phi=phi,
         dv_b=dv_b,
         dp_b=dp_b,
         regressor=reg,
         gap=gap,
         keyframes=keyframes,
-        aiding=aiding,
+        aiding=sched.due,
         nominal=nominal,
         nominal_params=params,
         sensors=sensors,
         model=model,
         initial=init,
         counts=counts,
+        problem=prob,
     )
