@@ -31,14 +31,15 @@ RELINEARIZE_THRESHOLD = 0.1
 leaves navigation-grade IMU factors, whose information is far tighter, off their optimum."""
 
 
-def _params() -> gtsam.ISAM2Params:
+def _params(full_backsubstitution: bool) -> gtsam.ISAM2Params:
     p = gtsam.ISAM2Params()
     p.setFactorization("QR")
     p.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
     p.relinearizeSkip = 1
-    # back-substitute every variable: GTSAM's default wildfire threshold (1e-3) leaves the
-    # biases and flexure coefficients, whose steps are far smaller, at stale values
-    p.setOptimizationParams(gtsam.ISAM2GaussNewtonParams(0.0))
+    if full_backsubstitution:
+        # GTSAM's default wildfire threshold (1e-3) leaves the biases and flexure
+        # coefficients, whose steps are far smaller, at stale values in each estimate
+        p.setOptimizationParams(gtsam.ISAM2GaussNewtonParams(0.0))
     return p
 
 
@@ -59,7 +60,9 @@ def run_isam2(
     Returns the estimate and ``update_ms_median`` / ``update_ms_max`` (wall
     time of each keyframe's update).
     """
-    isam = gtsam.ISAM2(_params())
+    # partial back-substitution while feeding (its cost does not grow with the graph), one
+    # full back-substitution for the estimate at the end
+    isam = gtsam.ISAM2(_params(full_backsubstitution=False))
     times = []
     for e, (graph, values) in enumerate(stages):
         t = time.perf_counter()
@@ -70,7 +73,7 @@ def run_isam2(
     # let the last relinearizations settle
     for _ in range(3):
         isam.update()
-    return isam.calculateEstimate(), _timing(times)
+    return isam.calculateBestEstimate(), _timing(times)
 
 
 @dataclass
@@ -101,7 +104,8 @@ def run_fixed_lag(
     variables and beta: what an online user would have had then. The
     keyframes still in the window at the end are reported by the last update.
     """
-    smoother = gtsam.IncrementalFixedLagSmoother(lag, _params())
+    # every reported estimate must be current: full back-substitution (over the window only)
+    smoother = gtsam.IncrementalFixedLagSmoother(lag, _params(full_backsubstitution=True))
     K = len(stages)
     last_error = float("nan")
     out = LaggedEstimates()
