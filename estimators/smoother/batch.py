@@ -190,24 +190,22 @@ class _Builder:
         self.zero = zero
 
     def _prior(self) -> None:
-        inp, ch = self.inp, self.chart
-        ini = inp.initial
+        """The initial state's prior: its full covariance (attitude, velocity, position)."""
+        ch = self.chart
+        P0 = self.inp.initial.covariance()
         C = ch.C[0]
-        cov = np.zeros((6, 6))
-        cov[0:3, 0:3] = C.T @ np.diag(np.square(ini.attitude_sigma)) @ C
-        cov[3:6, 3:6] = C.T @ np.diag(np.square(ini.position_sigma)) @ C
-        self._add(
-            0,
-            gtsam.PriorFactorPose3(
-                X(0), gtsam.Pose3(gtsam.Rot3(C), ch.p[0]), gtsam.noiseModel.Gaussian.Covariance(cov)
-            ),
+        # error state (dth_n, dv, dr_n) from the tangents of X(0) (rotation, translation in
+        # body axes) and V(0), whitened by the prior: a linear factor about the initial values
+        J_X, J_V = np.zeros((9, 6)), np.zeros((9, 3))
+        J_X[0:3, 0:3], J_X[6:9, 3:6], J_V[3:6] = C, C, np.eye(3)
+        W = np.linalg.inv(np.linalg.cholesky(P0))
+        start = gtsam.Values()
+        start.insert(X(0), gtsam.Pose3(gtsam.Rot3(C), ch.p[0]))
+        start.insert(V(0), ch.v[0])
+        jf = gtsam.JacobianFactor(
+            X(0), W @ J_X, V(0), W @ J_V, np.zeros(9), gtsam.noiseModel.Unit.Create(9)
         )
-        self._add(
-            0,
-            gtsam.PriorFactorVector(
-                V(0), ch.v[0], gtsam.noiseModel.Diagonal.Sigmas(ini.velocity_sigma)
-            ),
-        )
+        self._add(0, gtsam.LinearContainerFactor(jf, start))
         if self.has_beta:
             assert self.sig_beta is not None
             self._add(
