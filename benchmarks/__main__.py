@@ -19,6 +19,7 @@ from benchmarks import (  # noqa: E402
     bench_consistency,
     bench_datasets,
     bench_estimation,
+    bench_montecarlo,
     bench_rotations,
     bench_simulation,
     bench_smoother,
@@ -37,6 +38,7 @@ SUITES = {
     "estimation": bench_estimation,
     "smoother": bench_smoother,
     "consistency": bench_consistency,
+    "Monte Carlo engine": bench_montecarlo,
 }
 
 
