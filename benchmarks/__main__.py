@@ -22,6 +22,7 @@ from benchmarks import (  # noqa: E402
     bench_montecarlo,
     bench_rotations,
     bench_simulation,
+    bench_smoother,
     bench_startup,
 )
 from benchmarks.common import Figure, machine, print_figure  # noqa: E402
@@ -35,6 +36,7 @@ SUITES = {
     "exact-kinematics simulation": bench_simulation,
     "data-set generation": bench_datasets,
     "estimation": bench_estimation,
+    "smoother": bench_smoother,
     "consistency": bench_consistency,
     "Monte Carlo engine": bench_montecarlo,
 }

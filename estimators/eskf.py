@@ -127,6 +127,8 @@ class EskfResult:
     initialization: str
     counts: dict[str, Any]
     smoothed: dict[str, FloatArray] | None = None
+    method: str = "eskf"
+    """Which estimator made it: ``"eskf"`` or ``"gtsam"``."""
 
     @property
     def ok(self) -> bool:
@@ -205,11 +207,7 @@ class Eskf:
         # velocity of the isolated block about the airframe's smooth motion: what the
         # stretch's velocities scatter about a quadratic in time
         if m >= 8:
-            s = np.linspace(-1.0, 1.0, m)
-            V = np.vander(s, 3)
-            v = out_nav[:, NAV.velocity]
-            coef, *_ = np.linalg.lstsq(V, v, rcond=None)
-            self.vibration_var = np.mean((v - V @ coef) ** 2, axis=0) * m / (m - 3)
+            self.vibration_var = meas.vibration_variance(out_nav[:, NAV.velocity])
         prev_v = self.nav[NAV.previous_velocity] if v_before is None else v_before
         self.last_a = (self.nav[NAV.velocity] - prev_v) / self.T
         return out_nav, out_sig, Phi

@@ -1,0 +1,634 @@
+r"""The GTSAM smoother run: graph, Levenberg-Marquardt with QR, marginals, the shared result.
+
+:func:`run_smoother` builds the graph of :mod:`flexobs.estimators.smoother.graph`
+over a prepared :class:`~flexobs.estimators.smoother.inputs.SmootherInput`,
+solves it in batch (Levenberg-Marquardt, multifrontal QR), checks the
+convergence (iterations, final error against the initial one), and returns
+the same :class:`~flexobs.estimators.eskf.EskfResult` as the filter with
+``method = "gtsam"``:
+
+- ``epoch_*`` at the keyframes: the smoothed sensor estimates (the physical
+  biases ``B - G beta``) and the marginal 1-sigma of every state in the
+  filter's error convention, from :mod:`flexobs.estimators.smoother.marginals`;
+  ``P_post`` holds the full marginal covariance of each keyframe's state
+  (beta's joint covariance and its cross-covariance with the gyro biases at
+  the last one);
+- ``nav_*`` at the navigation rate: each keyframe's smoothed state carried
+  over its interval by the mechanization with the smoothed sensor estimates
+  (an interval's last step is the next keyframe's own solution only to within
+  the process noise between them); the navigation 1-sigma is interpolated
+  linearly between keyframes;
+- the residuals of every aiding factor at the solution as ``innovations``
+  (``sigma`` the measurement's own, ``nis`` its whitened squared norm).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from flexobs.errors import DataError
+from flexobs.estimators import eskf
+from flexobs.estimators.alignment import InitialState
+from flexobs.estimators.config import EskfConfig
+from flexobs.estimators.measurements import vibration_variance
+from flexobs.estimators.problem import Aiding, DataSource
+from flexobs.estimators.smoother.graph import (
+    Chart,
+    F,
+    Interval,
+    Preintegrator,
+    earth_model,
+    make_chart,
+    mechanize,
+)
+from flexobs.estimators.smoother.incremental import LaggedEstimates, run_fixed_lag, run_isam2
+from flexobs.estimators.smoother.inputs import SmootherInput, prepare
+from flexobs.estimators.smoother.marginals import backward_covariances
+from flexobs.estimators.state import StateLayout
+from flexobs.models import units
+from flexobs.models.rotations import dcm_to_quat, dcm_to_rotvec, quat_to_dcm, rotvec_to_dcm
+
+FloatArray = NDArray[np.float64]
+
+SUPPORTED_BLOCKS = ("beta",)
+"""Optional state blocks the smoother carries; the others are refused by name."""
+
+POSE_FREE_SIGMA = 1e5
+"""1-sigma (m) of the position part of an attitude-only pose prior: no information."""
+
+
+@dataclass
+class _Factor:
+    """An aiding factor and what its residual is reported with."""
+
+    stream: str
+    t: float
+    factor: Any
+    sigma: FloatArray
+    keyframe: int
+
+
+def _check_layout(layout: StateLayout) -> None:
+    for b in layout.optional:
+        if b not in SUPPORTED_BLOCKS:
+            raise DataError(
+                f"the gtsam smoother does not carry the state block {b!r}; "
+                f"it supports {', '.join(SUPPORTED_BLOCKS)}",
+                field="filter.states",
+            )
+
+
+def _noise(sigma: FloatArray, robust: float | None) -> Any:
+    base = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma, dtype=float))
+    if robust is None:
+        return base
+    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust), base)
+
+
+class _Builder:
+    """The graph and initial values over a prepared input."""
+
+    def __init__(self, inp: SmootherInput, config: EskfConfig) -> None:
+        self.inp, self.config = inp, config
+        self.layout = L = inp.model.layout
+        _check_layout(L)
+        self.has_beta = L.has("beta")
+        self.chart: Chart = make_chart(inp)
+        self.earth = earth_model(inp.frame, inp.gravity)
+        m = inp.model
+        self.pre = Preintegrator(
+            inp,
+            self.chart,
+            m.arw,
+            m.vrw,
+            config.gaps.rate_sigma_deg_per_s * units.DEG,
+            config.gaps.accel_sigma_m_per_s2,
+        )
+        self.K = inp.keyframes.size
+        self.intervals: list[Interval] = []
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.values = gtsam.Values()
+        # what becomes known at each keyframe, for the incremental modes
+        self.stage_graphs = [gtsam.NonlinearFactorGraph() for _ in range(self.K)]
+        self.stage_values = [gtsam.Values() for _ in range(self.K)]
+        self.aiding: list[_Factor] = []
+        sl_g, sl_a = L.slice("gyro_bias"), L.slice("accel_bias")
+        self.sig_g = m.prior_sigma[sl_g.start - 9 : sl_g.stop - 9]
+        self.sig_a = m.prior_sigma[sl_a.start - 9 : sl_a.stop - 9]
+        self.q_g = m.random_walk[sl_g.start - 9 : sl_g.stop - 9]
+        self.q_a = m.random_walk[sl_a.start - 9 : sl_a.stop - 9]
+        self.sig_beta = m.prior_sigma[L.slice("beta").start - 9 :][:6] if self.has_beta else None
+        prob = config.gating.probability
+        self.huber = (
+            {d: math.sqrt(float(chi2.ppf(prob, d))) for d in (3,)}
+            if config.smoother.robust
+            else None
+        )
+
+    def _add(self, stage: int, factor: Any) -> None:
+        self.graph.add(factor)
+        self.stage_graphs[stage].add(factor)
+
+    def _insert(self, stage: int, key: int, value: Any) -> None:
+        self.values.insert(key, value)
+        self.stage_values[stage].insert(key, value)
+
+    def G(self, e: int) -> FloatArray:
+        """``[0; g_e]``: effective bias (GTSAM order) per beta, (6, 6)."""
+        out = np.zeros((6, 6))
+        out[3:6] = self.intervals[e].g
+        return out
+
+    def build(self, progress: Callable[[int], None] | None = None) -> None:
+        inp = self.inp
+        K = self.K
+        for e in range(K - 1):
+            self.intervals.append(self.pre.interval(e))
+            if progress is not None:
+                progress(int(inp.keyframes[e + 1] - inp.keyframes[e]) * round(inp.T / inp.h))
+        self._initial_values()
+        self._prior()
+        for e, iv in enumerate(self.intervals):
+            self._add(e + 1, gtsam.ImuFactor(X(e), V(e), X(e + 1), V(e + 1), B(e), iv.pim))
+        self._bias_factors()
+        for e in range(1, K):
+            for a in inp.aiding.get(int(inp.keyframes[e]), []):
+                self._aiding(e, a)
+
+    # --- values and priors ---------------------------------------------------------------
+    def _residual_params(self, k: int) -> FloatArray:
+        """The filter's sensor estimates at step ``k`` minus the fixed ones, (n - 9,)."""
+        return self.inp.nominal_params[k] - self.inp.sensors.vector(self.layout)
+
+    def _initial_values(self) -> None:
+        inp, ch, L = self.inp, self.chart, self.layout
+        zero = gtsam.Values()
+        beta0 = np.zeros(6)
+        if self.has_beta:
+            beta0 = self._residual_params(inp.steps)[L.slice("beta").start - 9 :][:6]
+            self._insert(0, F, beta0)
+            zero.insert(F, np.zeros(6))
+        for e in range(self.K):
+            self._insert(e, X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
+            self._insert(e, V(e), ch.v[e])
+            if e < self.K - 1:
+                r = self._residual_params(int(inp.keyframes[e]))
+                bg = r[L.slice("gyro_bias").start - 9 : L.slice("gyro_bias").stop - 9]
+                ba = r[L.slice("accel_bias").start - 9 : L.slice("accel_bias").stop - 9]
+                eff = np.concatenate([ba, bg]) + self.G(e) @ beta0
+                self._insert(e + 1, B(e), gtsam.imuBias.ConstantBias(eff[0:3], eff[3:6]))
+                zero.insert(B(e), gtsam.imuBias.ConstantBias())
+        self.zero = zero
+
+    def _prior(self) -> None:
+        """The initial state's prior: its full covariance (attitude, velocity, position)."""
+        ch = self.chart
+        P0 = self.inp.initial.covariance()
+        C = ch.C[0]
+        # error state (dth_n, dv, dr_n) from the tangents of X(0) (rotation, translation in
+        # body axes) and V(0), whitened by the prior: a linear factor about the initial values
+        J_X, J_V = np.zeros((9, 6)), np.zeros((9, 3))
+        J_X[0:3, 0:3], J_X[6:9, 3:6], J_V[3:6] = C, C, np.eye(3)
+        W = np.linalg.inv(np.linalg.cholesky(P0))
+        start = gtsam.Values()
+        start.insert(X(0), gtsam.Pose3(gtsam.Rot3(C), ch.p[0]))
+        start.insert(V(0), ch.v[0])
+        jf = gtsam.JacobianFactor(
+            X(0), W @ J_X, V(0), W @ J_V, np.zeros(9), gtsam.noiseModel.Unit.Create(9)
+        )
+        self._add(0, gtsam.LinearContainerFactor(jf, start))
+        if self.has_beta:
+            assert self.sig_beta is not None
+            self._add(
+                0,
+                gtsam.PriorFactorVector(
+                    F, np.zeros(6), gtsam.noiseModel.Diagonal.Sigmas(self.sig_beta)
+                ),
+            )
+
+    def _linear(self, stage: int, keys: list[tuple[int, FloatArray]], sigma: FloatArray) -> None:
+        """A linear factor ``sum A_k x_k ~ N(0, diag sigma^2)`` about the zero point."""
+        b = np.zeros(6)
+        model = gtsam.noiseModel.Diagonal.Sigmas(sigma)
+        if len(keys) == 1:
+            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], b, model)
+        elif len(keys) == 2:
+            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], keys[1][0], keys[1][1], b, model)
+        else:
+            (k1, A1), (k2, A2), (k3, A3) = keys
+            jf = gtsam.JacobianFactor(k1, A1, k2, A2, k3, A3, b, model)
+        self._add(stage, gtsam.LinearContainerFactor(jf, self.zero))
+
+    def _bias_factors(self) -> None:
+        I6 = np.eye(6)
+        sig0 = np.concatenate([self.sig_a, self.sig_g])
+        q = np.concatenate([self.q_a, self.q_g])
+        # constant parts get a random walk far below their prior instead of none
+        floor = 1e-6 * sig0
+        E = len(self.intervals)
+        if self.has_beta:
+            self._linear(1, [(B(0), I6), (F, -self.G(0))], sig0)
+        else:
+            self._linear(1, [(B(0), I6)], sig0)
+        for e in range(E - 1):
+            dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
+            sig = np.maximum(np.sqrt(q * dt), floor)
+            if self.has_beta:
+                dG = self.G(e + 1) - self.G(e)
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6), (F, -dG)], sig)
+            else:
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6)], sig)
+
+    # --- aiding ----------------------------------------------------------------------------
+    def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Nominal ``C``, velocity, acceleration and body rate at keyframe ``e``."""
+        inp, ch = self.inp, self.chart
+        k = int(inp.keyframes[e])
+        k_prev = int(inp.keyframes[e - 1])
+        a = (inp.nominal[k, 3:6] - inp.nominal[k - 1, 3:6]) / inp.T
+        n = inp.nominal[k]
+        lat, h = self.earth.lat_h(n[0:3])
+        w_in = self.earth.earth_rate_n(lat) + self.earth.transport_rate_n(lat, h, n[3:6])
+        mean_rate = inp.phi[k_prev:k].sum(axis=0) / ((k - k_prev) * inp.T)
+        w_nb_b = mean_rate - ch.C[e].T @ w_in
+        return ch.C[e], ch.v[e], a, w_nb_b
+
+    def _aiding(self, e: int, a: Aiding) -> None:
+        inp, ch = self.inp, self.chart
+        ob = inp.problem.observation(a)
+        k = int(inp.keyframes[e])
+        dt = a.t - (inp.t0 + k * inp.T)
+        C, v, acc, w = self._nav_point(e)
+        hub = None if self.huber is None else self.huber[3]
+        sig = np.asarray(ob.sigma, dtype=np.float64)
+        fac: Any
+        if a.stream == "gnss_position":
+            assert ob.lever_arm_b is not None
+            z = ch.p[e] + self.earth.offset(ch.position[e], ob.value)
+            z = z - v * dt - 0.5 * acc * dt * dt
+            fac = gtsam.GPSFactorArm(X(e), z, ob.lever_arm_b, _noise(sig, hub))
+        elif a.stream == "gnss_velocity":
+            assert ob.lever_arm_b is not None
+            k_prev = int(inp.keyframes[e - 1])
+            # the antenna is on the airframe: the block's vibration velocity adds to its noise
+            sig = np.sqrt(np.square(sig) + vibration_variance(inp.nominal[k_prev + 1 : k + 1, 3:6]))
+            z = ob.value - acc * dt - C @ np.cross(w, ob.lever_arm_b)
+            fac = gtsam.PriorFactorVector(V(e), z, _noise(sig, hub))
+        elif a.stream == "attitude":
+            C_ref = quat_to_dcm(ob.value) @ rotvec_to_dcm(-w * dt)
+            fac = gtsam.PoseRotationPrior3D(X(e), gtsam.Rot3(C_ref), _noise(sig, hub))
+        elif a.stream == "zero_velocity":
+            fac = gtsam.PriorFactorVector(V(e), ob.value - acc * dt, _noise(sig, hub))
+        else:
+            z = ch.p[e] + self.earth.offset(ch.position[e], ob.value) - v * dt
+            fac = gtsam.GPSFactor(X(e), z, _noise(sig, hub))
+        self._add(e, fac)
+        self.aiding.append(_Factor(a.stream, a.t, fac, sig, e))
+
+
+def _optimize(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int
+) -> tuple[gtsam.Values, dict[str, Any], str]:
+    params = gtsam.LevenbergMarquardtParams()
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-12)
+    e0 = graph.error(values)
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = opt.optimize()
+    it, e1 = int(opt.iterations()), float(graph.error(result))
+    info = {"iterations": it, "initial_error": float(e0), "final_error": e1}
+    reason = ""
+    if not math.isfinite(e1):
+        reason = f"Levenberg-Marquardt ended with a non-finite error after {it} iterations"
+    elif it >= max_iterations:
+        reason = (
+            f"Levenberg-Marquardt did not converge in {it} iterations (error {e1:.6g}); "
+            "raise smoother.max_iterations"
+        )
+    elif e1 > e0 * (1.0 + 1e-9):
+        reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {e1:.6g}"
+    elif it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
+        reason = f"Levenberg-Marquardt made no step from an initial error of {e0:.6g}"
+    return result, info, reason
+
+
+def _error_jacobian(b: _Builder, e: int, C: FloatArray) -> FloatArray:
+    """Tangent of ``(X, V, B, F)`` at keyframe ``e`` to the error state, (n, 21 or 15)."""
+    L = b.layout
+    n = L.size
+    d = 15 + (6 if b.has_beta else 0)
+    J = np.zeros((n, d))
+    J[L.slice("attitude"), 0:3] = C
+    J[L.slice("position"), 3:6] = C
+    J[L.slice("velocity"), 6:9] = np.eye(3)
+    J[L.slice("accel_bias"), 9:12] = np.eye(3)
+    J[L.slice("gyro_bias"), 12:15] = np.eye(3)
+    if b.has_beta:
+        ei = min(e, len(b.intervals) - 1)
+        J[L.slice("gyro_bias"), 15:21] = -b.intervals[ei].g
+        J[L.slice("beta"), 15:21] = np.eye(6)
+    return J
+
+
+def run_smoother(
+    src: DataSource,
+    config: EskfConfig,
+    *,
+    initial: InitialState | None = None,
+    progress: Callable[[int], None] | None = None,
+    filter_run: eskf.EskfResult | None = None,
+) -> eskf.EskfResult:
+    """Smooth a data set with GTSAM (see the module docstring).
+
+    Parameters
+    ----------
+    src : DataSource
+    config : EskfConfig
+        ``config.smoother`` selects the mode: ``"batch"`` (Levenberg-Marquardt),
+        ``"incremental"`` (iSAM2) or ``"fixed-lag"`` (each keyframe as the
+        incremental fixed-lag smoother had it when it left the window).
+    initial : InitialState, optional
+        Start here instead of where ``config.initial`` says.
+    progress : callable, optional
+        Called with the number of IMU samples read since the last call (each
+        sample is read twice: by the filter pass of the initial guess, then by
+        the preintegration).
+    filter_run : EskfResult, optional
+        A filter run of the same data, configuration and initial state: the
+        initial values and nominal path (otherwise one is run).
+
+    Returns
+    -------
+    EskfResult
+        ``method = "gtsam"``; ``status = "failed"`` with the reason when the
+        optimizer did not converge.
+    """
+    _check_layout(config.layout())
+    mode = config.smoother.mode
+    inp = prepare(src, config, initial, progress, filter_run)
+    b = _Builder(inp, config)
+    b.build(progress)
+    stages = list(zip(b.stage_graphs, b.stage_values, strict=True))
+    lagged: LaggedEstimates | None = None
+    try:
+        if mode == "batch":
+            sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
+        elif mode == "incremental":
+            sol, info = run_isam2(stages)
+            reason = _check_error(b.graph, b.values, sol, info)
+        else:
+            t = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
+            longest = float(np.diff(t).max()) if t.size > 1 else 0.0
+            if config.smoother.lag_s < 2.0 * longest:
+                raise DataError(
+                    f"smoother.lag_s = {config.smoother.lag_s:g} s is shorter than two keyframe "
+                    f"intervals ({longest:g} s each at most); raise it",
+                    field="smoother.lag_s",
+                )
+            lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_beta)
+            sol = lagged.values
+            # keyframes reported at different updates do not form one solution of the whole
+            # graph, so only the last window's own error is checked
+            w = info["window_error"]
+            info.update(initial_error=float(b.graph.error(b.values)), final_error=w, iterations=0)
+            reason = (
+                "" if math.isfinite(w) else "the fixed-lag window ended with a non-finite error"
+            )
+    except RuntimeError as exc:
+        # GTSAM's own failures (an indeterminate system, a missing key): the run is failed,
+        # the filter's solution stands in as the smoother's values
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        sol, lagged = b.values, None
+        info = {"iterations": 0, "initial_error": float(b.graph.error(b.values))}
+        info["final_error"] = info["initial_error"]
+        reason = f"GTSAM {mode} failed: {first}"
+    info["mode"] = mode
+    status = "failed" if reason else "ok"
+    return _result(b, sol, info, status, reason, lagged)
+
+
+def _check_error(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    sol: gtsam.Values,
+    info: dict[str, Any],
+) -> str:
+    """The error of the whole graph at an incremental solution, and a reason if it is bad."""
+    e0, e1 = float(graph.error(initial)), float(graph.error(sol))
+    info.update(initial_error=e0, final_error=e1, iterations=0)
+    if not math.isfinite(e1):
+        return "the incremental solution has a non-finite error"
+    if e1 > e0 * (1.0 + 1e-9):
+        return f"the incremental solution raised the error from {e0:.6g} to {e1:.6g}"
+    return ""
+
+
+def _result(
+    b: _Builder,
+    sol: gtsam.Values,
+    info: dict[str, Any],
+    status: str,
+    reason: str,
+    lagged: LaggedEstimates | None = None,
+) -> eskf.EskfResult:
+    inp, ch, L = b.inp, b.chart, b.layout
+    K, n = b.K, L.size
+    # --- keyframe states ---------------------------------------------------------------------
+    C = np.empty((K, 3, 3))
+    pos, vel = np.empty((K, 3)), np.empty((K, 3))
+    for e in range(K):
+        pose = sol.atPose3(X(e))
+        C[e] = pose.rotation().matrix()
+        pos[e] = ch.geodetic(e, np.asarray(pose.translation()), b.earth)
+        vel[e] = sol.atVector(V(e))
+    beta_end = sol.atVector(F) if b.has_beta else np.zeros(6)
+    fixed = inp.sensors.vector(L)
+    params = np.empty((K, n - 9))
+    for e in range(K):
+        # a fixed-lag run reports each keyframe with the beta it had then
+        beta = lagged.beta[e] if lagged is not None and b.has_beta else beta_end
+        bias = sol.atConstantBias(B(min(e, K - 2)))
+        eff = np.concatenate([bias.accelerometer(), bias.gyroscope()])
+        phys = eff - b.G(min(e, K - 2)) @ beta
+        r = np.zeros(n)
+        r[L.slice("accel_bias")] = phys[0:3]
+        r[L.slice("gyro_bias")] = phys[3:6]
+        if b.has_beta:
+            r[L.slice("beta")] = beta
+        params[e] = fixed + r[9:]
+    # --- marginals ---------------------------------------------------------------------------
+    P = np.full((K, n, n), np.nan)
+    sigma = np.full((K, n), np.nan)
+    if status == "ok":
+        try:
+            if lagged is None:
+                _marginals(b, sol, C, P)
+            else:
+                for e in range(K):
+                    J = _error_jacobian(b, e, C[e])
+                    P[e] = J @ lagged.covariance[e] @ J.T
+            sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
+            if not np.all(np.isfinite(sigma)):
+                raise np.linalg.LinAlgError("non-finite marginal covariance")
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            status, reason = "failed", f"marginal covariances failed: {exc}"
+    # --- navigation rate ---------------------------------------------------------------------
+    nav_pos, nav_v, nav_q = _carry(b, C, pos, vel, sol)
+    steps = inp.steps
+    nav_t = inp.t0 + inp.T * np.arange(1, steps + 1, dtype=np.float64)
+    kt: FloatArray = inp.t0 + inp.T * inp.keyframes.astype(np.float64)
+    nav_sigma = np.empty((steps, 9))
+    for c in range(9):
+        nav_sigma[:, c] = np.interp(nav_t, kt, sigma[:, c])
+    # --- what the smoother changed from its initial values, in the error convention -----------
+    dx = np.zeros((K, n))
+    dx[:, L.slice("attitude")] = dcm_to_rotvec(C @ np.transpose(ch.C, (0, 2, 1)))
+    dx[:, L.slice("velocity")] = vel - ch.v
+    dx[:, L.slice("position")] = b.earth.offset(ch.position, pos)
+    dx[:, 9:] = params - inp.nominal_params[inp.keyframes]
+    innovations = _residuals(b, sol)
+    gate = b.config.gating.probability
+    rejected: dict[str, int] = {}
+    if b.huber is not None:
+        for stream, log in innovations.items():
+            n_out = int(np.count_nonzero(~log["accepted"].astype(bool)))
+            if n_out:
+                rejected[stream] = n_out
+    counts: dict[str, Any] = {
+        "rejected": rejected,
+        **inp.counts,
+        "covariance_repairs": 0,
+        "epochs": K,
+        "nav_steps": steps,
+        "mode": info["mode"],
+        "keyframes": K,
+        "lm_iterations": info["iterations"],
+        "lm_initial_error": info["initial_error"],
+        "lm_final_error": info["final_error"],
+        **{k: v for k, v in info.items() if k.startswith("update_ms")},
+        "max_frame_correction": float(
+            max((np.abs(i.correction).max() for i in b.intervals), default=0.0)
+        ),
+        "max_frame_residual": float(max((i.residual for i in b.intervals), default=0.0)),
+        "gate_probability": gate,
+    }
+    return eskf.EskfResult(
+        layout=L,
+        frame=inp.frame,
+        nav_t=nav_t,
+        nav_position=nav_pos,
+        nav_v=nav_v,
+        nav_q=nav_q,
+        nav_sigma=nav_sigma,
+        epoch_t=kt,
+        epoch_index=inp.keyframes.copy(),
+        epoch_dx=dx,
+        epoch_params=params,
+        epoch_sigma=sigma,
+        P_post=P,
+        P_prior=np.zeros((0, n, n)),
+        Phi=np.zeros((0, n, n)),
+        innovations=innovations,
+        status=status,
+        reason=reason,
+        initialization=inp.initial.summary,
+        counts=counts,
+        smoothed={
+            "t": kt,
+            "position": pos,
+            "v_n": vel,
+            "q_nb": dcm_to_quat(C),
+            "params": params,
+            "dx": dx,
+            "sigma": sigma,
+        },
+        method="gtsam",
+    )
+
+
+def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> None:
+    K = b.K
+    lin = b.graph.linearize(sol)
+    order: list[int] = []
+    dims: dict[int, int] = {}
+    groups: list[list[int]] = []
+    for e in range(K):
+        keys = [X(e), V(e)]
+        dims[X(e)], dims[V(e)] = 6, 3
+        if e < K - 1:
+            keys.append(B(e))
+            dims[B(e)] = 6
+        order += keys
+        g = [X(e), V(e), B(min(e, K - 2))]
+        if b.has_beta:
+            g.append(F)
+        groups.append(g)
+    if b.has_beta:
+        order.append(F)
+        dims[F] = 6
+
+    def joint(e: int, cov: FloatArray) -> None:
+        # GTSAM's Pose3 tangent is (rotation, translation) in body axes
+        J = _error_jacobian(b, e, C[e])
+        P[e] = J @ cov @ J.T
+        P[e] = 0.5 * (P[e] + P[e].T)
+
+    backward_covariances(lin, order, dims, groups, joint)
+
+
+def _carry(
+    b: _Builder,
+    C: FloatArray,
+    pos: FloatArray,
+    vel: FloatArray,
+    sol: gtsam.Values,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The navigation-rate solution: each keyframe carried over its interval."""
+    inp = b.inp
+    steps = inp.steps
+    out = np.empty((steps, 10))
+    q = dcm_to_quat(C)
+    for e in range(b.K - 1):
+        k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
+        bias = sol.atConstantBias(B(e))
+        sl = slice(k0, k1)
+        phi = inp.phi[sl] - bias.gyroscope() * inp.T
+        dv = inp.dv_b[sl] - bias.accelerometer() * inp.T
+        dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * bias.accelerometer()
+        start = np.concatenate([pos[e], vel[e], q[e]])
+        previous = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6]) if k0 > 0 else None
+        out[k0:k1] = mechanize(inp, start, previous, phi, dv, dp)
+        # the keyframe itself is the smoother's solution
+        out[k1 - 1, 0:3], out[k1 - 1, 3:6] = pos[e + 1], vel[e + 1]
+        out[k1 - 1, 6:10] = q[e + 1]
+    return out[:, 0:3].copy(), out[:, 3:6].copy(), out[:, 6:10].copy()
+
+
+def _residuals(b: _Builder, sol: gtsam.Values) -> dict[str, dict[str, FloatArray]]:
+    logs: dict[str, eskf.InnovationLog] = {}
+    gate = {3: float(chi2.ppf(b.config.gating.probability, 3))}
+    for f in b.aiding:
+        err = np.asarray(f.factor.unwhitenedError(sol), dtype=float)
+        y = -err
+        if f.stream == "attitude":
+            y = sol.atPose3(X(f.keyframe)).rotation().matrix() @ y
+        w = err / f.sigma
+        nis = float(w @ w)
+        log = logs.setdefault(f.stream, eskf.InnovationLog())
+        log.t.append(f.t)
+        log.y.append(y)
+        log.sigma.append(f.sigma)
+        log.nis.append(nis)
+        log.accepted.append(b.huber is None or nis <= gate[3])
+    return {k: v.arrays() for k, v in logs.items()}

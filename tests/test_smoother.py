@@ -1,0 +1,208 @@
+r"""The GTSAM batch smoother against ESKF + RTS on the same data, and through the CLI.
+
+On the first 140 s of ``shaker-sine-dwell`` (WGS-84, a lab at 37.5 deg, rest
+then an x-axis dwell with linear and angular vibration in phase, then in
+quadrature; 1 kHz IMU, seed 2 of the scenario) both estimators solve the same
+linear-Gaussian problem to first order: the same increments, the same noise,
+the same priors and measurements. The RTS smoother of the closed-loop filter
+and the batch smoother must therefore give the same beta: within 0.2 of the
+smaller sigma, and sigmas within 10% (measured: beta within 3e-5 sigma and
+its sigmas within 3e-5; gyro biases within 1e-4 sigma; accelerometer biases
+within 2e-3 sigma, their sigmas within 0.5%; attitude within 0.005 sigma).
+What separates them is second order: the filter relinearizes at each epoch
+about its own corrected solution and predicts the covariance with the
+transition of the whole stretch, the smoother relinearizes the whole path at
+its solution; the frame corrections of the smoother are evaluated on the
+filter's path (``docs/estimation.md``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from _smoother_checks import assert_agrees_with_rts
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets import simulate as sm
+from flexobs.datasets.h5io import open_dataset
+from flexobs.errors import DataError
+from flexobs.estimators.config import load_config
+from flexobs.estimators.eskf import EskfResult, run_eskf
+from flexobs.estimators.rts import rts_smooth
+from flexobs.estimators.smoother import run_smoother
+from flexobs.experiments.cli import main
+from flexobs.experiments.results import read_result
+
+LAG_S = 10.0
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    scn, text = sc.load("shaker-sine-dwell", {"imu.rate_hz": 1000.0})
+    path = tmp_path_factory.mktemp("smoother") / "shaker.h5"
+    sm.run(sm.prepare(scn, text, duration=140.0), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def runs(data: Path) -> dict[str, Any]:
+    config = load_config(None)
+    with open_dataset(data) as src:
+        eskf = run_eskf(src, config)
+        gtsam = run_smoother(src, config)
+        out = {"eskf": eskf, "gtsam": gtsam}
+        # the smoother's initial guess is a filter run: the same one (before RTS) serves
+        for mode in ("incremental", "fixed-lag"):
+            c = load_config(None, {"smoother.mode": mode, "smoother.lag_s": LAG_S})
+            out[mode] = run_smoother(src, c, filter_run=eskf)
+        rts_smooth(eskf)
+    return out
+
+
+def test_batch_smoother_converges(runs: dict[str, Any]) -> None:
+    g: EskfResult = runs["gtsam"]
+    assert g.ok, g.reason
+    assert g.method == "gtsam"
+    c = g.counts
+    assert 1 <= c["lm_iterations"] < 20
+    assert c["lm_final_error"] < c["lm_initial_error"]
+    # at the nominal path the factors predict what the mechanization does
+    assert c["max_frame_residual"] < 1e-9
+
+
+def test_beta_agrees_with_eskf_rts(runs: dict[str, Any]) -> None:
+    e: EskfResult = runs["eskf"]
+    g: EskfResult = runs["gtsam"]
+    assert e.smoothed is not None and g.smoothed is not None
+    sl = e.layout.slice("beta")
+    b_e, s_e = e.smoothed["params"][0, sl.start - 9 : sl.stop - 9], e.smoothed["sigma"][0, sl]
+    b_g, s_g = g.epoch_params[0, sl.start - 9 : sl.stop - 9], g.epoch_sigma[0, sl]
+    assert np.all(np.abs(b_g - b_e) <= 0.2 * np.minimum(s_e, s_g))
+    np.testing.assert_allclose(s_g, s_e, rtol=0.10)
+    # the dwell makes beta_xy and beta_xz observable: posterior well below the prior
+    prior = s_e[2]
+    assert s_e[0] < 0.3 * prior and s_e[1] < 0.3 * prior
+    # beta is one variable: its marginal is the same at every keyframe
+    sig = g.epoch_sigma[:, sl]
+    np.testing.assert_allclose(sig, np.broadcast_to(sig[0], sig.shape), rtol=1e-6)
+
+
+def test_biases_and_attitude_agree_with_eskf_rts(runs: dict[str, Any]) -> None:
+    assert_agrees_with_rts(runs["eskf"], runs["gtsam"], ("gyro_bias", "accel_bias"), 0.1)
+
+
+@pytest.mark.parametrize("mode", ["incremental", "fixed-lag"])
+def test_incremental_modes_end_at_the_batch_beta(runs: dict[str, Any], mode: str) -> None:
+    """iSAM2 and the fixed-lag smoother end within 0.1 sigma of batch for beta."""
+    g: EskfResult = runs["gtsam"]
+    r: EskfResult = runs[mode]
+    assert r.ok, r.reason
+    assert r.counts["mode"] == mode
+    assert r.counts["update_ms_max"] >= r.counts["update_ms_median"] > 0.0
+    sl = g.layout.slice("beta")
+    p = slice(sl.start - 9, sl.stop - 9)
+    s = g.epoch_sigma[-1, sl]
+    assert np.all(np.abs(r.epoch_params[-1, p] - g.epoch_params[-1, p]) <= 0.1 * s)
+    np.testing.assert_allclose(r.epoch_sigma[-1, sl], s, rtol=0.02)
+    if mode == "incremental":
+        # the same optimum as batch
+        assert r.counts["lm_final_error"] <= g.counts["lm_final_error"] * (1 + 1e-4)
+    else:
+        # each keyframe as it left the window: less data than batch had, never more
+        att = slice(0, 3)
+        assert np.all(r.epoch_sigma[:, att] >= g.epoch_sigma[:, att] * (1 - 1e-6))
+        assert np.any(r.epoch_sigma[:-200, att] > 1.2 * g.epoch_sigma[:-200, att])
+
+
+class _Outliers:
+    """A data source whose fixed-position fixes in a time window are moved by ``offset`` m north."""
+
+    def __init__(self, src: Any, window: tuple[float, float], offset: float) -> None:
+        self._src, self._window, self._offset = src, window, offset
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._src, name)
+
+    @property
+    def fixed_position(self) -> Any:
+        fp = self._src.fixed_position
+        pos = np.array(fp.position, dtype=float)
+        sel = (fp.t >= self._window[0]) & (fp.t <= self._window[1])
+        pos[sel, 0] += self._offset / 6.37e6  # latitude, rad
+        return dataclasses.replace(fp, position=pos)
+
+
+def test_huber_kernel_downweights_outliers(data: Path, runs: dict[str, Any]) -> None:
+    """Two seconds of fixed-position fixes 5 cm off (their sigma is 1 mm): with the Huber kernel
+    at the gate's quantile they are flagged and beta stays where the clean data put it."""
+    clean: EskfResult = runs["gtsam"]
+    config = load_config(None, {"smoother.robust": True})
+    window = (100.0, 102.0)
+    with open_dataset(data) as src:
+        bad = _Outliers(src, window, 0.05)
+        robust = run_smoother(bad, config, filter_run=runs["eskf"])
+        plain = run_smoother(bad, load_config(None), filter_run=runs["eskf"])
+    assert robust.ok and plain.ok
+    inn = robust.innovations["fixed_position"]
+    inside = (inn["t"] >= window[0]) & (inn["t"] <= window[1])
+    assert not np.any(inn["accepted"][inside])
+    assert np.mean(inn["accepted"][~inside]) > 0.99
+    assert robust.counts["rejected"]["fixed_position"] >= int(inside.sum())
+    assert plain.counts["rejected"] == {}
+    k = np.searchsorted(clean.epoch_t, 101.0)
+    d_robust = abs(robust.epoch_dx[k, 6] - clean.epoch_dx[k, 6])
+    d_plain = abs(plain.epoch_dx[k, 6] - clean.epoch_dx[k, 6])
+    assert d_robust < 0.2 * d_plain
+
+
+def test_unconverged_run_is_failed_with_its_reason(
+    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One Levenberg-Marquardt iteration is not enough here (batch needs 2 or more): the run
+    is marked failed with the reason, the result is still written, the exit status is 1."""
+    out = tmp_path / "failed.h5"
+    argv = ["estimate", str(data), "--method", "gtsam", "--set", "smoother.max_iterations=1"]
+    assert main([*argv, "-o", str(out), "--json"]) == 1
+    s = json.loads(capsys.readouterr().out)
+    assert s["status"] == "failed"
+    assert "did not converge in 1 iterations" in s["reason"]
+    r = read_result(out)
+    assert r.attrs["status"] == "failed" and r.attrs["reason"] == s["reason"]
+
+
+def test_unsupported_state_block_is_refused(data: Path) -> None:
+    config = load_config(None, {"filter.states": ["beta", "gyro_scale_factor"]})
+    with open_dataset(data) as src, pytest.raises(DataError, match="gyro_scale_factor"):
+        run_smoother(src, config)
+
+
+def test_cli_gtsam_writes_the_filters_result(
+    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_g, out_e = tmp_path / "g.h5", tmp_path / "e.h5"
+    assert main(["estimate", str(data), "--method", "gtsam", "-o", str(out_g), "--json"]) == 0
+    s_g = json.loads(capsys.readouterr().out)
+    assert main(["estimate", str(data), "--smooth", "-o", str(out_e), "--json"]) == 0
+    s_e = json.loads(capsys.readouterr().out)
+    assert s_g.keys() == s_e.keys()
+    assert s_g["parameters"].keys() == s_e["parameters"].keys()
+    assert s_g["method"] == "gtsam" and s_e["method"] == "eskf"
+    assert s_g["metrics"]["smoothed"].keys() == s_e["metrics"]["smoothed"].keys()
+    r = read_result(out_g)
+    assert r.attrs["method"] == "gtsam" and r.attrs["status"] == "ok"
+    n = len(r.state_names)
+    assert r.epochs["covariance_last"].shape == (n, n)
+    assert r.epochs["sigma"].shape == (r.epochs["t"].size, n)
+    assert r.nav["t"].size == s_g["counts"]["nav_steps"]
+    csv_path = tmp_path / "g.csv"
+    assert main(["export", str(out_g), "--csv", str(csv_path)]) == 0
+    assert main(["plot", str(out_g), "-o", str(tmp_path / "g.png")]) == 0
+    capsys.readouterr()
+    # --mode and --lag-s belong to the smoother
+    assert main(["estimate", str(data), "--mode", "batch", "-o", str(tmp_path / "x.h5")]) == 2
+    assert "apply to --method gtsam" in capsys.readouterr().err
