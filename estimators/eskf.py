@@ -109,6 +109,12 @@ class EskfResult:
     correction applied at each epoch (``epoch_dx``, the error-state estimate
     before the reset), the posterior sensor estimates and the posterior 1-sigma
     of every state; ``P_post``, ``P_prior`` and ``Phi`` for the smoother.
+    The filter's linearisation along the run, for the observability analysis
+    (:mod:`flexobs.estimators.observability`): ``P0`` (n, n) the initial
+    covariance, ``Q`` (K, n, n) the process noise accumulated into each
+    epoch's prediction (``P_prior[k] = Phi[k] P_post[k-1] Phi[k]^T + Q[k]``)
+    and ``information`` (K, n, n) the sum of ``H^T R^-1 H`` of the
+    measurements accepted at each epoch.
     """
 
     layout: StateLayout
@@ -132,6 +138,9 @@ class EskfResult:
     initialization: str
     counts: dict[str, Any]
     smoothed: dict[str, FloatArray] | None = None
+    P0: FloatArray | None = None
+    Q: FloatArray | None = None
+    information: FloatArray | None = None
 
     @property
     def ok(self) -> bool:
@@ -311,6 +320,8 @@ class Eskf:
         self.vibration_var = np.zeros(3)
         self.last_a = np.zeros(3)
         self.repairs = 0
+        self.last_Q = np.zeros((n, n))
+        self.information = np.zeros((n, n))
 
     def set_gap_noise(self, rate_sigma: float, accel_sigma: float) -> None:
         self.noise = noise_vector(self.model.arw, self.model.vrw, self.h, rate_sigma, accel_sigma)
@@ -339,6 +350,7 @@ class Eskf:
         out_nav, out_sig, Phi, Q = st.nav, st.sigma, st.Phi, st.Q
         inc = c.increments
         self.x, self.P = kf_predict(self.x, self.P, Phi, Q)
+        self.last_Q = Q
         # body rate for lever-arm velocities: the stretch's mean, which filters out the
         # angular vibration the antenna (on the airframe, not the isolated block) never sees
         self.mean_rate = inc.phi.sum(axis=0) / (m * self.T)
@@ -382,6 +394,7 @@ class Eskf:
         if nis > gate:
             return nis, sig, False
         self.x, self.P = kf_update(self.x, self.P, m.y, m.R, m.H)
+        self.information += m.H.T @ np.linalg.solve(m.R, m.H)
         return nis, sig, True
 
     def feedback(self) -> FloatArray:
@@ -497,6 +510,8 @@ def run_eskf(
     e_t, e_i = np.empty(K), np.empty(K, dtype=np.int64)
     e_dx, e_par, e_sig = np.zeros((K, n)), np.zeros((K, n - 9)), np.zeros((K, n))
     P_post, P_prior, Phis = np.empty((K, n, n)), np.empty((K, n, n)), np.empty((K, n, n))
+    Qs, infos = np.empty((K, n, n)), np.empty((K, n, n))
+    P0 = kf.P.copy()
     logs: dict[str, InnovationLog] = {}
     rejected: dict[str, int] = {}
     consecutive: dict[str, int] = {}
@@ -510,7 +525,8 @@ def run_eskf(
         nav_all[done_steps:k] = out_nav
         sig_all[done_steps:k] = out_sig
         done_steps = k
-        Phis[e], P_prior[e] = Phi, kf.P
+        Phis[e], P_prior[e], Qs[e] = Phi, kf.P, kf.last_Q
+        kf.information = np.zeros((n, n))
         t_k = t0 + k * T
         for a in due.get(k, []):
             mz = _measurement(
@@ -537,6 +553,7 @@ def run_eskf(
                         f"diverged: {consecutive[a.stream]} consecutive {a.stream} innovations "
                         f"rejected at t = {a.t:.3f} s (NIS {nis:.3g})"
                     )
+        infos[e] = kf.information
         e_dx[e] = kf.feedback()
         nav_all[k - 1] = kf.nav[0:10]
         e_t[e], e_i[e] = t_k, k
@@ -582,6 +599,9 @@ def run_eskf(
         P_post=P_post[:K].copy(),
         P_prior=P_prior[:K].copy(),
         Phi=Phis[:K].copy(),
+        P0=P0,
+        Q=Qs[:K].copy(),
+        information=infos[:K].copy(),
         innovations={name: log.arrays() for name, log in logs.items()},
         status=status,
         reason=reason,

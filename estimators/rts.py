@@ -39,7 +39,8 @@ def rts_smooth(result: EskfResult) -> dict[str, FloatArray]:
     dict
         ``t`` (K,), ``position`` (K, 3), ``v_n`` (K, 3), ``q_nb`` (K, 4),
         ``params`` (K, n - 9) smoothed sensor estimates, ``dx`` (K, n) the
-        smoothed errors about the filter's solution, and ``sigma`` (K, n).
+        smoothed errors about the filter's solution, ``sigma`` (K, n) and ``P``
+        (K, n, n) the smoothed covariance.
     """
     r = result
     K, n = r.epoch_dx.shape
@@ -67,6 +68,7 @@ def rts_smooth(result: EskfResult) -> dict[str, FloatArray]:
         "params": r.epoch_params + s[:, 9:],
         "dx": s,
         "sigma": np.sqrt(np.maximum(np.diagonal(Ps, axis1=1, axis2=2), 0.0)),
+        "P": Ps,
     }
     r.smoothed = out
     return out

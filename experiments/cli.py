@@ -45,6 +45,10 @@ COMMANDS: Final[dict[str, Command]] = {
         "estimate", "run a navigation filter (ESKF, optional RTS smoothing) on a data set"
     ),
     "export": Command("export", "export a result's navigation solution as CSV"),
+    "observability": Command(
+        "observability",
+        "report which flexure coefficients and combinations a result could learn",
+    ),
 }
 """Every command, in the order of ``flexobs --help``. A module may add more than one."""
 

@@ -21,7 +21,7 @@ from flexobs.estimators.alignment import InitialState
 from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.estimators.rts import rts_smooth
-from flexobs.experiments.results import ResultFile
+from flexobs.experiments.results import ResultFile, covariance_blocks
 
 
 @dataclass
@@ -118,6 +118,27 @@ def estimate(
         "metrics": metrics,
         "counts": result.counts,
     }
+    names = list(L.names)
+    covariance: dict[str, dict[str, Any]] = {}
+    filtered = covariance_blocks(names, result.P_post)
+    if filtered:
+        covariance["filtered"] = {"t": result.epoch_t, **filtered, "final": result.P_post[-1]}
+        if result.P0 is not None:
+            covariance["prior"] = {"full": result.P0, **covariance_blocks(names, result.P0)}
+        if result.smoothed is not None:
+            covariance["smoothed"] = {
+                "t": result.smoothed["t"],
+                **covariance_blocks(names, result.smoothed["P"]),
+            }
+    linearisation = None
+    if result.Q is not None and result.information is not None and result.P0 is not None:
+        linearisation = {
+            "t": result.epoch_t,
+            "Phi": result.Phi,
+            "Q": result.Q,
+            "information": result.information,
+            "P0": result.P0,
+        }
     file = ResultFile(
         attrs={
             "method": "eskf",
@@ -137,6 +158,7 @@ def estimate(
                 "flexobs_version": info.flexobs_version,
                 "imu_samples": n_imu,
                 "imu_rate_hz": info.imu_rate_hz,
+                "phases": info.phases,
             },
             "truth_parameters": {
                 k: (np.asarray(v).tolist() if isinstance(v, np.ndarray | list) else v)
@@ -169,5 +191,7 @@ def estimate(
         },
         innovations=result.innovations,
         errors=errors,
+        covariance=covariance,
+        linearisation=linearisation,
     )
     return Estimate(result, file, summary)

@@ -15,7 +15,15 @@ Layout (``docs/estimation.md``):
   ``q_nb``, ``params``, ``sigma``;
 - ``/innovations/<stream>``: ``t``, ``residual``, ``sigma``, ``nis``, ``accepted``;
 - ``/errors/nav`` and ``/errors/smoothed`` (when the data set has truth):
-  ``t``, ``attitude`` (rad), ``velocity`` (m/s), ``position`` (m), truth minus estimate.
+  ``t``, ``attitude`` (rad), ``velocity`` (m/s), ``position`` (m), truth minus estimate;
+- ``/covariance/filtered`` and ``/covariance/smoothed``: ``t`` (K,), ``beta``
+  (K, 6, 6), ``beta_gyro_bias`` (K, 6, 3), ``gyro_bias`` (K, 3, 3) at every
+  epoch (SI); ``/covariance/filtered/final`` (n, n) the full covariance at the
+  end; ``/covariance/prior``: ``full`` (n, n), ``beta``, ``beta_gyro_bias``,
+  ``gyro_bias`` before the first measurement. Any method fills them
+  (:func:`covariance_blocks`);
+- ``/linearisation`` (the ESKF): ``t`` (K,), ``Phi``, ``Q``, ``information``
+  (K, n, n) and ``P0`` (n, n), the filter's own linear system along the run.
 """
 
 from __future__ import annotations
@@ -50,6 +58,8 @@ class ResultFile:
     smoothed: dict[str, FloatArray] | None = None
     innovations: dict[str, dict[str, FloatArray]] = field(default_factory=dict)
     errors: dict[str, dict[str, FloatArray]] = field(default_factory=dict)
+    covariance: dict[str, dict[str, FloatArray]] = field(default_factory=dict)
+    linearisation: dict[str, FloatArray] | None = None
 
     @property
     def state_names(self) -> list[str]:
@@ -88,12 +98,20 @@ def write_result(path: str | os.PathLike[str], r: ResultFile) -> None:
         ]
         groups += [(f"innovations/{k}", v) for k, v in r.innovations.items()]
         groups += [(f"errors/{k}", v) for k, v in r.errors.items()]
+        groups += [(f"covariance/{k}", v) for k, v in r.covariance.items()]
+        groups.append(("linearisation", r.linearisation))
         for name, cols in groups:
             if cols is None:
                 continue
             g = f.require_group(name)
             for k, v in cols.items():
-                g.create_dataset(k, data=np.asarray(v))
+                a = np.asarray(v)
+                if a.ndim >= 3:  # per-epoch matrices: mostly structural zeros, compress
+                    g.create_dataset(
+                        k, data=a, compression="gzip", compression_opts=4, shuffle=True
+                    )
+                else:
+                    g.create_dataset(k, data=a)
 
 
 def is_result(path: str | os.PathLike[str]) -> bool:
@@ -142,6 +160,44 @@ def read_result(path: str | os.PathLike[str]) -> ResultFile:
                 raise DataError("missing /nav or /epochs", file=p)
             inn = {k: group(f"innovations/{k}") or {} for k in f.get("innovations", {})}
             err = {k: group(f"errors/{k}") or {} for k in f.get("errors", {})}
-            return ResultFile(attrs, nav, epochs, group("smoothed"), inn, err)
+            cov = {k: group(f"covariance/{k}") or {} for k in f.get("covariance", {})}
+            lin = group("linearisation")
+            return ResultFile(attrs, nav, epochs, group("smoothed"), inn, err, cov, lin)
         except (KeyError, OSError) as exc:
             raise DataError(f"unreadable result ({exc})", file=p) from None
+
+
+COVARIANCE_BLOCKS: Final = ("beta", "gyro_bias")
+"""The state blocks whose joint covariance a result keeps at every epoch."""
+
+
+def covariance_blocks(
+    state_names: list[str] | tuple[str, ...], P: FloatArray
+) -> dict[str, FloatArray]:
+    """The ``beta`` and ``gyro_bias`` blocks of covariances, for ``/covariance``.
+
+    Parameters
+    ----------
+    state_names : sequence of str
+        Names of the rows of ``P`` (``beta_xy``, ..., ``gyro_bias_x``, ...); any
+        state ordering, any other states (they are left out).
+    P : ndarray, shape (..., n, n)
+        Covariances in SI units, one per epoch or keyframe (or a single one).
+
+    Returns
+    -------
+    dict
+        ``beta`` (..., 6, 6), ``beta_gyro_bias`` (..., 6, 3), ``gyro_bias``
+        (..., 3, 3); empty when the state has no ``beta``.
+    """
+    names = list(state_names)
+    beta = [i for i, s in enumerate(names) if s.startswith("beta_")]
+    bias = [i for i, s in enumerate(names) if s.startswith("gyro_bias_")]
+    if not beta:
+        return {}
+    P = np.asarray(P, dtype=float)
+    return {
+        "beta": P[..., beta, :][..., :, beta],
+        "beta_gyro_bias": P[..., beta, :][..., :, bias],
+        "gyro_bias": P[..., bias, :][..., :, bias],
+    }
