@@ -19,6 +19,7 @@ from benchmarks import (  # noqa: E402
     bench_consistency,
     bench_datasets,
     bench_estimation,
+    bench_observability,
     bench_rotations,
     bench_simulation,
     bench_startup,
@@ -35,6 +36,7 @@ SUITES = {
     "data-set generation": bench_datasets,
     "estimation": bench_estimation,
     "consistency": bench_consistency,
+    "observability": bench_observability,
 }
 
 

@@ -320,3 +320,22 @@ def test_command_refuses_bad_input(
         assert main(["observability", str(path)]) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and words in err and str(path.name) in err
+
+
+def test_equal_segments_without_phases_and_a_smoother_only_result(
+    results: dict[str, Path],
+) -> None:
+    path = results["sum-only"]
+    r = read_result(path)
+    r.attrs["dataset"]["phases"] = {}
+    r.covariance.pop("filtered")  # what a smoother that keeps only its marginals writes
+    r.linearisation = None
+    report = rep.analyse(r, path, segment_count=4)
+    assert report["source"] == "smoothed"
+    assert [s["name"] for s in report["segments"]] == [f"segment {i}" for i in range(1, 5)]
+    # the segments tile the run, so what they removed adds up to what the run removed
+    # (from the prior before the first epoch to the smoother's last epoch)
+    for n in BETA_NAMES:
+        total = sum(s["coefficients"][n] for s in report["segments"])
+        assert total == pytest.approx(1 - report["coefficients"][n]["ratio"] ** 2, abs=1e-9)
+    assert "linear_system" not in report

@@ -52,6 +52,19 @@ def segments_of(r: ResultFile, count: int = 6) -> list[Segment]:
     ]
 
 
+def posterior_group(r: ResultFile) -> tuple[str, dict[str, FloatArray]]:
+    """The per-epoch covariance to analyse: ``filtered`` (a filter), else ``smoothed``.
+
+    A smoother that keeps only its own marginals fills ``/covariance/smoothed``; its
+    last epoch holds every measurement as a filter's does.
+    """
+    for name in ("filtered", "smoothed"):
+        g = r.covariance.get(name)
+        if g and "beta" in g:
+            return name, g
+    return "", {}
+
+
 def _require(r: ResultFile, path: Path) -> tuple[list[str], dict[str, FloatArray]]:
     if r.attrs.get("status") != "ok":
         raise DataError(
@@ -62,9 +75,9 @@ def _require(r: ResultFile, path: Path) -> tuple[list[str], dict[str, FloatArray
         raise DataError(
             "the result has no beta states (filter.states)", file=path, field="/@state_names"
         )
-    cov = r.covariance.get("filtered")
+    _, cov = posterior_group(r)
     prior = r.covariance.get("prior")
-    if not cov or not prior or "beta" not in cov or "beta" not in prior:
+    if not cov or not prior or "beta" not in prior:
         raise DataError(
             "the result keeps no beta covariance (written by an older flexobs?)",
             file=path,
@@ -104,7 +117,7 @@ def linear_system_analysis(
     prior_b = lin["P0"][np.ix_(beta, beta)]
     recursion = ob.covariance_recursion(system, beta)
     rec_ratio = ob.coefficient_ratios(recursion[-1], prior_b)
-    filt_ratio = ob.coefficient_ratios(r.covariance["filtered"]["beta"][-1], prior_b)
+    filt_ratio = ob.coefficient_ratios(posterior_group(r)[1]["beta"][-1], prior_b)
     # the stretches in time order: every window of every segment
     windows = sorted((a, b, s.name) for s in segments for a, b in s.windows)
     edges = [float(t[0]) - 1.0] + [b for _, b, _ in windows[:-1]] + [float(t[-1]) + 1.0]
@@ -176,7 +189,7 @@ def analyse(r: ResultFile, path: Path, *, segment_count: int = 6) -> dict[str, A
         )
     out: dict[str, Any] = {
         "result": str(path),
-        "source": "filtered",
+        "source": posterior_group(r)[0],
         "coefficients": coefficients,
         "directions": [_direction_json(d, names) for d in dirs],
         "bias_correlation": {
@@ -230,7 +243,7 @@ def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[P
     """Ratio against time, variance removed per segment, directions; PNGs written atomically."""
     folder.mkdir(parents=True, exist_ok=True)
     names = list(report["coefficients"])
-    cov = r.covariance["filtered"]
+    source, cov = posterior_group(r)
     P0 = r.covariance["prior"]["beta"]
     out = []
 
@@ -240,7 +253,7 @@ def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[P
     for i, n in enumerate(names):
         (line,) = ax.plot(cov["t"], ratio[:, i], label=n)
         sm = r.covariance.get("smoothed")
-        if sm and "beta" in sm:
+        if source == "filtered" and sm and "beta" in sm:
             ax.plot(
                 sm["t"],
                 ob.coefficient_ratios(sm["beta"], P0)[:, i],
