@@ -168,14 +168,20 @@ def directions(S: FloatArray) -> list[Direction]:
     return out
 
 
-def describe(weights: FloatArray, names: Sequence[str], digits: int = 2) -> str:
-    """A direction as a named combination, e.g. ``0.71 beta_xz + 0.71 beta_yz``."""
+def describe(
+    weights: FloatArray, names: Sequence[str], digits: int = 2, smallest: float = 0.05
+) -> str:
+    """A direction as a named combination, e.g. ``0.71 beta_xz + 0.71 beta_yz``.
+
+    Weights are rounded to ``digits`` decimals; those below ``smallest`` in magnitude
+    are left out of the text (they stay in the weights).
+    """
     terms = []
     rounded = [round(float(w), digits) for w in weights]
     order = sorted(range(len(rounded)), key=lambda i: (-abs(rounded[i]), i))
     for i in order:
         r, name = rounded[i], names[i]
-        if r == 0.0:
+        if r == 0.0 or abs(r) < smallest:
             continue
         sign = "-" if r < 0 else "+"
         mag = f"{abs(r):.{digits}f}"

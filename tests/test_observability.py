@@ -250,6 +250,12 @@ def test_linear_system_agrees_with_the_filter(results: dict[str, Path], case: st
     report = rep.analyse(r, results[case])
     lin = report["linear_system"]
     assert lin["recursion"]["max_ratio_difference_from_filter"] < 1e-6
+    assert {n: c["class"] for n, c in lin["recursion"]["coefficients"].items()} == (
+        EXPECTED_CLASSES[case]
+    )
+    assert sorted(d["combination"] for d in lin["recursion"]["directions"]) == sorted(
+        d["combination"] for d in report["directions"]
+    )
     # Q = 0 with the priors: information at least the filter's, so ratios at most its
     whole = lin["whole_run_with_priors"]
     P0 = r.covariance["prior"]["beta"]

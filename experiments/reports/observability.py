@@ -140,9 +140,14 @@ def linear_system_analysis(
         item = {"name": label, "t": [float(t[lo]), float(t[hi - 1])]}
         item.update(_information_json(ob.beta_information(G, beta), beta_names))
         per_segment.append(item)
+    rec_dirs = ob.directions(ob.normalised(recursion[-1], prior_b))
     return {
         "recursion": {
-            "ratios": dict(zip(beta_names, map(float, rec_ratio), strict=True)),
+            "coefficients": {
+                n: {"ratio": float(x), "class": ob.classify(float(x))}
+                for n, x in zip(beta_names, rec_ratio, strict=True)
+            },
+            "directions": [_direction_json(d, beta_names) for d in rec_dirs],
             "max_ratio_difference_from_filter": float(np.max(np.abs(rec_ratio - filt_ratio))),
         },
         "whole_run": _information_json(ob.beta_information(total, beta), beta_names),
@@ -229,13 +234,20 @@ def text(report: dict[str, Any]) -> str:
     if lin is not None:
         w = lin["whole_run"]
         cond = "inf" if w["condition"] is None else f"{w['condition']:.3g}"
+        rec = lin["recursion"]
         lines.append(
-            f"linear system: beta information rank {w['rank']} of {len(names)}, condition {cond}; "
-            f"covariance recursion within "
-            f"{lin['recursion']['max_ratio_difference_from_filter']:.1e} of the filter's ratios"
+            "linear system alone (covariance recursion, within "
+            f"{rec['max_ratio_difference_from_filter']:.1e} of the filter's ratios):"
         )
-        for d in lin["whole_run_with_priors"]["directions"]:
+        for d in rec["directions"]:
             lines.append(f"  {d['ratio']:5.2f} {d['class']:12s} {d['combination']}")
+        lines.append(
+            f"observability Gramian of beta (no process noise), whole run: rank {w['rank']} "
+            f"of {len(names)}, condition {cond}; per segment:"
+        )
+        for sg in lin["segments"]:
+            c = "inf" if sg["condition"] is None else f"{sg['condition']:.3g}"
+            lines.append(f"  {sg['name'][:16]:16s} rank {sg['rank']}, condition {c}")
     return "\n".join(lines)
 
 
