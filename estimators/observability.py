@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Final
 
 import numpy as np
@@ -260,12 +260,16 @@ class LinearSystem:
         ``sum H^T R^-1 H`` of the measurements used at epoch ``k``.
     P0 : ndarray, shape (n, n)
         Initial covariance.
+    scale : ndarray, shape (n,)
+        Prior sigma of every state (1 where it is zero): the unit of the
+        normalised matrices the functions below work with.
     """
 
     Phi: FloatArray
     Q: FloatArray
     information: FloatArray
     P0: FloatArray
+    scale: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
         K, n = self.Phi.shape[0], self.P0.shape[0]
@@ -274,7 +278,6 @@ class LinearSystem:
                 raise ValueError(f"{name} has shape {getattr(self, name).shape}, not {(K, n, n)}")
         d = np.sqrt(np.diag(self.P0))
         self.scale = np.where(d > 0, d, 1.0)
-        """Prior sigma of every state: the unit of the normalised matrices."""
 
     @property
     def epochs(self) -> int:
@@ -396,6 +399,12 @@ def beta_information(
         Normalised prior *information* to add to the other states (so that the
         result is what the data and the priors of the navigation and bias
         states leave; without it, the data alone).
+
+    Notes
+    -----
+    The directions' ratios ``1 / sqrt(1 + lambda)`` take the prior of ``beta`` as
+    the identity in the normalised units: a diagonal prior, independent of the
+    other states (the filters' prior).
     """
     b = np.asarray(beta, dtype=int)
     o = np.setdiff1d(np.arange(G.shape[0]), b)
