@@ -13,7 +13,9 @@ Measurement model of one IMU sample (``h`` the sample interval):
     \Delta v_m &= (I + \mathrm{diag}\,s_a)\,\Delta v + b_a h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample and ``B[i, j] =
-beta_ij`` (eqs. 25-26, ``docs/physics.md``). The kHz stage inverts it with the
+beta_ij`` (eqs. 25-26, ``docs/physics.md``). The kHz stage (:func:`compensate`,
+which every estimator reaches through the front end's
+:class:`~flexobs.estimators.problem.KhzStage`) inverts it with the
 current estimates, sample by sample, and forms ``Delta Phi`` from the
 measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
 the product over each sample, not the product of means over a navigation
@@ -69,15 +71,15 @@ class SensorEstimates:
         return SensorEstimates(**{k: np.array(v) for k, v in vars(self).items()})
 
     def vector(self, layout: StateLayout) -> FloatArray:
-        """The sensor part of a state vector in ``layout`` order, shape (size - 9,)."""
+        """The sensor part of a state vector in ``layout`` order, shape (layout.sensor_size,)."""
         out = np.zeros(layout.size)
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             out[layout.slice(b.name)] = self._get(b.name)
-        return out[9:]
+        return out[layout.sensors]
 
     def correct(self, layout: StateLayout, dx: FloatArray) -> None:
         """Add the sensor part of an error-state estimate (closed-loop feedback)."""
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             self._set(b.name, self._get(b.name) + dx[layout.slice(b.name)])
 
     def _get(self, name: str) -> FloatArray:
