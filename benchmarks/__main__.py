@@ -19,6 +19,7 @@ from benchmarks import (  # noqa: E402
     bench_consistency,
     bench_datasets,
     bench_estimation,
+    bench_montecarlo,
     bench_observability,
     bench_rotations,
     bench_simulation,
@@ -37,6 +38,7 @@ SUITES = {
     "estimation": bench_estimation,
     "consistency": bench_consistency,
     "observability": bench_observability,
+    "Monte Carlo engine": bench_montecarlo,
 }
 
 

@@ -51,6 +51,10 @@ COMMANDS: Final[dict[str, Command]] = {
         "observability",
         "report which flexure coefficients and combinations a result could learn",
     ),
+    "montecarlo": Command(
+        "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
+    ),
+    "batch": Command("batch", "run an estimator on many data sets (files or folders)"),
 }
 """Every command, in the order of ``flexobs --help``. A module may add more than one."""
 
