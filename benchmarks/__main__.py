@@ -20,6 +20,7 @@ from benchmarks import (  # noqa: E402
     bench_datasets,
     bench_estimation,
     bench_montecarlo,
+    bench_observability,
     bench_rotations,
     bench_simulation,
     bench_smoother,
@@ -38,6 +39,7 @@ SUITES = {
     "estimation": bench_estimation,
     "smoother": bench_smoother,
     "consistency": bench_consistency,
+    "observability": bench_observability,
     "Monte Carlo engine": bench_montecarlo,
 }
 

@@ -104,6 +104,12 @@ class EskfResult:
     correction applied at each epoch (``epoch_dx``, the error-state estimate
     before the reset), the posterior sensor estimates and the posterior 1-sigma
     of every state; ``P_post``, ``P_prior`` and ``Phi`` for the smoother.
+    The filter's linearisation along the run, for the observability analysis
+    (:mod:`flexobs.estimators.observability`): ``P0`` (n, n) the initial
+    covariance, ``Q`` (K, n, n) the process noise accumulated into each
+    epoch's prediction (``P_prior[k] = Phi[k] P_post[k-1] Phi[k]^T + Q[k]``)
+    and ``information`` (K, n, n) the sum of ``H^T R^-1 H`` of the
+    measurements used at each epoch.
     """
 
     layout: StateLayout
@@ -129,6 +135,9 @@ class EskfResult:
     smoothed: dict[str, FloatArray] | None = None
     method: str = "eskf"
     """Which estimator made it: ``"eskf"`` or ``"gtsam"``."""
+    P0: FloatArray | None = None
+    Q: FloatArray | None = None
+    information: FloatArray | None = None
 
     @property
     def ok(self) -> bool:
@@ -183,6 +192,9 @@ class Eskf:
         self.vibration_var = np.zeros(3)
         self.last_a = np.zeros(3)
         self.repairs = 0
+        self.last_Q = np.zeros((n, n))
+        self.information = np.zeros((n, n))
+        """``sum H^T R^-1 H`` of the measurements used since the last prediction."""
 
     def predict(self, intervals: Intervals) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Run whole navigation intervals; returns their states, 1-sigma and the stretch's Phi."""
@@ -201,6 +213,8 @@ class Eskf:
         )
         out_nav, out_sig, Phi, Q = st.nav, st.sigma, st.Phi, st.Q
         self.x, self.P = kf_predict(self.x, self.P, Phi, Q)
+        self.last_Q = Q
+        self.information = np.zeros_like(self.P)
         # body rate for lever-arm velocities: the stretch's mean, which filters out the
         # angular vibration the antenna (on the airframe, not the isolated block) never sees
         self.mean_rate = intervals.increments.phi.sum(axis=0) / (m * self.T)
@@ -236,6 +250,7 @@ class Eskf:
     def update(self, m: meas.Measurement) -> None:
         """Apply one measurement (Joseph form)."""
         self.x, self.P = kf_update(self.x, self.P, m.y, m.R, m.H)
+        self.information += m.H.T @ np.linalg.solve(m.R, m.H)
 
     def feedback(self) -> FloatArray:
         """Apply the error estimate to the navigation state and sensors; reset it to zero."""
@@ -528,17 +543,25 @@ class _Recorder:
         self.dx, self.params = np.zeros((K, n)), np.zeros((K, L.sensor_size))
         self.epoch_sigma = np.zeros((K, n))
         self.P_post, self.P_prior, self.Phi = (np.empty((K, n, n)) for _ in range(3))
+        self.Q, self.information = np.empty((K, n, n)), np.empty((K, n, n))
+        self.P0: FloatArray | None = None
         self.steps = 0
         self.epochs = 0
 
     def stretch(
-        self, nav: FloatArray, sigma: FloatArray, Phi: FloatArray, P_prior: FloatArray
+        self,
+        nav: FloatArray,
+        sigma: FloatArray,
+        Phi: FloatArray,
+        P_prior: FloatArray,
+        Q: FloatArray,
     ) -> None:
         """The steps up to the next epoch, and the prediction to it."""
         lo, hi = self.steps, self.steps + nav.shape[0]
         self.nav[lo:hi] = nav
         self.sigma[lo:hi] = sigma
         self.Phi[self.epochs], self.P_prior[self.epochs] = Phi, P_prior
+        self.Q[self.epochs] = Q
         self.steps = hi
 
     def epoch(self, kf: Eskf, dx: FloatArray, sigma: FloatArray | None) -> None:
@@ -549,6 +572,7 @@ class _Recorder:
         self.t[e], self.index[e] = self.problem.t0 + k * self.problem.timing.T, k
         self.params[e] = kf.sensors.vector(self.layout)
         self.P_post[e] = kf.P
+        self.information[e] = kf.information
         if sigma is not None:
             self.epoch_sigma[e] = sigma
             self.sigma[k - 1] = sigma[self.layout.navigation]
@@ -576,6 +600,9 @@ class _Recorder:
             P_post=self.P_post[:K].copy(),
             P_prior=self.P_prior[:K].copy(),
             Phi=self.Phi[:K].copy(),
+            P0=self.P0,
+            Q=self.Q[:K].copy(),
+            information=self.information[:K].copy(),
             innovations=logs.arrays(),
             status=watchdog.status,
             reason=watchdog.reason,
@@ -672,11 +699,12 @@ def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> E
     )
     logs = InnovationLogs()
     record = _Recorder(problem)
+    record.P0 = kf.P.copy()
     N = problem.timing.samples
     done = 0
     for k in problem.epochs:
         out_nav, out_sig, Phi = kf.predict(stage.next(k - done, kf.sensors))
-        record.stretch(out_nav, out_sig, Phi, kf.P)
+        record.stretch(out_nav, out_sig, Phi, kf.P, kf.last_Q)
         _aid(problem, kf, k, gate, logs, watchdog)
         dx = kf.feedback()
         t_k = problem.t0 + k * problem.timing.T

@@ -47,6 +47,10 @@ COMMANDS: Final[dict[str, Command]] = {
         "estimate", "run a navigation filter (ESKF, optional RTS smoothing) on a data set"
     ),
     "export": Command("export", "export a result's navigation solution as CSV"),
+    "observability": Command(
+        "observability",
+        "report which flexure coefficients and combinations a result could learn",
+    ),
     "montecarlo": Command(
         "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
     ),
