@@ -169,5 +169,6 @@ def estimate(
         },
         innovations=result.innovations,
         errors=errors,
+        covariance={"final": result.P_post[-1]} if result.P_post.shape[0] else {},
     )
     return Estimate(result, file, summary)

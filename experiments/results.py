@@ -15,7 +15,9 @@ Layout (``docs/estimation.md``):
   ``q_nb``, ``params``, ``sigma``;
 - ``/innovations/<stream>``: ``t``, ``residual``, ``sigma``, ``nis``, ``accepted``;
 - ``/errors/nav`` and ``/errors/smoothed`` (when the data set has truth):
-  ``t``, ``attitude`` (rad), ``velocity`` (m/s), ``position`` (m), truth minus estimate.
+  ``t``, ``attitude`` (rad), ``velocity`` (m/s), ``position`` (m), truth minus estimate;
+- ``/covariance``: ``final`` (n, n), the filter's posterior covariance of the whole error
+  state at its last epoch, SI (absent in files written before it was added).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class ResultFile:
     smoothed: dict[str, FloatArray] | None = None
     innovations: dict[str, dict[str, FloatArray]] = field(default_factory=dict)
     errors: dict[str, dict[str, FloatArray]] = field(default_factory=dict)
+    covariance: dict[str, FloatArray] = field(default_factory=dict)
 
     @property
     def state_names(self) -> list[str]:
@@ -85,6 +88,7 @@ def write_result(path: str | os.PathLike[str], r: ResultFile) -> None:
             ("nav", r.nav),
             ("epochs", r.epochs),
             ("smoothed", r.smoothed),
+            ("covariance", r.covariance or None),
         ]
         groups += [(f"innovations/{k}", v) for k, v in r.innovations.items()]
         groups += [(f"errors/{k}", v) for k, v in r.errors.items()]
@@ -142,6 +146,7 @@ def read_result(path: str | os.PathLike[str]) -> ResultFile:
                 raise DataError("missing /nav or /epochs", file=p)
             inn = {k: group(f"innovations/{k}") or {} for k in f.get("innovations", {})}
             err = {k: group(f"errors/{k}") or {} for k in f.get("errors", {})}
-            return ResultFile(attrs, nav, epochs, group("smoothed"), inn, err)
+            cov = group("covariance") or {}
+            return ResultFile(attrs, nav, epochs, group("smoothed"), inn, err, cov)
         except (KeyError, OSError) as exc:
             raise DataError(f"unreadable result ({exc})", file=p) from None

@@ -6,13 +6,61 @@ root: :mod:`flexobs.models`, :mod:`flexobs.datasets`, :mod:`flexobs.estimators` 
 Below all of them, in this folder, the utilities every layer may use:
 :mod:`flexobs.errors` (the one-line input error), :mod:`flexobs.atomic` (atomic writes) and
 :mod:`flexobs.tomlconfig` (TOML loading and validation).
+
+The names a script uses, ``flexobs.simulate``, ``flexobs.estimate``, ``flexobs.load`` and the
+others of ``__all__``, are the Python API of ``docs/api.md``; each is imported on first use.
 """
 
+from __future__ import annotations
+
 from pkgutil import extend_path
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+# The Python API (docs/api.md), imported on first use so that ``import flexobs`` stays fast.
+_API = {
+    "FlexobsError": "flexobs.errors",
+    "Dataset": "flexobs.experiments.api",
+    "Result": "flexobs.experiments.api",
+    "Navigation": "flexobs.experiments.api",
+    "NavErrors": "flexobs.experiments.api",
+    "scenarios": "flexobs.experiments.api",
+    "simulate": "flexobs.experiments.api",
+    "load": "flexobs.experiments.api",
+    "configuration": "flexobs.experiments.api",
+    "estimate": "flexobs.experiments.api",
+}
+
+__all__ = ["__version__", *_API]
+
+if TYPE_CHECKING:
+    from flexobs.errors import FlexobsError as FlexobsError
+    from flexobs.experiments.api import Dataset as Dataset
+    from flexobs.experiments.api import NavErrors as NavErrors
+    from flexobs.experiments.api import Navigation as Navigation
+    from flexobs.experiments.api import Result as Result
+    from flexobs.experiments.api import configuration as configuration
+    from flexobs.experiments.api import estimate as estimate
+    from flexobs.experiments.api import load as load
+    from flexobs.experiments.api import scenarios as scenarios
+    from flexobs.experiments.api import simulate as simulate
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'flexobs' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})
+
 
 # Run from the repository root (``python -m ...``, ``python -c ...``), the folder ``flexobs/``
 # there, which holds only this module and the utilities, comes first on ``sys.path`` and

@@ -1,11 +1,20 @@
-"""The error every reader raises for bad input: one line naming file, field and row."""
+"""The errors of user mistakes: one line naming file, field and row.
+
+:class:`FlexobsError` is the base of every error flexobs raises for a user mistake (a bad
+scenario name, key or value, a file that cannot be read, a bad command-line option), so a
+script catches one type; its message is the one line the command line prints.
+"""
 
 from __future__ import annotations
 
 import os
 
 
-class DataError(ValueError):
+class FlexobsError(Exception):
+    """A user mistake, reported in one line (``flexobs.FlexobsError``)."""
+
+
+class DataError(FlexobsError, ValueError):
     """Bad input data or configuration, reported in one line.
 
     The message reads ``FILE: FIELD: row ROW: PROBLEM`` with the parts that

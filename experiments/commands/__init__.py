@@ -11,7 +11,8 @@ The command line imports only the module of the command it runs, so a new
 command is a new module here plus its line in
 :data:`flexobs.experiments.cli.COMMANDS` (name, module, one-line summary, the
 same as its parser's ``help``; ``tests/test_cli.py`` checks that they agree).
-This package itself imports nothing beyond the standard library.
+This package itself imports nothing beyond the standard library (and
+:mod:`flexobs.errors`).
 """
 
 from __future__ import annotations
@@ -19,13 +20,15 @@ from __future__ import annotations
 import argparse
 from typing import Any, NoReturn
 
+from flexobs.errors import FlexobsError
+
 PROG = "flexobs"
 
 Subparsers = Any
 """The object ``ArgumentParser.add_subparsers`` returns."""
 
 
-class UsageError(Exception):
+class UsageError(FlexobsError):
     """A user mistake: reported in one line, exit status 2."""
 
     def __init__(self, message: str, prog: str = PROG) -> None:

@@ -10,15 +10,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from flexobs.estimators.config import load_config
+from flexobs.experiments import api
 from flexobs.experiments.commands import (
     Subparsers,
     UsageError,
     add_progress_option,
     add_set_option,
 )
-from flexobs.experiments.estimate import estimate
-from flexobs.experiments.results import write_result
 from flexobs.tomlconfig import parse_override
 
 
@@ -44,46 +42,20 @@ def register(sub: Subparsers) -> None:
 
 def _run_estimate(args: argparse.Namespace) -> int:
     overrides = dict(parse_override(item) for item in args.set)
-    config = load_config(args.config, overrides)
+    config = api.configuration(args.config, overrides)
     if args.output.is_dir():
         raise UsageError(f"{args.output}: is a folder; give a result file name")
     show = sys.stderr.isatty() if args.progress is None else args.progress
     start = time.perf_counter()
-    if show:
-        from tqdm import tqdm
-
-        bars: list[Any] = []
-
-        def on_start(n: int) -> None:
-            bars.append(
-                tqdm(total=n, unit="sample", unit_scale=True, file=sys.stderr, desc="estimate")
-            )
-
-        try:
-            est = estimate(
-                args.data,
-                config,
-                smooth=args.smooth,
-                progress=lambda n: _update(bars[0], n),
-                on_start=on_start,
-            )
-        finally:
-            for bar in bars:
-                bar.close()
-    else:
-        est = estimate(args.data, config, smooth=args.smooth)
-    write_result(args.output, est.file)
+    result = api.estimate(args.data, args.method, smooth=args.smooth, config=config, progress=show)
+    result.save(args.output)
     elapsed = time.perf_counter() - start
     if args.json:
-        json.dump(_finite(est.summary), sys.stdout, indent=2)
+        json.dump(_finite(result.summary), sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
-        print(_one_line(args, est.summary, elapsed))
-    return 0 if est.result.ok else 1
-
-
-def _update(bar: Any, n: int) -> None:
-    bar.update(n)
+        print(_one_line(args, result.summary, elapsed))
+    return 0 if result.ok else 1
 
 
 def _finite(x: Any) -> Any:

@@ -7,15 +7,15 @@ import sys
 import time
 from pathlib import Path
 
-from flexobs.datasets import scenario as sc
-from flexobs.datasets import simulate as sm
 from flexobs.errors import DataError
+from flexobs.experiments import api
 from flexobs.experiments.commands import (
     Subparsers,
     UsageError,
     add_progress_option,
     add_set_option,
 )
+from flexobs.tomlconfig import parse_override
 
 
 def register(sub: Subparsers) -> None:
@@ -43,27 +43,27 @@ def register(sub: Subparsers) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         raise UsageError("--seed must not be negative")
-    overrides = dict(sc.parse_override(item) for item in args.set)
-    scn, text = sc.load(args.scenario, overrides)
-    try:
-        sim = sm.prepare(scn, text, seed=args.seed, duration=args.duration)
-    except ValueError as exc:
-        raise DataError(str(exc), field="--duration") from None
+    overrides = dict(parse_override(item) for item in args.set)
     show = sys.stderr.isatty() if args.progress is None else args.progress
     start = time.perf_counter()
-    if show:
-        from tqdm import tqdm
-
-        with tqdm(
-            total=sim.samples, unit="sample", unit_scale=True, file=sys.stderr, desc=scn.name
-        ) as bar:
-            info = sm.run(sim, args.output, progress=bar.update)
-    else:
-        info = sm.run(sim, args.output)
+    try:
+        data = api.simulate(
+            args.scenario,
+            seed=args.seed,
+            duration_s=args.duration,
+            overrides=overrides,
+            path=args.output,
+            progress=show,
+        )
+    except DataError as exc:
+        if exc.field != "duration_s" or exc.file is not None:
+            raise
+        raise DataError(exc.problem, field="--duration") from None
     elapsed = time.perf_counter() - start
+    info = data.info
     print(
-        f"{args.output}: {scn.name}, {sim.duration:.1f} s at {info.imu_rate_hz:g} Hz "
-        f"({sim.samples} samples), seed {sim.seed}, frame {info.frame}, "
+        f"{args.output}: {info.scenario_name}, {data.duration_s:.1f} s at {info.imu_rate_hz:g} Hz "
+        f"({data.imu_count} samples), seed {info.seed}, frame {info.frame}, "
         f"written in {elapsed:.1f} s"
     )
     return 0

@@ -89,10 +89,15 @@ def beta_figure(r: ResultFile, fig: Figure | SubFigure | None = None) -> Figure 
     return fig
 
 
-def result_png(r: ResultFile, dpi: float = 100.0) -> bytes:
-    """Both figures, one above the other, as one PNG."""
+def result_figure(r: ResultFile) -> Figure:
+    """Both figures, one above the other."""
     fig = Figure(figsize=(12, 14), layout="constrained")
     top, bottom = np.asarray(fig.subfigures(2, 1, height_ratios=(8, 6))).ravel()
     error_figure(r, top)
     beta_figure(r, bottom)
-    return figure_png(fig, dpi=dpi)
+    return fig
+
+
+def result_png(r: ResultFile, dpi: float = 100.0) -> bytes:
+    """Both figures, one above the other, as one PNG."""
+    return figure_png(result_figure(r), dpi=dpi)

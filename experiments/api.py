@@ -1,0 +1,611 @@
+"""The Python API: what ``import flexobs`` offers scripts and notebooks.
+
+The same operations as the commands, with the same validation: every user mistake (a bad
+scenario name or key, a file that cannot be read, an unknown method) raises
+:class:`flexobs.FlexobsError` with the one line the command line prints. ``flexobs``
+imports this module on first use of one of its names (``docs/api.md``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import sys
+import tempfile
+import weakref
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets.data import DatasetInfo
+from flexobs.datasets.h5io import DatasetReader, open_dataset
+from flexobs.errors import DataError, FlexobsError
+from flexobs.estimators import evaluation as ev
+from flexobs.estimators.config import EskfConfig, load_config
+from flexobs.estimators.state import StateLayout
+from flexobs.experiments.results import ResultFile, is_result, read_result, write_result
+from flexobs.models import units
+from flexobs.tomlconfig import validate
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "Dataset",
+    "NavErrors",
+    "Navigation",
+    "Result",
+    "configuration",
+    "estimate",
+    "load",
+    "scenarios",
+    "simulate",
+]
+
+FloatArray = NDArray[np.float64]
+Progress = bool | Callable[[int], object] | None
+"""``True``: a progress bar on stderr; a callable: called with the samples done; else none."""
+
+METHODS = ("eskf", "gtsam")
+
+
+@contextlib.contextmanager
+def _progress(
+    progress: Progress, desc: str
+) -> Iterator[tuple[Callable[[int], None], Callable[[int], None]]]:
+    """``(on_start(total), update(n))`` for ``progress`` (a bar, a callable or nothing)."""
+    bars: list[Any] = []
+
+    def on_start(total: int) -> None:
+        if progress is True:
+            from tqdm import tqdm
+
+            bars.append(
+                tqdm(total=total, unit="sample", unit_scale=True, file=sys.stderr, desc=desc)
+            )
+
+    def update(n: int) -> None:
+        if bars:
+            bars[0].update(n)
+        elif callable(progress):
+            progress(n)
+
+    try:
+        yield on_start, update
+    finally:
+        for bar in bars:
+            bar.close()
+
+
+# --- scenarios and data sets ----------------------------------------------------------------
+
+
+def scenarios() -> dict[str, str]:
+    """The built-in scenarios: ``{name: description}``, sorted by name.
+
+    Any of the names serves :func:`simulate` (and ``flexobs simulate``);
+    ``flexobs scenarios --show NAME`` prints one as TOML to copy and edit.
+    """
+    return {name: sc.load(name)[0].description for name in sc.builtin_names()}
+
+
+class Dataset:
+    """A flexobs data set file (simulated or imported), as :func:`simulate` and :func:`load` give.
+
+    Attributes
+    ----------
+    path : Path
+        The HDF5 file. A data set simulated with ``path=None`` lives in a temporary folder
+        that is removed when the object is garbage-collected; :meth:`save` keeps a copy.
+    info : DatasetInfo
+        The metadata (frame, IMU rate, sensor model, true parameters, seed, ...).
+    imu_count : int
+        IMU samples.
+    duration_s : float
+        Time the IMU samples cover, s.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        with open_dataset(self.path) as reader:
+            self.info: DatasetInfo = reader.info
+            self.imu_count: int = reader.imu_count
+            t = reader.read_imu(0, 1).t
+            if t.size:
+                end = reader.read_imu(self.imu_count - 1).t[-1]
+                self.duration_s: float = float(end - t[0]) + 1.0 / self.info.imu_rate_hz
+            else:
+                self.duration_s = 0.0
+
+    @classmethod
+    def _written(
+        cls,
+        path: str | os.PathLike[str],
+        info: DatasetInfo,
+        imu_count: int,
+        duration_s: float,
+        tempdir: str | None = None,
+    ) -> Dataset:
+        """A file just written here (no need to read and validate it again)."""
+        self = cls.__new__(cls)
+        self.path, self.info, self.imu_count = Path(path), info, imu_count
+        self.duration_s = float(duration_s)
+        if tempdir is not None:
+            weakref.finalize(self, shutil.rmtree, tempdir, True)
+        return self
+
+    def __repr__(self) -> str:
+        name = self.info.scenario_name or "-"
+        return (
+            f"Dataset({str(self.path)!r}, scenario {name!r}, seed {self.info.seed}, "
+            f"{self.duration_s:g} s at {self.info.imu_rate_hz:g} Hz)"
+        )
+
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
+
+    @property
+    def true_flexure(self) -> dict[str, float]:
+        """The true ``beta_ij`` where the data set states them, arcsec/g (simulated data)."""
+        return {
+            k.removeprefix("flexure_"): float(v) / units.ARCSEC_PER_G
+            for k, v in sorted(self.info.truth_parameters.items())
+            if k.startswith("flexure_beta_") and isinstance(v, int | float)
+        }
+
+    def open(self) -> DatasetReader:
+        """The validated file open for reading (a context manager): streams, truth, IMU chunks."""
+        return open_dataset(self.path)
+
+    def save(self, path: str | os.PathLike[str]) -> Dataset:
+        """Copy the file to ``path`` (atomically) and return the data set there."""
+        from flexobs.atomic import atomic_path
+
+        with atomic_path(path) as tmp:
+            shutil.copyfile(self.path, tmp)
+        return Dataset._written(path, self.info, self.imu_count, self.duration_s)
+
+    def plot(self) -> Figure:
+        """The quick-look figure (``flexobs plot``): ground track, vibration PSDs, ``f_i w_i``."""
+        from flexobs.experiments.reports.quicklook import quicklook_figure
+
+        with self.open() as reader:
+            return quicklook_figure(reader)
+
+
+def simulate(
+    scenario: str | os.PathLike[str],
+    *,
+    seed: int | None = None,
+    duration_s: float | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    path: str | os.PathLike[str] | None = None,
+    progress: Progress = None,
+) -> Dataset:
+    """Simulate a scenario into a data set, as ``flexobs simulate`` does.
+
+    Parameters
+    ----------
+    scenario : str or path
+        A built-in scenario name (:func:`scenarios`) or a scenario TOML file.
+    seed : int, optional
+        Root seed of every random stream (default: the scenario's).
+    duration_s : float, optional
+        Simulate only the first ``duration_s`` seconds of the mission.
+    overrides : mapping, optional
+        Scenario keys to override, dotted (``{"imu.grade": "tactical"}``), as ``--set``.
+    path : path, optional
+        The HDF5 file to write (atomically). Default: a temporary file that lives as long
+        as the returned object.
+    progress : bool or callable, optional
+        ``True`` for a progress bar on stderr, or a callable taking the samples done.
+
+    Returns
+    -------
+    Dataset
+
+    Raises
+    ------
+    FlexobsError
+        A bad scenario, key, value, seed or duration (one line naming it).
+    """
+    from flexobs.datasets import simulate as sm
+
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+        raise FlexobsError(f"seed must be a whole number, not {seed!r}")
+    if seed is not None and seed < 0:
+        raise FlexobsError("seed must not be negative")
+    scn, text = sc.load(os.fspath(scenario), dict(overrides or {}))
+    try:
+        sim = sm.prepare(scn, text, seed=None if seed is None else int(seed), duration=duration_s)
+    except ValueError as exc:
+        raise DataError(str(exc), field="duration_s") from None
+    tempdir = None
+    if path is None:
+        tempdir = tempfile.mkdtemp(prefix="flexobs-")
+        path = Path(tempdir) / f"{scn.name}-{sim.seed}.h5"
+    try:
+        with _progress(progress, scn.name) as (on_start, update):
+            on_start(sim.samples)
+            info = sm.run(sim, Path(path), progress=update)
+        return Dataset._written(path, info, sim.samples, sim.duration, tempdir)
+    except BaseException:
+        if tempdir is not None:
+            shutil.rmtree(tempdir, ignore_errors=True)
+        raise
+
+
+def load(path: str | os.PathLike[str]) -> Dataset | Result:
+    """Open a data set or an estimation result file, whichever ``path`` holds.
+
+    Returns
+    -------
+    Dataset or Result
+        A :class:`Result` for a file of ``flexobs estimate`` (or :meth:`Result.save`),
+        a :class:`Dataset` otherwise.
+
+    Raises
+    ------
+    FlexobsError
+        No such file, or a file neither kind of reader accepts (one line naming it).
+    """
+    if is_result(path):
+        return Result(read_result(path))
+    return Dataset(path)
+
+
+# --- estimation -----------------------------------------------------------------------------
+
+
+def configuration(
+    source: str | os.PathLike[str] | Mapping[str, Any] | EskfConfig | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> EskfConfig:
+    """A validated filter configuration (``docs/estimation.md`` lists every key).
+
+    Parameters
+    ----------
+    source : path, mapping or EskfConfig, optional
+        A TOML file, the same keys as a nested mapping, or a configuration to start from.
+        Default: the defaults (noise from the data set's sensor grade).
+    overrides : mapping, optional
+        Dotted keys to override (``{"filter.states": ["beta", "gyro_scale_factor"]}``).
+
+    Raises
+    ------
+    FlexobsError
+        An unknown key or a value out of range (one line naming the key).
+    """
+    over = dict(overrides or {})
+    if source is None or isinstance(source, str | os.PathLike):
+        return load_config(None if source is None else os.fspath(source), over)
+    if isinstance(source, EskfConfig):
+        if not over:
+            return source
+        return validate(EskfConfig, source.model_dump(mode="json"), "configuration", over)
+    if isinstance(source, Mapping):
+        return validate(EskfConfig, _plain(source), "configuration", over)
+    raise FlexobsError(
+        f"config must be a TOML file, a mapping or an EskfConfig, not {type(source).__name__}"
+    )
+
+
+def _plain(m: Mapping[str, Any]) -> dict[str, Any]:
+    """A nested copy of ``m`` (validation writes the overrides into it)."""
+    return {k: _plain(v) if isinstance(v, Mapping) else v for k, v in m.items()}
+
+
+def _data_path(data: Dataset | str | os.PathLike[str]) -> Path:
+    if isinstance(data, Result):
+        raise FlexobsError("estimate needs a data set, not an estimation result")
+    return Path(os.fspath(data))
+
+
+def estimate(
+    data: Dataset | str | os.PathLike[str],
+    method: Literal["eskf", "gtsam"] = "eskf",
+    *,
+    smooth: bool = False,
+    config: str | os.PathLike[str] | Mapping[str, Any] | EskfConfig | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    progress: Progress = None,
+) -> Result:
+    """Estimate the navigation solution and the sensor errors of a data set.
+
+    Parameters
+    ----------
+    data : Dataset or path
+        A data set (simulated or imported).
+    method : {"eskf", "gtsam"}
+        ``"eskf"``: the error-state Kalman filter (``docs/estimation.md``); ``"gtsam"``:
+        the GTSAM smoother, where this installation has it.
+    smooth : bool
+        Also run the RTS smoother (``eskf``).
+    config : path, mapping or EskfConfig, optional
+        The filter configuration, as :func:`configuration` takes it.
+    overrides : mapping, optional
+        Dotted configuration keys to override, as ``--set``.
+    progress : bool or callable, optional
+        ``True`` for a progress bar on stderr, or a callable taking the samples done.
+
+    Returns
+    -------
+    Result
+        Also when the filter's watchdog stopped the run: then ``status`` is ``"failed"``
+        and ``reason`` says why.
+
+    Raises
+    ------
+    FlexobsError
+        A bad method, configuration key or value, or a data set that cannot be read.
+    """
+    if method not in METHODS:
+        raise FlexobsError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    if method == "gtsam":
+        raise FlexobsError("method 'gtsam': this flexobs has no GTSAM smoother; use 'eskf'")
+    cfg = configuration(config, overrides)
+    path = _data_path(data)
+    from flexobs.experiments.estimate import estimate as run
+
+    with _progress(progress, "estimate") as (on_start, update):
+        est = run(path, cfg, smooth=smooth, progress=update, on_start=on_start)
+    return Result(est.file, summary=est.summary)
+
+
+class Navigation(NamedTuple):
+    """A navigation solution at its times (``docs/conventions.md``).
+
+    ``t`` (m,) s; ``position`` (m, 3) geodetic lat, lon rad, h m (``"wgs84"``) or
+    north-east-down m (``"flat"``); ``velocity`` (m, 3) north-east-down m/s; ``q_nb``
+    (m, 4) scalar-last quaternions of ``C_nb``; ``sigma`` (m, 9) the 1-sigma of attitude
+    (rad), velocity (m/s) and position (m), or None where not stored.
+    """
+
+    t: FloatArray
+    position: FloatArray
+    velocity: FloatArray
+    q_nb: FloatArray
+    sigma: FloatArray | None
+
+
+class NavErrors(NamedTuple):
+    """Errors against truth, truth minus estimate, at the times truth covers.
+
+    ``t`` (m,) s; ``attitude`` (m, 3) rad about north, east, down; ``velocity`` (m, 3) m/s;
+    ``position`` (m, 3) north-east-down m.
+    """
+
+    t: FloatArray
+    attitude: FloatArray
+    velocity: FloatArray
+    position: FloatArray
+
+
+@dataclass(frozen=True)
+class _Row:
+    name: str
+    value: float
+    sigma: float
+    truth: float
+    unit: str
+
+
+class Result:
+    """An estimation result: what :func:`estimate` returns and :func:`load` reads back.
+
+    Attributes
+    ----------
+    file : ResultFile
+        The contents of the result file (``docs/estimation.md``).
+    """
+
+    def __init__(self, file: ResultFile, *, summary: dict[str, Any] | None = None) -> None:
+        self.file = file
+        self._summary = summary
+
+    def __repr__(self) -> str:
+        smoothed = " + RTS" if self.smoothed else ""
+        reason = f" ({self.reason})" if self.reason else ""
+        n = len(self._rows())
+        return f"Result({self.method}{smoothed}, {self.status}{reason}, {n} parameters)"
+
+    # --- what the run says about itself
+
+    @property
+    def method(self) -> str:
+        return str(self.file.attrs.get("method", "eskf"))
+
+    @property
+    def status(self) -> str:
+        """``"ok"`` or ``"failed"`` (the watchdog stopped the run; see :attr:`reason`)."""
+        return str(self.file.attrs["status"])
+
+    @property
+    def reason(self) -> str:
+        return str(self.file.attrs.get("reason", ""))
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def smoothed(self) -> bool:
+        """Whether the result holds the RTS-smoothed solution (``smooth=True``)."""
+        return self.file.smoothed is not None
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """RMS navigation errors against truth and parameter checks (``--json`` ``metrics``)."""
+        m: dict[str, Any] = self.file.attrs.get("metrics", {})
+        return m
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """What ``flexobs estimate --json`` prints, as a dict."""
+        if self._summary is not None:
+            return self._summary
+        a = self.file.attrs
+        table: dict[str, dict[str, float | str]] = {}
+        for r in self._rows():
+            row: dict[str, float | str] = {"value": r.value, "sigma": r.sigma, "unit": r.unit}
+            if not np.isnan(r.truth):
+                row["true"] = r.truth
+            table[r.name] = row
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "method": self.method,
+            "smoothed": self.smoothed,
+            "states": list(a["state_names"]),
+            "initialization": a.get("initialization", ""),
+            "parameters": table,
+            "metrics": self.metrics,
+            "counts": a.get("counts", {}),
+        }
+
+    # --- the parameters
+
+    def _layout(self) -> StateLayout:
+        names = list(self.file.state_names)
+        states = self.file.attrs.get("config", {}).get("filter", {}).get("states", ())
+        layout = StateLayout(states)
+        if list(layout.names) != names:  # written with blocks in another order
+            raise DataError("state names do not match the configuration", field="/@state_names")
+        return layout
+
+    def _rows(self) -> list[_Row]:
+        layout = self._layout()
+        if self.file.smoothed is not None:
+            values = self.file.smoothed["params"][0]
+            sigmas = self.file.smoothed["sigma"][0, 9:]
+        else:
+            values = self.file.epochs["params"][-1]
+            sigmas = self.file.epochs["sigma"][-1, 9:]
+        scale = layout.user_scale()[9:]
+        true = ev.true_parameters(layout, self.file.attrs.get("truth_parameters") or {})
+        truth = np.full(scale.shape, np.nan) if true is None else true / scale
+        return [
+            _Row(n, float(v / s), float(g / s), float(t), u)
+            for n, v, g, s, t, u in zip(
+                layout.names[9:],
+                values,
+                sigmas,
+                scale,
+                truth,
+                layout.units()[9:],
+                strict=True,
+            )
+        ]
+
+    @property
+    def parameters(self) -> pd.DataFrame:
+        """The estimated sensor parameters, flexure coefficients included, in user units.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by state name (``beta_xy``, ``gyro_bias_x``, ...), columns ``value``,
+            ``sigma`` (1-sigma), ``truth`` (NaN where the data set states none), ``unit``.
+            Smoothed estimates (at the start) where the result is smoothed, else the
+            filter's at its last epoch.
+        """
+        import pandas as pd
+
+        rows = self._rows()
+        frame = pd.DataFrame(
+            {
+                "value": [r.value for r in rows],
+                "sigma": [r.sigma for r in rows],
+                "truth": [r.truth for r in rows],
+                "unit": [r.unit for r in rows],
+            },
+            index=pd.Index([r.name for r in rows], name="parameter"),
+        )
+        return frame
+
+    @property
+    def blocks(self) -> list[str]:
+        """Names of the state blocks (``attitude``, ..., ``beta``), in state order."""
+        return [b.name for b in self._layout().blocks]
+
+    def covariance(self, block: str) -> FloatArray:
+        """The filter's posterior covariance of one state block at its last epoch.
+
+        Parameters
+        ----------
+        block : str
+            A name of :attr:`blocks` (``"beta"``, ``"gyro_bias"``, ``"attitude"``, ...).
+
+        Returns
+        -------
+        ndarray, shape (d, d)
+            In the block's user units squared (the ``unit`` column of :attr:`parameters`;
+            attitude rad, velocity m/s, position m).
+
+        Raises
+        ------
+        FlexobsError
+            No such block, or a result file written without the covariance.
+        """
+        layout = self._layout()
+        try:
+            sl = layout.slice(block)
+        except KeyError as exc:
+            raise FlexobsError(str(exc.args[0])) from None
+        P = self.file.covariance.get("final")
+        if P is None:
+            raise FlexobsError("this result file holds no covariance (written by an older flexobs)")
+        s = layout.user_scale()[sl]
+        out: FloatArray = P[sl, sl] / np.outer(s, s)
+        return out
+
+    # --- the navigation solution
+
+    def navigation(self, *, smoothed: bool | None = None) -> Navigation:
+        """The navigation solution: the filter's at the navigation rate, or the smoothed one.
+
+        Parameters
+        ----------
+        smoothed : bool, optional
+            The RTS-smoothed solution at the filter epochs (default: when the result has it).
+        """
+        if self._use_smoothed(smoothed):
+            s = self.file.smoothed
+            assert s is not None
+            return Navigation(s["t"], s["position"], s["velocity_n"], s["q_nb"], None)
+        n = self.file.nav
+        return Navigation(n["t"], n["position"], n["velocity_n"], n["q_nb"], n["sigma"])
+
+    def errors(self, *, smoothed: bool | None = None) -> NavErrors | None:
+        """The errors against truth of :meth:`navigation`, or None without truth."""
+        e = self.file.errors.get("smoothed" if self._use_smoothed(smoothed) else "nav")
+        if not e:
+            return None
+        return NavErrors(e["t"], e["attitude"], e["velocity"], e["position"])
+
+    def _use_smoothed(self, smoothed: bool | None) -> bool:
+        if smoothed and self.file.smoothed is None:
+            raise FlexobsError("this result is not smoothed; estimate with smooth=True")
+        return self.file.smoothed is not None if smoothed is None else smoothed
+
+    # --- output
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the result file (atomically), the same file as ``flexobs estimate -o``."""
+        p = Path(path)
+        if p.is_dir():
+            raise FlexobsError(f"{p}: is a folder; give a result file name")
+        write_result(p, self.file)
+
+    def plot(self) -> Figure:
+        """The result figure of ``flexobs plot``: errors with 3-sigma, beta convergence."""
+        from flexobs.experiments.reports.result_plots import result_figure
+
+        return result_figure(self.file)

@@ -1,0 +1,290 @@
+"""The Python API through its public names (``docs/api.md``), and the examples of that page."""
+
+from __future__ import annotations
+
+import gc
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import flexobs
+from flexobs.errors import DataError
+from flexobs.estimators.evaluation import truth_at
+from flexobs.experiments.cli import main
+from flexobs.experiments.commands import UsageError
+from flexobs.experiments.results import read_result
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "api.md"
+
+# the shaker scenario's stated flexure (datasets/scenarios/shaker-sine-dwell.toml), arcsec/g
+SHAKER_BETA = {
+    "beta_xy": 0.5,
+    "beta_xz": -0.3,
+    "beta_yx": 0.8,
+    "beta_yz": 0.2,
+    "beta_zx": -0.6,
+    "beta_zy": 0.4,
+}
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> flexobs.Dataset:
+    path = tmp_path_factory.mktemp("api") / "lab.h5"
+    return flexobs.simulate(
+        "shaker-sine-dwell", seed=5, duration_s=70.0, overrides={"imu.rate_hz": 1000.0}, path=path
+    )
+
+
+@pytest.fixture(scope="module")
+def result(data: flexobs.Dataset) -> flexobs.Result:
+    return flexobs.estimate(data)
+
+
+def test_import_flexobs_loads_nothing_heavy() -> None:
+    code = "import json, sys, flexobs\nprint(json.dumps(sorted(sys.modules)))\n"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    top = {m.split(".")[0] for m in json.loads(proc.stdout)}
+    assert not top & {"numpy", "scipy", "h5py", "pandas", "matplotlib", "pydantic", "numba"}
+    assert not any(m.startswith("flexobs.") for m in json.loads(proc.stdout))
+
+
+def test_every_public_name_resolves() -> None:
+    for name in flexobs.__all__:
+        assert getattr(flexobs, name) is not None
+        assert name in dir(flexobs)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        _ = flexobs.nope  # type: ignore[attr-defined]
+
+
+def test_one_exception_type_for_user_mistakes() -> None:
+    assert issubclass(DataError, flexobs.FlexobsError)
+    assert issubclass(UsageError, flexobs.FlexobsError)
+    assert issubclass(DataError, ValueError)  # what callers caught before
+
+
+def test_scenarios_are_those_the_command_lists(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenarios"]) == 0
+    listed = {}
+    for line in capsys.readouterr().out.splitlines():
+        name, _, rest = line.partition("  ")
+        listed[name] = re.sub(r"^\s*[\d.]+ min\s+", "", rest)
+    assert flexobs.scenarios() == listed
+    assert "shaker-sine-dwell" in listed
+
+
+def test_simulate_writes_the_scenario(data: flexobs.Dataset) -> None:
+    assert data.path.is_file() and data.imu_count == 70_000
+    assert data.info.seed == 5 and data.info.imu_rate_hz == 1000.0
+    assert data.true_flexure == pytest.approx(SHAKER_BETA, rel=1e-12)
+    again = flexobs.load(data.path)
+    assert isinstance(again, flexobs.Dataset)
+    assert again.imu_count == data.imu_count
+    assert again.duration_s == pytest.approx(70.0, abs=1e-9)
+    with again.open() as reader:
+        assert reader.truth is not None and reader.truth.t[-1] == pytest.approx(70.0)
+
+
+def test_simulate_same_seed_same_increments(data: flexobs.Dataset) -> None:
+    mem = flexobs.simulate(
+        "shaker-sine-dwell", seed=5, duration_s=2.0, overrides={"imu.rate_hz": 1000.0}
+    )
+    other = flexobs.simulate(
+        "shaker-sine-dwell", seed=6, duration_s=2.0, overrides={"imu.rate_hz": 1000.0}
+    )
+    with mem.open() as a, data.open() as b, other.open() as c:
+        x, y, z = a.read_imu(), b.read_imu(0, 2000), c.read_imu()
+    np.testing.assert_array_equal(x.dtheta, y.dtheta)
+    assert not np.array_equal(x.dtheta, z.dtheta)  # sensor noise from another seed
+    folder = mem.path.parent
+    kept = mem.save(folder.parent / f"{folder.name}-kept.h5")
+    del mem
+    gc.collect()
+    assert not folder.exists()  # the temporary data set went with its object
+    assert isinstance(flexobs.load(kept.path), flexobs.Dataset)
+    kept.path.unlink()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"scenario": "no-such"}, "no built-in scenario 'no-such'"),
+        ({"scenario": "missing.toml"}, "missing.toml: No such file"),
+        ({"overrides": {"imu.rate": 100.0}}, "imu.rate: unknown key"),
+        ({"overrides": {"imu.rate_hz": 1.0}}, "imu.rate_hz: "),
+        ({"seed": -1}, "seed must not be negative"),
+        ({"seed": 1.5}, "seed must be a whole number"),
+        ({"duration_s": 1e6}, "duration_s: duration 1000000.0 s is outside"),
+    ],
+)
+def test_simulate_mistakes_are_one_line_errors(kwargs: dict[str, Any], message: str) -> None:
+    args = {"scenario": "shaker-sine-dwell", **kwargs}
+    with pytest.raises(flexobs.FlexobsError) as exc:
+        flexobs.simulate(**args)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_parameters_table(data: flexobs.Dataset, result: flexobs.Result) -> None:
+    assert result.ok and result.method == "eskf" and not result.smoothed
+    p = result.parameters
+    assert list(p.columns) == ["value", "sigma", "truth", "unit"]
+    beta = p.loc[list(SHAKER_BETA)]
+    assert (beta.unit == "arcsec/g").all()
+    assert beta.truth.to_dict() == pytest.approx(SHAKER_BETA, rel=1e-12)
+    assert p.loc["gyro_bias_x", "unit"] == "deg/hr" and p.loc["accel_bias_z", "unit"] == "micro-g"
+    # the table is the --json summary's, which the command prints
+    for name, row in result.summary["parameters"].items():
+        assert p.loc[name, "value"] == row["value"] and p.loc[name, "truth"] == row["true"]
+    # a navigation-grade filter on 70 s of the lab: the six biases within 4 sigma of truth
+    z = (p.value - p.truth) / p.sigma
+    assert (z.abs() < 4.0).all(), z
+
+
+def test_covariance_by_block(result: flexobs.Result) -> None:
+    assert result.blocks == ["attitude", "velocity", "position", "gyro_bias", "accel_bias", "beta"]
+    p = result.parameters
+    for block, names in (("beta", list(SHAKER_BETA)), ("gyro_bias", ["gyro_bias_x"])):
+        P = result.covariance(block)
+        assert P.shape == (6, 6) if block == "beta" else P.shape == (3, 3)
+        np.testing.assert_allclose(P, P.T, rtol=0, atol=0)
+        assert np.all(np.linalg.eigvalsh(P) > 0)
+        # the diagonal is the table's 1-sigma squared (filter result: both its last epoch)
+        sig = np.sqrt(np.diag(P))[: len(names)]
+        np.testing.assert_allclose(sig, p.loc[names, "sigma"].to_numpy(), rtol=1e-12)
+    att = result.covariance("attitude")
+    np.testing.assert_allclose(
+        np.sqrt(np.diag(att)), result.file.epochs["sigma"][-1, 0:3], rtol=1e-12
+    )
+    with pytest.raises(flexobs.FlexobsError, match="no block 'gyro_scale_factor'"):
+        result.covariance("gyro_scale_factor")
+
+
+def test_navigation_and_errors_against_truth(data: flexobs.Dataset, result: flexobs.Result) -> None:
+    nav = result.navigation()
+    assert nav.t.shape == (7000,) and nav.position.shape == (7000, 3) and nav.q_nb.shape[1] == 4
+    assert nav.sigma is not None and nav.sigma.shape == (7000, 9)
+    err = result.errors()
+    assert err is not None and err.t.size > 0
+    with data.open() as reader:
+        truth = reader.truth
+    assert truth is not None
+    # velocity error by hand: truth interpolated to the solution times minus the solution
+    idx = np.searchsorted(nav.t, err.t)
+    _, _, v_true, _ = truth_at(truth, err.t)
+    np.testing.assert_allclose(err.velocity, v_true - nav.velocity[idx], atol=1e-9)
+    assert np.max(np.abs(err.position)) < 0.1  # the surveyed fixture holds it to cm
+    with pytest.raises(flexobs.FlexobsError, match="not smoothed"):
+        result.navigation(smoothed=True)
+
+
+def test_save_is_the_file_of_the_command(
+    data: flexobs.Dataset, result: flexobs.Result, tmp_path: Path
+) -> None:
+    result.save(tmp_path / "api.h5")
+    assert main(["estimate", str(data.path), "-o", str(tmp_path / "cli.h5")]) == 0
+    a, b = read_result(tmp_path / "api.h5"), read_result(tmp_path / "cli.h5")
+    assert a.attrs == b.attrs
+    for k in a.nav:
+        np.testing.assert_array_equal(a.nav[k], b.nav[k])
+    np.testing.assert_array_equal(a.covariance["final"], b.covariance["final"])
+    back = flexobs.load(tmp_path / "cli.h5")
+    assert isinstance(back, flexobs.Result)
+    assert back.parameters.equals(result.parameters)
+    np.testing.assert_array_equal(back.covariance("beta"), result.covariance("beta"))
+    assert json.dumps(back.summary, sort_keys=True) == json.dumps(result.summary, sort_keys=True)
+    with pytest.raises(flexobs.FlexobsError, match="is a folder"):
+        result.save(tmp_path)
+
+
+def test_smoothed_result(data: flexobs.Dataset) -> None:
+    r = flexobs.estimate(data.path, smooth=True, overrides={"filter.epoch_interval_s": 2.0})
+    assert r.smoothed and r.file.attrs["config"]["filter"]["epoch_interval_s"] == 2.0
+    nav = r.navigation()
+    assert nav.sigma is None and nav.t.shape == r.file.epochs["t"].shape
+    err = r.errors()
+    assert err is not None and err.t.size == nav.t.size
+    p = r.parameters
+    np.testing.assert_allclose(p.sigma.to_numpy(), r.file.smoothed["sigma"][0, 9:] / _scale(r))  # type: ignore[index]
+
+
+def _scale(r: flexobs.Result) -> np.ndarray:
+    return np.asarray(r.file.attrs["state_scale"][9:])
+
+
+def test_configuration_sources_agree(tmp_path: Path) -> None:
+    toml = tmp_path / "c.toml"
+    toml.write_text("[filter]\nstates = ['beta', 'gyro_scale_factor']\nepoch_interval_s = 0.5\n")
+    from_file = flexobs.configuration(toml)
+    from_map = flexobs.configuration(
+        {"filter": {"states": ["beta", "gyro_scale_factor"]}},
+        overrides={"filter.epoch_interval_s": 0.5},
+    )
+    from_obj = flexobs.configuration(
+        flexobs.configuration(),
+        {"filter.states": ["beta", "gyro_scale_factor"], "filter.epoch_interval_s": 0.5},
+    )
+    assert from_file == from_map == from_obj
+    assert from_file.filter.states == ("beta", "gyro_scale_factor")
+    with pytest.raises(flexobs.FlexobsError, match=r"c\.toml: filter\.bogus: unknown key"):
+        flexobs.configuration(toml, {"filter.bogus": 1})
+
+
+def test_estimate_mistakes_are_one_line_errors(data: flexobs.Dataset, tmp_path: Path) -> None:
+    cases: list[tuple[dict[str, Any], str]] = [
+        ({"data": tmp_path / "missing.h5"}, "missing.h5: no such file"),
+        ({"method": "kalman"}, "unknown method 'kalman'"),
+        ({"overrides": {"filter.nav_rate": 100.0}}, "filter.nav_rate: unknown key"),
+        ({"config": {"filter": {"states": ["bogus"]}}}, "unknown state block 'bogus'"),
+        ({"config": 3}, "config must be a TOML file, a mapping or an EskfConfig"),
+        ({"overrides": {"filter.nav_rate_hz": 300.0}}, "filter.nav_rate_hz: IMU rate 1000 Hz"),
+    ]
+    for kwargs, message in cases:
+        args = {"data": data, **kwargs}
+        with pytest.raises(flexobs.FlexobsError) as exc:
+            flexobs.estimate(**args)
+        assert message in str(exc.value) and "\n" not in str(exc.value), (kwargs, exc.value)
+
+
+def test_gtsam_method_without_the_smoother(data: flexobs.Dataset) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec("flexobs.estimators.smoother") is not None:
+        pytest.skip("this tree has the GTSAM smoother")
+    with pytest.raises(flexobs.FlexobsError, match="no GTSAM smoother"):
+        flexobs.estimate(data, "gtsam")
+
+
+def test_plots_are_figures(result: flexobs.Result) -> None:
+    from matplotlib.figure import Figure
+
+    fig = result.plot()
+    assert isinstance(fig, Figure)
+    titles = {ax.get_title() for sub in fig.subfigs for ax in sub.axes}
+    assert any("beta" in t for t in titles), titles
+
+
+def test_load_refuses_what_is_neither(tmp_path: Path) -> None:
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5")
+    for name in ("junk.h5", "missing.h5"):
+        with pytest.raises(flexobs.FlexobsError, match=name):
+            flexobs.load(tmp_path / name)
+
+
+def _python_blocks(text: str) -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", text, flags=re.S | re.M)
+
+
+def test_the_examples_of_docs_api_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocks = _python_blocks(DOCS.read_text(encoding="utf-8"))
+    assert len(blocks) >= 5
+    monkeypatch.chdir(tmp_path)
+    namespace: dict[str, Any] = {"__name__": "__docs__"}
+    for k, block in enumerate(blocks):
+        exec(compile(block, f"{DOCS.name}[python block {k}]", "exec"), namespace)
+    assert (tmp_path / "lab-result.h5").is_file() and (tmp_path / "lab-result.png").is_file()
