@@ -546,8 +546,8 @@ class Result:
         Returns
         -------
         ndarray, shape (d, d)
-            In the block's user units squared (the ``unit`` column of :attr:`parameters`;
-            attitude rad, velocity m/s, position m).
+            In the block's user units squared: the ``unit`` column of :attr:`parameters`,
+            and deg, m/s and m for the attitude, velocity and position errors.
 
         Raises
         ------
