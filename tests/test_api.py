@@ -286,3 +286,33 @@ def test_the_examples_of_docs_api_run(tmp_path: Path, monkeypatch: pytest.Monkey
     for k, block in enumerate(blocks):
         exec(compile(block, f"{DOCS.name}[python block {k}]", "exec"), namespace)
     assert (tmp_path / "lab-result.h5").is_file() and (tmp_path / "lab-result.png").is_file()
+
+
+def test_progress_callable_counts_every_sample() -> None:
+    done: list[int] = []
+    data = flexobs.simulate(
+        "paper-system-sinusoidal",
+        duration_s=0.5,
+        overrides={"imu.rate_hz": 1200.0},
+        progress=done.append,
+    )
+    assert sum(done) == data.imu_count == 600
+
+
+def test_dataset_quicklook_is_a_figure(data: flexobs.Dataset) -> None:
+    from matplotlib.figure import Figure
+
+    fig = data.plot()
+    assert isinstance(fig, Figure) and "shaker-sine-dwell" in fig.get_suptitle()
+
+
+def test_a_result_file_without_covariance(result: flexobs.Result, tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from flexobs.experiments.results import write_result
+
+    write_result(tmp_path / "old.h5", replace(result.file, covariance={}))
+    old = flexobs.load(tmp_path / "old.h5")
+    assert isinstance(old, flexobs.Result) and old.parameters.equals(result.parameters)
+    with pytest.raises(flexobs.FlexobsError, match="holds no covariance"):
+        old.covariance("beta")
