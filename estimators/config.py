@@ -78,6 +78,11 @@ class NoiseSection(_Model):
     gyro_scale_factor_ppm: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
+    static_estimate: Literal["inflate", "replace", "off"] = "inflate"
+    """Noise measured on a static stretch of the log: where the grade is optimistic
+    (``inflate``), in place of the grade (``replace``), or not at all (``off``)."""
+    static_min_s: Annotated[float, Field(ge=5.0, le=3600.0)] = 20.0
+    static_search_s: Annotated[float, Field(gt=0.0, le=86400.0)] = 600.0
 
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -138,11 +143,15 @@ class InitialSection(_Model):
 
 class GatingSection(_Model):
     probability: Prob = 0.9999
+    reanchor_after: Annotated[int, Field(ge=0)] = 3
+    """Rejections in a row of a position or velocity stream after which the filter
+    re-anchors to it with inflated covariance (0: never)."""
 
 
 class WatchdogSection(_Model):
     max_attitude_sigma_deg: Pos = 10.0
     max_consecutive_rejections: Annotated[int, Field(ge=1)] = 30
+    max_consecutive_reanchors: Annotated[int, Field(ge=1)] = 5
 
 
 class GapsSection(_Model):
