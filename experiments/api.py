@@ -42,9 +42,11 @@ __all__ = [
     "NavErrors",
     "Navigation",
     "Result",
+    "batch",
     "configuration",
     "estimate",
     "load",
+    "montecarlo",
     "scenarios",
     "simulate",
 ]
@@ -609,3 +611,141 @@ class Result:
         from flexobs.experiments.reports.result_plots import result_figure
 
         return result_figure(self.file)
+
+
+# --- many runs: Monte Carlo campaigns and batch estimation ----------------------------------
+
+
+def _cluster(workers: int | None, scheduler: str | None) -> Any:
+    from flexobs.experiments.montecarlo import Cluster
+
+    if workers is not None and scheduler is not None:
+        raise FlexobsError("give workers or scheduler, not both")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise FlexobsError(f"workers must be a whole number of at least 1, not {workers!r}")
+    return Cluster(workers=workers, scheduler=scheduler)
+
+
+@contextlib.contextmanager
+def _engine_errors() -> Iterator[None]:
+    from flexobs.experiments.montecarlo import EngineError
+
+    try:
+        yield
+    except EngineError as exc:
+        raise FlexobsError(str(exc)) from None
+
+
+def montecarlo(
+    spec: str | os.PathLike[str],
+    folder: str | os.PathLike[str],
+    *,
+    runs: int | None = None,
+    seed: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    report: bool = True,
+) -> pd.DataFrame:
+    """Run a Monte Carlo campaign, as ``flexobs montecarlo`` does (``docs/montecarlo.md``).
+
+    Parameters
+    ----------
+    spec : path
+        The campaign specification (TOML).
+    folder : path
+        Where the runs, ``runs.csv``, ``summary.json`` (and ``report.html``) go.
+    runs, seed : int, optional
+        Override the specification's number of runs and root seed.
+    workers : int, optional
+        Local worker processes (default: one per core); or
+    scheduler : str, optional
+        The address of an existing Dask scheduler.
+    resume : bool
+        Finish a campaign interrupted in ``folder``: only the missing runs run.
+    progress : bool
+        A progress bar on stderr.
+    report : bool
+        Also write ``report.html``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``runs.csv``: one row per sweep point, run and estimator, with its seed, status,
+        reason and every estimated parameter with its error and sigma.
+    """
+    import pandas as pd
+
+    from flexobs.experiments.montecarlo import load_campaign, run_campaign
+
+    cluster = _cluster(workers, scheduler)
+    campaign = load_campaign(os.fspath(spec), runs=runs, seed=seed)
+    with _engine_errors():
+        run_campaign(
+            campaign, Path(folder), cluster, resume=resume, progress=progress, report=report
+        )
+    rows = pd.read_csv(Path(folder) / "runs.csv")
+    if "reason" in rows:
+        rows["reason"] = rows["reason"].fillna("")
+    return rows
+
+
+def batch(
+    paths: str | os.PathLike[str] | list[str | os.PathLike[str]],
+    folder: str | os.PathLike[str],
+    *,
+    method: Literal["eskf", "gtsam"] = "eskf",
+    smooth: bool = False,
+    config: str | os.PathLike[str] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+) -> pd.DataFrame:
+    """Estimate every data set given, as ``flexobs batch`` does (``docs/montecarlo.md``).
+
+    Parameters
+    ----------
+    paths : path or list of paths
+        Data-set files, or folders whose ``*.h5`` files are taken.
+    folder : path
+        Where ``results/NAME.h5``, ``batch.csv`` and ``summary.json`` go.
+    method, smooth, config, overrides
+        As :func:`estimate` (``config`` a TOML file).
+    workers, scheduler, resume, progress
+        As :func:`montecarlo`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``batch.csv``: one row per data set in the order of the sorted paths, ``file``,
+        ``status`` (``ok`` or ``failed``), ``reason``, every parameter with its sigma and the
+        RMS residuals. A data set that cannot be read or whose estimate fails is a
+        ``failed`` row; the others go on.
+    """
+    import pandas as pd
+
+    from flexobs.experiments.batch import run_batch
+
+    cluster = _cluster(workers, scheduler)
+    items = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
+    table = {
+        "smooth": smooth,
+        "config": None if config is None else str(Path(config).resolve()),
+        "set": dict(overrides or {}),
+    }
+    with _engine_errors():
+        run_batch(
+            [Path(p) for p in items],
+            Path(folder),
+            cluster,
+            method=method,
+            table=table,
+            resume=resume,
+            progress=progress,
+        )
+    rows = pd.read_csv(Path(folder) / "batch.csv")
+    rows["reason"] = rows["reason"].fillna("")
+    return rows

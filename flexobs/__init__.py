@@ -30,6 +30,8 @@ _API = {
     "load": "flexobs.experiments.api",
     "configuration": "flexobs.experiments.api",
     "estimate": "flexobs.experiments.api",
+    "montecarlo": "flexobs.experiments.api",
+    "batch": "flexobs.experiments.api",
 }
 
 __all__ = ["__version__", *_API]
@@ -40,9 +42,11 @@ if TYPE_CHECKING:
     from flexobs.experiments.api import NavErrors as NavErrors
     from flexobs.experiments.api import Navigation as Navigation
     from flexobs.experiments.api import Result as Result
+    from flexobs.experiments.api import batch as batch
     from flexobs.experiments.api import configuration as configuration
     from flexobs.experiments.api import estimate as estimate
     from flexobs.experiments.api import load as load
+    from flexobs.experiments.api import montecarlo as montecarlo
     from flexobs.experiments.api import scenarios as scenarios
     from flexobs.experiments.api import simulate as simulate
 

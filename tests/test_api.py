@@ -316,3 +316,66 @@ def test_a_result_file_without_covariance(result: flexobs.Result, tmp_path: Path
     assert isinstance(old, flexobs.Result) and old.parameters.equals(result.parameters)
     with pytest.raises(flexobs.FlexobsError, match="holds no covariance"):
         old.covariance("beta")
+
+
+CAMPAIGN = """
+scenario = "shaker-sine-dwell"
+duration_s = 6
+runs = 2
+seed = 11
+
+[set]
+"imu.rate_hz" = 500.0
+
+[[draw]]
+keys = ["imu.flexure_arcsec_per_g"]
+distribution = "normal"
+sigma = 1.0
+
+[[estimator]]
+name = "eskf"
+method = "eskf"
+"""
+
+
+@pytest.mark.slow
+def test_montecarlo_is_the_campaign_of_the_command(tmp_path: Path) -> None:
+    spec = tmp_path / "campaign.toml"
+    spec.write_text(CAMPAIGN, encoding="utf-8")
+    runs = flexobs.montecarlo(spec, tmp_path / "api", workers=1, report=False)
+    assert main(["montecarlo", str(spec), "-o", str(tmp_path / "cli"), "--workers", "1"]) == 0
+    assert (tmp_path / "api" / "runs.csv").read_bytes() == (
+        tmp_path / "cli" / "runs.csv"
+    ).read_bytes()
+    assert len(runs) == 2 and list(runs["run"]) == [0, 1]
+    assert (runs["status"] == "ok").all() and (runs["reason"] == "").all()
+    assert runs["seed"].nunique() == 2  # each run its own spawned seed
+    for mistake, message in (
+        (lambda: flexobs.montecarlo(tmp_path / "none.toml", tmp_path / "x"), "none.toml"),
+        (lambda: flexobs.montecarlo(spec, tmp_path / "x", workers=0), "workers must be"),
+        (lambda: flexobs.montecarlo(spec, tmp_path / "api", workers=1), "api"),  # not resume
+    ):
+        with pytest.raises(flexobs.FlexobsError, match=message):
+            mistake()
+
+
+@pytest.mark.slow
+def test_batch_records_a_failure_and_estimates_the_rest(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    good = flexobs.simulate(
+        "shaker-sine-dwell", duration_s=8.0, overrides={"imu.rate_hz": 500.0}, path=logs / "good.h5"
+    )
+    raw = good.path.read_bytes()
+    (logs / "truncated.h5").write_bytes(raw[: len(raw) // 2])
+    table = flexobs.batch(logs, tmp_path / "out", workers=1)
+    assert [Path(f).name for f in table["file"]] == ["good.h5", "truncated.h5"]
+    assert list(table["status"]) == ["ok", "failed"]
+    assert table["reason"][0] == "" and "truncated.h5" in table["reason"][1]
+    # the batch engine's estimate is the one of flexobs.estimate on the same file
+    one = flexobs.estimate(good).parameters
+    for name in ("beta_xy", "gyro_bias_x", "accel_bias_z"):
+        assert table[name][0] == pytest.approx(one.loc[name, "value"], rel=1e-9, abs=1e-12)
+        assert table[f"{name}_sigma"][0] == pytest.approx(one.loc[name, "sigma"], rel=1e-9)
+    with pytest.raises(flexobs.FlexobsError, match="no such file or folder"):
+        flexobs.batch([tmp_path / "nothing"], tmp_path / "out2", workers=1)

@@ -51,7 +51,7 @@ def _run_estimate(args: argparse.Namespace) -> int:
     result = api.estimate(args.data, args.method, smooth=args.smooth, config=config, progress=show)
     result.save(args.output)
     elapsed = time.perf_counter() - start
-    static = est.summary["counts"].get("static_noise")
+    static = result.summary["counts"].get("static_noise")
     if static:
         from flexobs.estimators.static_noise import report_line
 
