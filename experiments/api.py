@@ -685,10 +685,7 @@ def montecarlo(
         run_campaign(
             campaign, Path(folder), cluster, resume=resume, progress=progress, report=report
         )
-    rows = pd.read_csv(Path(folder) / "runs.csv")
-    if "reason" in rows:
-        rows["reason"] = rows["reason"].fillna("")
-    return rows
+    return pd.read_csv(Path(folder) / "runs.csv", converters={"reason": str})
 
 
 def batch(
@@ -746,6 +743,4 @@ def batch(
             resume=resume,
             progress=progress,
         )
-    rows = pd.read_csv(Path(folder) / "batch.csv")
-    rows["reason"] = rows["reason"].fillna("")
-    return rows
+    return pd.read_csv(Path(folder) / "batch.csv", converters={"reason": str})
