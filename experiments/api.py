@@ -46,6 +46,7 @@ __all__ = [
     "configuration",
     "estimate",
     "load",
+    "methods",
     "montecarlo",
     "scenarios",
     "simulate",
@@ -56,6 +57,15 @@ Progress = bool | Callable[[int], object] | None
 """``True``: a progress bar on stderr; a callable: called with the samples done; else none."""
 
 METHODS = ("eskf", "gtsam")
+
+
+def methods() -> list[str]:
+    """The estimation methods this installation serves: ``"eskf"``, and ``"gtsam"`` with its
+    factor-graph smoother (``flexobs.estimators.smoother``)."""
+    import importlib.util
+
+    have = importlib.util.find_spec("flexobs.estimators.smoother") is not None
+    return [m for m in METHODS if m != "gtsam" or have]
 
 
 @contextlib.contextmanager
@@ -350,14 +360,18 @@ def estimate(
     """
     if method not in METHODS:
         raise FlexobsError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
-    if method == "gtsam":
-        raise FlexobsError("method 'gtsam': this flexobs has no GTSAM smoother; use 'eskf'")
+    if method not in methods():
+        raise FlexobsError(f"method {method!r}: this flexobs has no GTSAM smoother; use 'eskf'")
+    if method != "eskf" and smooth:
+        raise FlexobsError(f"smooth applies to method 'eskf'; the {method} smoother smooths")
     cfg = configuration(config, overrides)
     path = _data_path(data)
     from flexobs.experiments.estimate import estimate as run
 
+    # the runner takes the method where it has more than one
+    other: dict[str, Any] = {} if method == "eskf" else {"method": method}
     with _progress(progress, "estimate") as (on_start, update):
-        est = run(path, cfg, smooth=smooth, progress=update, on_start=on_start)
+        est = run(path, cfg, smooth=smooth, progress=update, on_start=on_start, **other)
     return Result(est.file, summary=est.summary)
 
 

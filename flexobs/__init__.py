@@ -30,6 +30,7 @@ _API = {
     "load": "flexobs.experiments.api",
     "configuration": "flexobs.experiments.api",
     "estimate": "flexobs.experiments.api",
+    "methods": "flexobs.experiments.api",
     "montecarlo": "flexobs.experiments.api",
     "batch": "flexobs.experiments.api",
 }
@@ -46,6 +47,7 @@ if TYPE_CHECKING:
     from flexobs.experiments.api import configuration as configuration
     from flexobs.experiments.api import estimate as estimate
     from flexobs.experiments.api import load as load
+    from flexobs.experiments.api import methods as methods
     from flexobs.experiments.api import montecarlo as montecarlo
     from flexobs.experiments.api import scenarios as scenarios
     from flexobs.experiments.api import simulate as simulate

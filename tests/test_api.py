@@ -249,13 +249,17 @@ def test_estimate_mistakes_are_one_line_errors(data: flexobs.Dataset, tmp_path: 
         assert message in str(exc.value) and "\n" not in str(exc.value), (kwargs, exc.value)
 
 
-def test_gtsam_method_without_the_smoother(data: flexobs.Dataset) -> None:
+def test_methods_are_what_the_tree_has(data: flexobs.Dataset) -> None:
     import importlib.util
 
-    if importlib.util.find_spec("flexobs.estimators.smoother") is not None:
-        pytest.skip("this tree has the GTSAM smoother")
-    with pytest.raises(flexobs.FlexobsError, match="no GTSAM smoother"):
-        flexobs.estimate(data, "gtsam")
+    has_smoother = importlib.util.find_spec("flexobs.estimators.smoother") is not None
+    assert flexobs.methods() == (["eskf", "gtsam"] if has_smoother else ["eskf"])
+    if has_smoother:
+        with pytest.raises(flexobs.FlexobsError, match="smooth applies to method 'eskf'"):
+            flexobs.estimate(data, "gtsam", smooth=True)
+    else:
+        with pytest.raises(flexobs.FlexobsError, match="no GTSAM smoother"):
+            flexobs.estimate(data, "gtsam")
 
 
 def test_plots_are_figures(result: flexobs.Result) -> None:
