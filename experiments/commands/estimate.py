@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from flexobs.estimators.config import load_config
+from flexobs.experiments import api
 from flexobs.experiments.commands import (
     PROG,
     Subparsers,
@@ -18,8 +18,6 @@ from flexobs.experiments.commands import (
     add_progress_option,
     add_set_option,
 )
-from flexobs.experiments.estimate import estimate
-from flexobs.experiments.results import write_result
 from flexobs.tomlconfig import parse_override
 
 
@@ -66,52 +64,25 @@ def _run_estimate(args: argparse.Namespace) -> int:
         overrides["smoother.mode"] = args.mode
     if args.lag_s is not None:
         overrides["smoother.lag_s"] = args.lag_s
-    config = load_config(args.config, overrides)
+    config = api.configuration(args.config, overrides)
     if args.output.is_dir():
         raise UsageError(f"{args.output}: is a folder; give a result file name")
     show = sys.stderr.isatty() if args.progress is None else args.progress
     start = time.perf_counter()
-    if show:
-        from tqdm import tqdm
-
-        bars: list[Any] = []
-
-        def on_start(n: int) -> None:
-            bars.append(
-                tqdm(total=n, unit="sample", unit_scale=True, file=sys.stderr, desc="estimate")
-            )
-
-        try:
-            est = estimate(
-                args.data,
-                config,
-                smooth=args.smooth,
-                method=args.method,
-                progress=lambda n: _update(bars[0], n),
-                on_start=on_start,
-            )
-        finally:
-            for bar in bars:
-                bar.close()
-    else:
-        est = estimate(args.data, config, smooth=args.smooth, method=args.method)
-    write_result(args.output, est.file)
+    result = api.estimate(args.data, args.method, smooth=args.smooth, config=config, progress=show)
+    result.save(args.output)
     elapsed = time.perf_counter() - start
-    static = est.summary["counts"].get("static_noise")
+    static = result.summary["counts"].get("static_noise")
     if static:
         from flexobs.estimators.static_noise import report_line
 
         print(f"{PROG}: note: {args.data}: {report_line(static)}", file=sys.stderr)
     if args.json:
-        json.dump(_finite(est.summary), sys.stdout, indent=2)
+        json.dump(_finite(result.summary), sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
-        print(_one_line(args, est.summary, elapsed))
-    return 0 if est.result.ok else 1
-
-
-def _update(bar: Any, n: int) -> None:
-    bar.update(n)
+        print(_one_line(args, result.summary, elapsed))
+    return 0 if result.ok else 1
 
 
 def _finite(x: Any) -> Any:
