@@ -427,7 +427,7 @@ class Result:
         self._summary = summary
 
     def __repr__(self) -> str:
-        smoothed = " + RTS" if self.smoothed else ""
+        smoothed = " + RTS" if self.smoothed and self.method == "eskf" else ""
         reason = f" ({self.reason})" if self.reason else ""
         n = len(self._rows())
         return f"Result({self.method}{smoothed}, {self.status}{reason}, {n} parameters)"

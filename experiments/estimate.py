@@ -138,10 +138,9 @@ def estimate(
         if result.P0 is not None:
             covariance["prior"] = {"full": result.P0, **covariance_blocks(names, result.P0)}
         if result.smoothed is not None:
-            covariance["smoothed"] = {
-                "t": result.smoothed["t"],
-                **covariance_blocks(names, result.smoothed["P"]),
-            }
+            # the RTS smoother keeps its covariances; the GTSAM smoother's marginals are P_post
+            P_s = result.smoothed.get("P", result.P_post)
+            covariance["smoothed"] = {"t": result.smoothed["t"], **covariance_blocks(names, P_s)}
     linearisation = None
     if result.Q is not None and result.information is not None and result.P0 is not None:
         linearisation = {
