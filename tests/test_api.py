@@ -190,9 +190,9 @@ def test_save_is_the_file_of_the_command(
     assert a.attrs == b.attrs
     for k in a.nav:
         np.testing.assert_array_equal(a.nav[k], b.nav[k])
-    np.testing.assert_array_equal(
-        a.covariance["filtered"]["final"], b.covariance["filtered"]["final"]
-    )
+    for group, blocks in a.covariance.items():
+        for k, v in blocks.items():
+            np.testing.assert_array_equal(v, b.covariance[group][k])
     back = flexobs.load(tmp_path / "cli.h5")
     assert isinstance(back, flexobs.Result)
     assert back.parameters.equals(result.parameters)

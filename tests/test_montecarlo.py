@@ -123,6 +123,43 @@ def test_outputs_of_a_campaign(one_worker: Path, spec: Path) -> None:
     assert {t["seed"] for t in manifest["tasks"]} == {r["seed"] for r in rows}
 
 
+def test_the_smoother_runs_beside_the_filter_on_the_same_data(tmp_path: Path) -> None:
+    """ESKF + RTS and the GTSAM batch smoother solve one problem on each run's data.
+
+    They agree on beta within 0.2 of the smaller sigma (the bound of
+    ``tests/test_smoother.py``, which holds the two to it on a longer run), and both
+    report the NEES of the same 21 states.
+    """
+    spec = tmp_path / "both.toml"
+    spec.write_text(
+        SPEC.split("[sweep]")[0]
+        + """
+[[estimator]]
+name = "eskf-rts"
+method = "eskf"
+smooth = true
+
+[[estimator]]
+name = "smoother"
+method = "gtsam"
+set = { "smoother.mode" = "batch" }
+""",
+        encoding="utf-8",
+    )
+    out = tmp_path / "campaign"
+    assert main(["montecarlo", str(spec), "-o", str(out), "--workers", "1", "--runs", "2"]) == 0
+    rows = read_runs(out / "runs.csv")
+    assert [(r["run"], r["estimator"]) for r in rows] == [
+        (r, e) for r in range(2) for e in ("eskf-rts", "smoother")
+    ]
+    assert all(r["status"] == "ok" and r["nees_states"] == 21 for r in rows)
+    for a, b in zip(rows[::2], rows[1::2], strict=True):
+        assert a["seed"] == b["seed"]
+        for c in ("xy", "xz", "yx", "yz", "zx", "zy"):
+            sigma = min(a[f"beta_{c}_sigma"], b[f"beta_{c}_sigma"])
+            assert abs(a[f"beta_{c}"] - b[f"beta_{c}"]) <= 0.2 * sigma
+
+
 @pytest.mark.slow
 def test_two_workers_give_the_same_runs_csv(one_worker: Path, spec: Path, tmp_path: Path) -> None:
     out = tmp_path / "w2"
@@ -336,8 +373,8 @@ def test_the_smallest_spec_is_valid(tmp_path: Path) -> None:
         ),
         (MINIMAL + '[sweep]\n"estimator.other.smooth" = [true]\n', "sweep.estimator.other.smooth"),
         (
-            MINIMAL.replace('method = "eskf"', 'method = "gtsam"'),
-            "bad.toml: estimator[0].method: unknown method 'gtsam'",
+            MINIMAL.replace('method = "eskf"', 'method = "kalman"'),
+            "bad.toml: estimator[0].method: unknown method 'kalman'; available: eskf, gtsam",
         ),
         (MINIMAL.replace("seed = 1", "seed = -1"), "bad.toml: seed:"),
         (MINIMAL.replace("duration_s = 120", "duration_s = 1e6"), "bad.toml: duration_s:"),

@@ -112,11 +112,14 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class _EskfTable(_Model):
-    smooth: bool = False
+class _SmootherTable(_Model):
     initial_error: Literal["drawn", "none"] = "drawn"
     config: str | None = None
     set: dict[str, Any] = Field(default_factory=dict)
+
+
+class _EskfTable(_SmootherTable):
+    smooth: bool = False
 
 
 class EskfOptions(_Model):
@@ -143,7 +146,14 @@ def _flat(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def _eskf_options(table: Mapping[str, Any], folder: Path) -> EskfOptions:
-    t = validate(_EskfTable, dict(table), "estimator")
+    return _options(validate(_EskfTable, dict(table), "estimator"), folder)
+
+
+def _gtsam_options(table: Mapping[str, Any], folder: Path) -> EskfOptions:
+    return _options(validate(_SmootherTable, dict(table), "estimator"), folder)
+
+
+def _options(t: _SmootherTable, folder: Path) -> EskfOptions:
     path = None
     if t.config is not None:
         p = Path(t.config)
@@ -154,7 +164,8 @@ def _eskf_options(table: Mapping[str, Any], folder: Path) -> EskfOptions:
         if exc.file == "configuration":  # a --set-style key of the table
             raise DataError(exc.problem, field=f"set.{exc.field}" if exc.field else "set") from None
         raise DataError(str(exc), field="config") from None
-    return EskfOptions(smooth=t.smooth, initial_error=t.initial_error, config=config)
+    smooth = t.smooth if isinstance(t, _EskfTable) else False
+    return EskfOptions(smooth=smooth, initial_error=t.initial_error, config=config)
 
 
 def _eskf_vary(options: EskfOptions, values: Mapping[str, Any]) -> EskfOptions:
@@ -189,6 +200,23 @@ def perturbed_initial(exact: InitialState, frame: str, z: FloatArray) -> Initial
 def _run_eskf(
     options: EskfOptions, data: Path, initial_error: FloatArray, result_path: Path | None
 ) -> Outcome:
+    return _run(options, data, initial_error, result_path, "eskf")
+
+
+def _run_gtsam(
+    options: EskfOptions, data: Path, initial_error: FloatArray, result_path: Path | None
+) -> Outcome:
+    return _run(options, data, initial_error, result_path, "gtsam")
+
+
+def _run(
+    options: EskfOptions,
+    data: Path,
+    initial_error: FloatArray,
+    result_path: Path | None,
+    method: str,
+) -> Outcome:
+    """One estimate; the NEES is of the filter's epochs, or of the smoother's keyframes."""
     config = options.config
     init = None
     if options.initial_error == "drawn":
@@ -196,7 +224,7 @@ def _run_eskf(
             exact = initial_state(src, config, 1.0 / src.info.imu_rate_hz)
             frame = src.info.frame
         init = perturbed_initial(exact, frame, initial_error)
-    est = estimate(data, config, smooth=options.smooth, initial=init)
+    est = estimate(data, config, smooth=options.smooth, method=method, initial=init)
     if result_path is not None:
         write_result(result_path, est.file)
     r, s = est.result, est.summary
@@ -208,7 +236,9 @@ def _run_eskf(
             k: (v["nis"][np.isfinite(v["nis"])], int(v["residual"].shape[1]))
             for k, v in r.innovations.items()
         },
-        metrics=dict(s["metrics"].get("smoothed" if options.smooth else "filter", {})),
+        metrics=dict(
+            s["metrics"].get("smoothed" if options.smooth or method != "eskf" else "filter", {})
+        ),
         residual_rms={
             k: float(np.sqrt(np.mean(np.sum(v["residual"] ** 2, axis=1))))
             for k, v in r.innovations.items()
@@ -245,7 +275,16 @@ ESKF = Method(
     covariance_is_bound=True,
 )
 
-METHODS: dict[str, Method] = {m.name: m for m in (ESKF,)}
+GTSAM = Method(
+    name="gtsam",
+    options=_gtsam_options,
+    vary=_eskf_vary,
+    run=_run_gtsam,
+    covariance_is_bound=True,
+)
+"""The GTSAM smoother (``smoother.mode`` and its other keys through ``set``)."""
+
+METHODS: dict[str, Method] = {m.name: m for m in (ESKF, GTSAM)}
 """The estimation methods by name."""
 
 
