@@ -132,12 +132,14 @@ def estimate(
     }
     names = list(L.names)
     covariance: dict[str, dict[str, Any]] = {}
-    filtered = covariance_blocks(names, result.P_post)
-    if filtered:
-        covariance["filtered"] = {"t": result.epoch_t, **filtered, "final": result.P_post[-1]}
+    marginals = covariance_blocks(names, result.P_post) if result.P_post.shape[0] else {}
+    if marginals:
+        # a filter's epochs are causal ("filtered"); a smoother's keyframe marginals are not
+        key = "filtered" if result.method == "eskf" else "smoothed"
+        covariance[key] = {"t": result.epoch_t, **marginals, "final": result.P_post[-1]}
         if result.P0 is not None:
             covariance["prior"] = {"full": result.P0, **covariance_blocks(names, result.P0)}
-        if result.smoothed is not None:
+        if key == "filtered" and result.smoothed is not None and "P" in result.smoothed:
             covariance["smoothed"] = {
                 "t": result.smoothed["t"],
                 **covariance_blocks(names, result.smoothed["P"]),

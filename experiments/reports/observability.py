@@ -77,11 +77,15 @@ def _require(r: ResultFile, path: Path) -> tuple[list[str], dict[str, FloatArray
         )
     _, cov = posterior_group(r)
     prior = r.covariance.get("prior")
-    if not cov or not prior or "beta" not in prior:
+    if not cov:
         raise DataError(
             "the result keeps no beta covariance (written by an older flexobs?)",
             file=path,
             field="/covariance",
+        )
+    if not prior or "beta" not in prior:
+        raise DataError(
+            "the result keeps no prior covariance of beta", file=path, field="/covariance/prior"
         )
     return names, cov
 
