@@ -190,7 +190,9 @@ def test_save_is_the_file_of_the_command(
     assert a.attrs == b.attrs
     for k in a.nav:
         np.testing.assert_array_equal(a.nav[k], b.nav[k])
-    np.testing.assert_array_equal(a.covariance["final"], b.covariance["final"])
+    np.testing.assert_array_equal(
+        a.covariance["filtered"]["final"], b.covariance["filtered"]["final"]
+    )
     back = flexobs.load(tmp_path / "cli.h5")
     assert isinstance(back, flexobs.Result)
     assert back.parameters.equals(result.parameters)
