@@ -84,7 +84,7 @@ def test_batch_records_failures_and_goes_on(
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["--method", "gtsam"], "--method: unknown method 'gtsam'"),
+        (["--method", "kalman"], "--method: unknown method 'kalman'; available: eskf, gtsam"),
         (["--set", "filter.nav_rate_hz=-1"], "--set filter.nav_rate_hz:"),
         (["--workers", "0"], "--workers: must be at least 1"),
     ],
