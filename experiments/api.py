@@ -59,6 +59,12 @@ Progress = bool | Callable[[int], object] | None
 METHODS = ("eskf", "gtsam")
 
 
+def _table(df: Any) -> Any:
+    """A run table with its ``reason`` column as text ("" for a run that has none)."""
+    df["reason"] = df["reason"].fillna("").astype(str)
+    return df
+
+
 def methods() -> list[str]:
     """The estimation methods this installation serves: ``"eskf"``, and ``"gtsam"`` with its
     factor-graph smoother (``flexobs.estimators.smoother``)."""
@@ -700,7 +706,7 @@ def montecarlo(
         run_campaign(
             campaign, Path(folder), cluster, resume=resume, progress=progress, report=report
         )
-    return pd.read_csv(Path(folder) / "runs.csv", converters={"reason": str})
+    return _table(pd.read_csv(Path(folder) / "runs.csv"))
 
 
 def batch(
@@ -758,4 +764,4 @@ def batch(
             resume=resume,
             progress=progress,
         )
-    return pd.read_csv(Path(folder) / "batch.csv", converters={"reason": str})
+    return _table(pd.read_csv(Path(folder) / "batch.csv"))
