@@ -89,10 +89,16 @@ class AttitudeStream:
 
 @dataclass(frozen=True)
 class ZeroVelocityStream:
-    """Zero-velocity updates: times and 1-sigma (m/s) of the zero velocity."""
+    """Zero-velocity updates: times, 1-sigma (m/s) and, optionally, the measured velocity.
+
+    ``velocity`` (north-east-down m/s, shape (m, 3)) is what a velocity sensor
+    or a simulator read at each update, with the stated 1-sigma; without it
+    the velocity is declared zero and ``sigma`` stands for the residual motion.
+    """
 
     t: FloatArray
     sigma: FloatArray
+    velocity: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -109,13 +115,17 @@ class Truth:
     """Reference trajectory at the truth rate, where known.
 
     ``position`` as in :class:`GnssStream` (of the IMU), ``velocity_n``
-    north-east-down m/s, ``q_nb`` scalar-last quaternions of ``C_nb``.
+    north-east-down m/s, ``q_nb`` scalar-last quaternions of ``C_nb``;
+    optionally the total sensor biases at those times (turn-on plus the
+    Gauss-Markov part, body axes): ``gyro_bias`` rad/s, ``accel_bias`` m/s^2.
     """
 
     t: FloatArray
     position: FloatArray
     velocity_n: FloatArray
     q_nb: FloatArray
+    gyro_bias: FloatArray | None = None
+    accel_bias: FloatArray | None = None
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ import contextlib
 import json
 import math
 import os
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -172,7 +172,11 @@ _ATTITUDE = _Group(
 )
 _ZERO_VELOCITY = _Group(
     "zero_velocity",
-    (_T, _Field("sigma", (0, 3), "m/s", _NED, "sigma")),
+    (
+        _T,
+        _Field("sigma", (0, 3), "m/s", _NED, "sigma"),
+        _Field("velocity", (3,), "m/s", _NED, optional=True),
+    ),
     aiding=True,
 )
 _FIXED_POSITION = _Group(
@@ -187,6 +191,8 @@ _TRUTH = _Group(
         _POSITION,
         _Field("velocity_n", (3,), "m/s", _NED),
         _Field("q_nb", (4,), "1", _QUAT, "quat"),
+        _Field("gyro_bias", (3,), "rad/s", _BODY, optional=True),
+        _Field("accel_bias", (3,), "m/s^2", _BODY, optional=True),
     ),
     aiding=False,
 )
@@ -402,11 +408,12 @@ class _Appender:
     resizes and writes, so equal data give equal bytes.
     """
 
-    def __init__(self, h5group: Any, group: _Group, frame: str) -> None:
-        self.names = [f.name for f in group.fields]
+    def __init__(self, h5group: Any, group: _Group, frame: str, present: Collection[str]) -> None:
+        fields = [f for f in group.fields if f.name in present]
+        self.names = [f.name for f in fields]
         self.dsets = []
         self.buffers = []
-        for f in group.fields:
+        for f in fields:
             w = f.widths[0]
             tail = () if w == 0 else (w,)
             ds = h5group.create_dataset(
@@ -424,7 +431,12 @@ class _Appender:
         self.fill = 0
         self.n = 0
 
-    def append(self, cols: Mapping[str, FloatArray]) -> None:
+    def append(self, cols: Mapping[str, FloatArray], file: str) -> None:
+        if set(cols) != set(self.names):
+            odd = sorted(set(cols) ^ set(self.names))[0]
+            raise DataError(
+                "an appended piece must have the fields of the first", file=file, field=odd
+            )
         arrays = [cols[name] for name in self.names]
         m = arrays[0].shape[0]
         i = 0
@@ -519,7 +531,7 @@ class DatasetWriter:
             self._h5 = h5py.File(tmp, "w", track_order=False, rdcc_nbytes=_CACHE_BYTES)
             stack.callback(self._h5.close)
             self._write_info()
-            self._appenders["imu"] = self._new_appender(_IMU)
+            self._appenders["imu"] = self._new_appender(_IMU, [f.name for f in _IMU.fields])
         except BaseException:
             stack.close()
             raise
@@ -605,16 +617,16 @@ class DatasetWriter:
             )
         return self._checkers[group.name]
 
-    def _new_appender(self, group: _Group) -> _Appender:
-        return _Appender(_create_group(self._h5, group.name), group, self.info.frame)
+    def _new_appender(self, group: _Group, present: Collection[str]) -> _Appender:
+        return _Appender(_create_group(self._h5, group.name), group, self.info.frame, present)
 
     def _append(self, group: _Group, stream: Any) -> None:
         self._require_open()
         cols = _columns(group, stream, self._file_name)
         self._checker(group).check(cols["t"], cols)
         if group.name not in self._appenders:
-            self._appenders[group.name] = self._new_appender(group)
-        self._appenders[group.name].append(cols)
+            self._appenders[group.name] = self._new_appender(group, cols)
+        self._appenders[group.name].append(cols, self._file_name)
 
     def _write_stream(self, group: _Group, stream: Any) -> Any:
         h5 = self._require_open()

@@ -302,7 +302,9 @@ def run(
             dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi)
             writer.append_imu(ImuChunk(t_end, dtheta, dv))
             t_a, t_b = start * h, (start + count) * h
-            writer.append_truth(_truth_between(truth, scn.truth.rate_hz, t_a, t_b))
+            writer.append_truth(
+                _truth_between(truth, scn.truth.rate_hz, t_a, t_b, corruptor.bias, start, h)
+            )
             streams.add(t_a, t_b)
             if progress is not None:
                 progress(count)
@@ -310,12 +312,27 @@ def run(
     return info
 
 
-def _truth_between(truth: TruthTrajectory, rate: float, t_a: float, t_b: float) -> Truth:
+def _truth_between(
+    truth: TruthTrajectory,
+    rate: float,
+    t_a: float,
+    t_b: float,
+    bias: FloatArray,
+    start: int,
+    h: float,
+) -> Truth:
+    """Truth in ``(t_a, t_b]`` (and at 0 for the first chunk).
+
+    ``bias`` (n, 2, 3) is the IMU's total bias over the chunk's samples, the
+    first of which is sample ``start``; each truth time takes that of the
+    sample ending there (at 0, the first sample's).
+    """
     t = _aiding_times(rate, t_a, t_b)
     if t_a == 0.0:
         t = np.concatenate([[0.0], t])
     position, v_n, C_nb = truth.pose(t)
-    return Truth(t, position, v_n, dcm_to_quat(C_nb))
+    k = np.clip(np.rint(t / h).astype(np.int64) - 1 - start, 0, bias.shape[0] - 1)
+    return Truth(t, position, v_n, dcm_to_quat(C_nb), bias[k, 0], bias[k, 1])
 
 
 class _Aiding:
@@ -376,7 +393,11 @@ class _Aiding:
             t = _aiding_times(z.rate_hz, t_a, t_b)
             t = t[_in_phases(t, self.windows, z.phases)]
             if t.size:
-                self.parts["zupt"].append((t, np.full(t.size, z.sigma_m_per_s)))
+                # the measured velocity carries the noise the stream states, so its
+                # innovations can be held to the chi-square distribution
+                noise = self.rng[_ZUPT].standard_normal((t.size, 3)) * z.sigma_m_per_s
+                v = truth.kinematics(t).v_n + noise
+                self.parts["zupt"].append((t, np.full(t.size, z.sigma_m_per_s), v))
         if scn.fixed_position is not None:
             f = scn.fixed_position
             t = _aiding_times(f.rate_hz, t_a, t_b)
@@ -410,7 +431,9 @@ class _Aiding:
                 AttitudeStream(cat("att", 0), cat("att", 1), cat("att", 2))
             )
         if self.parts["zupt"]:
-            writer.write_zero_velocity(ZeroVelocityStream(cat("zupt", 0), cat("zupt", 1)))
+            writer.write_zero_velocity(
+                ZeroVelocityStream(cat("zupt", 0), cat("zupt", 1), cat("zupt", 2))
+            )
         if self.parts["fixed"]:
             writer.write_fixed_position(
                 FixedPositionStream(cat("fixed", 0), cat("fixed", 1), cat("fixed", 2))

@@ -28,10 +28,11 @@ curvature of the local frame over one step) are left out; the Jacobian
 tests in ``tests/test_eskf_jacobians.py`` hold the rest to finite
 differences of the nonlinear step.
 
-The transition of a step is ``[[A, B], [0, I]]`` (9 navigation states over
-``ns`` sensor states, whose own dynamics are random walks and constants),
-so the accumulated transition ``[[X, Y], [0, I]]`` and noise are updated
-blockwise.
+The transition of a step is ``[[A, B], [0, D]]`` (9 navigation states over
+``ns`` sensor states, whose own dynamics are random walks, constants and
+first-order Gauss-Markov processes: ``D`` diagonal, ``exp(-T/tau)`` for the
+latter and 1 for the others), so the accumulated transition
+``[[X, Y], [0, D_acc]]`` and noise are updated blockwise.
 """
 
 from __future__ import annotations
@@ -50,12 +51,15 @@ from flexobs.models.earth import K as _K
 from flexobs.models.earth import M as _M
 
 # layout vector: start of each sensor block in the full state, -1 when absent
-L_BG, L_BA, L_BETA, L_SG, L_SA, L_G = range(6)
+L_BG, L_BA, L_BETA, L_SG, L_SA, L_G, L_MG, L_MA, L_XG, L_XA = range(10)
 # noise vector
 N_ARW2, N_VRW2, N_GAP_RATE2, N_GAP_ACCEL2, N_H = range(5)
 # beta_<acceleration axis i><sensing axis j> in BETA_NAMES order
 _BETA_I = (0, 0, 1, 1, 2, 2)
 _BETA_J = (1, 2, 0, 2, 0, 1)
+# misalignment M[j, i] (sensor j, body axis i) in state order _xy, _xz, _yx, _yz, _zx, _zy
+_MIS_J = (0, 0, 1, 1, 2, 2)
+_MIS_I = (1, 2, 0, 2, 0, 1)
 
 
 @numba.njit(cache=True)
@@ -168,9 +172,11 @@ def propagate(
     gap: np.ndarray,
     noise: np.ndarray,
     q_sensor: np.ndarray,
+    decay: np.ndarray,
     layout: np.ndarray,
     X: np.ndarray,
     Y: np.ndarray,
+    dacc: np.ndarray,
     Qnn: np.ndarray,
     Qns: np.ndarray,
     qss: np.ndarray,
@@ -199,12 +205,16 @@ def propagate(
         ARW^2 (rad^2/s), VRW^2 ((m/s)^2/s), gap rate and acceleration
         variances ((rad/s)^2, (m/s^2)^2) and the IMU sample interval (s).
     q_sensor : ndarray, shape (ns,)
-        Random-walk PSD of each sensor state (zero for constants), unit^2/s.
-    layout : ndarray of int, shape (6,)
+        Driving-noise PSD of each sensor state (zero for constants), unit^2/s.
+    decay : ndarray, shape (ns,)
+        Per-step transition of each sensor state: ``exp(-T/tau)`` for a
+        Gauss-Markov state, 1 for the others.
+    layout : ndarray of int, shape (10,)
         Start index of gyro bias, accel bias, beta, gyro and accel scale
-        factor and gyro g-sensitivity, -1 when not carried.
-    X, Y : ndarray, shapes (9, 9), (9, ns)
-        In/out: the accumulated transition ``[[X, Y], [0, I]]``.
+        factor, gyro g-sensitivity, gyro and accel misalignment and the
+        Gauss-Markov parts of the gyro and accel biases, -1 when not carried.
+    X, Y, dacc : ndarray, shapes (9, 9), (9, ns), (ns,)
+        In/out: the accumulated transition ``[[X, Y], [0, diag(dacc)]]``.
     Qnn, Qns, qss : ndarray, shapes (9, 9), (9, ns), (ns,)
         In/out: the accumulated process noise (its sensor block is diagonal).
     P0 : ndarray, shape (9 + ns, 9 + ns)
@@ -253,6 +263,8 @@ def propagate(
     usum = np.empty(3)
     i_bg, i_ba, i_beta = layout[L_BG] - 9, layout[L_BA] - 9, layout[L_BETA] - 9
     i_sg, i_sa, i_G = layout[L_SG] - 9, layout[L_SA] - 9, layout[L_G] - 9
+    i_mg, i_ma = layout[L_MG] - 9, layout[L_MA] - 9
+    i_xg, i_xa = layout[L_XG] - 9, layout[L_XA] - 9
     h_imu = noise[N_H]
 
     for k in range(m):
@@ -409,6 +421,8 @@ def propagate(
             for r in range(3):
                 for c in range(3):
                     Bmat[r, i_bg + c] = Mth[r, c] * T
+                    if i_xg >= 0:  # the Gauss-Markov part adds to the bias
+                        Bmat[r, i_xg + c] = Mth[r, c] * T
         if i_beta >= 0:
             for b in range(6):
                 for r in range(3):
@@ -417,6 +431,11 @@ def propagate(
             for c in range(3):
                 for r in range(3):
                     Bmat[r, i_sg + c] = Mth[r, c] * phi[k, c]
+        if i_mg >= 0:
+            # gyro j senses M[j, i] of the rotation about body axis i
+            for b in range(6):
+                for r in range(3):
+                    Bmat[r, i_mg + b] = Mth[r, _MIS_J[b]] * phi[k, _MIS_I[b]]
         # the sum of the velocity samples in their own axes, J_l(phi)^-1 dv_b to first order
         _cross(ph_, dv_b[k], tmp)
         for a in range(3):
@@ -435,6 +454,9 @@ def propagate(
                         s1 += Mv[r, j] * Jl[j, c]
                     Bmat[3 + r, i_ba + c] = s1 * T
                     Bmat[6 + r, i_ba + c] = -C[r, c] * 0.5 * T * T
+                    if i_xa >= 0:
+                        Bmat[3 + r, i_xa + c] = s1 * T
+                        Bmat[6 + r, i_xa + c] = -C[r, c] * 0.5 * T * T
         if i_sa >= 0:
             # the scale factor acts on each sample in its own axes, integrated as the body
             # turns (C J_l)
@@ -446,6 +468,17 @@ def propagate(
                         s1 += Mv[r, j] * Jl[j, c]
                     Bmat[3 + r, i_sa + c] = s1 * u_c
                     Bmat[6 + r, i_sa + c] = -C[r, c] * dp_b[k, c]
+        if i_ma >= 0:
+            # accelerometer j senses M[j, i] of the specific force along body axis i
+            for b in range(6):
+                jj, ii = _MIS_J[b], _MIS_I[b]
+                u_i = usum[ii]
+                for r in range(3):
+                    s1 = 0.0
+                    for j in range(3):
+                        s1 += Mv[r, j] * Jl[j, jj]
+                    Bmat[3 + r, i_ma + b] = s1 * u_i
+                    Bmat[6 + r, i_ma + b] = -C[r, jj] * dp_b[k, ii]
 
         # --- accumulate: Phi <- Phi_k Phi,  Q <- Phi_k Q Phi_k' + Q_k ----------------------
         for r in range(9):
@@ -455,7 +488,7 @@ def propagate(
                     s1 += Amat[r, j] * X[j, c]
                 Xn[r, c] = s1
             for c in range(ns):
-                s1 = Bmat[r, c]
+                s1 = Bmat[r, c] * dacc[c]
                 for j in range(9):
                     s1 += Amat[r, j] * Y[j, c]
                 Yn[r, c] = s1
@@ -485,9 +518,16 @@ def propagate(
             for c in range(9):
                 Qnn[r, c] = Xn[r, c]
             for c in range(ns):
-                Qns[r, c] = U[r, c] + V[r, c]
+                Qns[r, c] = (U[r, c] + V[r, c]) * decay[c]
         for c in range(ns):
-            qss[c] += q_sensor[c] * T
+            dc = decay[c]
+            if dc < 1.0:
+                # exact discrete Gauss-Markov noise: sigma^2 (1 - d^2), sigma^2 = q tau / 2
+                qk = q_sensor[c] * T * (1.0 - dc * dc) / (-2.0 * math.log(dc))
+            else:
+                qk = q_sensor[c] * T
+            qss[c] = qss[c] * dc * dc + qk
+            dacc[c] *= dc
         g_rate = gap[k] * noise[N_GAP_RATE2] * h_imu * h_imu
         g_acc = gap[k] * noise[N_GAP_ACCEL2] * h_imu * h_imu
         for a in range(3):

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flexobs.errors import DataError
@@ -22,6 +23,8 @@ from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
 from flexobs.tomlconfig import read_toml, validate
+
+FloatArray = NDArray[np.float64]
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -37,7 +40,8 @@ class FilterSection(_Model):
     nav_rate_hz: Annotated[float, Field(gt=0.0, le=2000.0)] = 100.0
     coning: str = "one-plus-previous"
     epoch_interval_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
-    states: tuple[str, ...] = ("beta",)
+    states: tuple[str, ...] | None = None
+    """Optional state blocks; ``None``: :func:`default_states` for the data set's grade."""
 
     @field_validator("coning")
     @classmethod
@@ -50,7 +54,9 @@ class FilterSection(_Model):
 
     @field_validator("states")
     @classmethod
-    def _states(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+    def _states(cls, v: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        if v is None:
+            return v
         for s in v:
             if s not in OPTIONAL:
                 raise ValueError(
@@ -74,7 +80,9 @@ class NoiseSection(_Model):
     accel_bias_correlation_time_s: Pos | None = None
     beta_arcsec_per_g: NonNeg = 1.0
     gyro_scale_factor_ppm: NonNeg | None = None
+    gyro_misalignment_arcsec: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
+    accel_misalignment_arcsec: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
 
 
@@ -134,9 +142,6 @@ class EskfConfig(_Model):
             raise ValueError("filter.epoch_interval_s is shorter than one navigation interval")
         return self
 
-    def layout(self) -> StateLayout:
-        return StateLayout(self.filter.states)
-
 
 def load_config(path: str | None, overrides: Mapping[str, Any] | None = None) -> EskfConfig:
     """The configuration from a TOML file (or the defaults) with ``--set`` overrides."""
@@ -162,7 +167,10 @@ class FilterModel:
     prior_sigma : ndarray, shape (n - 9,)
         Prior 1-sigma of the sensor states.
     random_walk : ndarray, shape (n - 9,)
-        Random-walk PSD of the sensor states, unit^2/s (biases; zero for constants).
+        Driving-noise PSD of the sensor states, unit^2/s (zero for constants).
+    correlation_time : ndarray, shape (n - 9,)
+        Correlation time of each sensor state, s: finite for the Gauss-Markov
+        blocks, infinite for constants and random walks.
     """
 
     layout: StateLayout
@@ -170,6 +178,20 @@ class FilterModel:
     vrw: float
     prior_sigma: Any
     random_walk: Any
+    correlation_time: Any
+
+    def decay(self, dt: float) -> FloatArray:
+        """Transition of each sensor state over ``dt`` s, shape (n - 9,)."""
+        out: FloatArray = np.exp(-dt / np.asarray(self.correlation_time, dtype=float))
+        return out
+
+    def markov_times(self) -> tuple[float, float]:
+        """Correlation times of the gyro and accel Gauss-Markov blocks (inf when not carried)."""
+        L, tau = self.layout, np.asarray(self.correlation_time, dtype=float)
+        return tuple(  # type: ignore[return-value]
+            float(tau[L.start(b) - 9]) if L.has(b) else math.inf
+            for b in ("gyro_bias_gm", "accel_bias_gm")
+        )
 
 
 def _pick(value: float | None, grade: Mapping[str, Any], key: str, scale: float) -> float:
@@ -186,63 +208,89 @@ def _pick(value: float | None, grade: Mapping[str, Any], key: str, scale: float)
     return out
 
 
+def default_states(sigmas: Mapping[str, float]) -> tuple[str, ...]:
+    """The state blocks a filter carries by default: ``beta`` and every error the grade states.
+
+    ``sigmas`` holds the resolved 1-sigma of each optional block (the
+    configured value, else the data set's sensor grade). A sensor error that
+    the filter neither estimates nor budgets biases the states it resembles
+    (``docs/estimation.md``, "Every error of the grade"), so each block whose
+    1-sigma is non-zero is carried.
+    """
+    return ("beta", *(b for b in OPTIONAL if b != "beta" and sigmas.get(b, 0.0) > 0.0))
+
+
 def resolve_model(config: EskfConfig, grade: Mapping[str, Any]) -> FilterModel:
     """Resolve the noise of ``config`` against a data set's sensor grade (``imu_model``)."""
     n = config.noise
-    layout = config.layout()
     arw = _pick(n.gyro_arw_deg_per_sqrt_hr, grade, "gyro_arw", units.DEG_PER_SQRT_HR)
     vrw = _pick(n.accel_vrw_micro_g_per_sqrt_hz, grade, "accel_vrw", units.MICRO_G_PER_SQRT_HZ)
 
     def bias(
         sensor: str, scale: float, sigma: float | None, inst: float | None, tau: float | None
-    ) -> tuple[float, float]:
+    ) -> tuple[float, float, float]:
         s = _pick(sigma, grade, f"{sensor}_bias_sigma", scale)
         i = _pick(inst, grade, f"{sensor}_bias_instability", scale)
         t = _pick(tau, grade, f"{sensor}_bias_correlation_time", 1.0)
-        # constant plus Gauss-Markov, carried as one random walk: exact growth for t << tau
-        return math.hypot(s, i), (2.0 * i * i / t if i > 0.0 and t > 0.0 else 0.0)
+        return s, (i if t > 0.0 else 0.0), t
 
-    g_sig, g_rw = bias(
+    g_s, g_i, g_t = bias(
         "gyro",
         units.DEG_PER_HR,
         n.gyro_bias_deg_per_hr,
         n.gyro_bias_instability_deg_per_hr,
         n.gyro_bias_correlation_time_s,
     )
-    a_sig, a_rw = bias(
+    a_s, a_i, a_t = bias(
         "accel",
         units.MICRO_G,
         n.accel_bias_micro_g,
         n.accel_bias_instability_micro_g,
         n.accel_bias_correlation_time_s,
     )
-    per_block = {
-        "gyro_bias": (g_sig, g_rw),
-        "accel_bias": (a_sig, a_rw),
-        "beta": (n.beta_arcsec_per_g * units.ARCSEC_PER_G, 0.0),
-        "gyro_scale_factor": (
-            _pick(n.gyro_scale_factor_ppm, grade, "gyro_scale_factor_sigma", units.PPM),
-            0.0,
+    sigmas = {
+        "gyro_bias_gm": g_i,
+        "accel_bias_gm": a_i,
+        "beta": n.beta_arcsec_per_g * units.ARCSEC_PER_G,
+        "gyro_scale_factor": _pick(
+            n.gyro_scale_factor_ppm, grade, "gyro_scale_factor_sigma", units.PPM
         ),
-        "accel_scale_factor": (
-            _pick(n.accel_scale_factor_ppm, grade, "accel_scale_factor_sigma", units.PPM),
-            0.0,
+        "gyro_misalignment": _pick(
+            n.gyro_misalignment_arcsec, grade, "gyro_misalignment_sigma", units.ARCSEC
         ),
-        "gyro_g_sensitivity": (
-            _pick(
-                n.gyro_g_sensitivity_deg_per_hr_per_g,
-                grade,
-                "gyro_g_sensitivity_sigma",
-                units.DEG_PER_HR / units.G0,
-            ),
-            0.0,
+        "accel_scale_factor": _pick(
+            n.accel_scale_factor_ppm, grade, "accel_scale_factor_sigma", units.PPM
+        ),
+        "accel_misalignment": _pick(
+            n.accel_misalignment_arcsec, grade, "accel_misalignment_sigma", units.ARCSEC
+        ),
+        "gyro_g_sensitivity": _pick(
+            n.gyro_g_sensitivity_deg_per_hr_per_g,
+            grade,
+            "gyro_g_sensitivity_sigma",
+            units.DEG_PER_HR / units.G0,
         ),
     }
-    sigma, rw = [], []
+    states = config.filter.states
+    layout = StateLayout(default_states(sigmas) if states is None else states)
+    inf = math.inf
+    # (1-sigma, driving PSD, correlation time) per block
+    per_block: dict[str, tuple[float, float, float]] = {b: (v, 0.0, inf) for b, v in sigmas.items()}
+    for name, (s, i, t) in (("gyro", (g_s, g_i, g_t)), ("accel", (a_s, a_i, a_t))):
+        if layout.has(f"{name}_bias_gm"):
+            # the turn-on constant and the exact first-order Gauss-Markov process apart
+            per_block[f"{name}_bias"] = (s, 0.0, inf)
+            per_block[f"{name}_bias_gm"] = (i, 2.0 * i * i / t, t)
+        else:
+            # both carried as one random walk: the Gauss-Markov growth for t << tau,
+            # more than it over longer runs
+            per_block[f"{name}_bias"] = (math.hypot(s, i), 2.0 * i * i / t if i > 0.0 else 0.0, inf)
+    sigma, rw, tau = [], [], []
     for b in layout.blocks[3:]:
-        s, q = per_block[b.name]
-        sigma += [s] * b.size
-        rw += [q] * b.size
+        s_, q_, t_ = per_block[b.name]
+        sigma += [s_] * b.size
+        rw += [q_] * b.size
+        tau += [t_] * b.size
     prior = np.array(sigma)
     if np.any(prior <= 0.0):
         name = layout.names[9 + int(np.argmax(prior <= 0.0))]
@@ -251,4 +299,4 @@ def resolve_model(config: EskfConfig, grade: Mapping[str, Any]) -> FilterModel:
             "[noise] or drop the state block",
             field=name,
         )
-    return FilterModel(layout, arw, vrw, prior, np.array(rw))
+    return FilterModel(layout, arw, vrw, prior, np.array(rw), np.array(tau))

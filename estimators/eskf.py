@@ -390,6 +390,8 @@ class Eskf:
         self.x = np.zeros(n)
         self.noise = noise_vector(model.arw, model.vrw, h)
         self.q_sensor = np.asarray(model.random_walk, dtype=float)
+        self.decay = model.decay(T)
+        self.markov_times = model.markov_times()
         self.previous: tuple[FloatArray, FloatArray] | None = None
         self.mean_rate = np.zeros(3)
         self.vibration_var = np.zeros(3)
@@ -419,7 +421,10 @@ class Eskf:
             q_sensor=self.q_sensor,
             layout=self.layout,
             P0=self.P,
+            decay=self.decay,
         )
+        # the expectation of a Gauss-Markov bias decays between updates
+        self.sensors.decay(m * self.T, *self.markov_times)
         out_nav, out_sig, Phi, Q = st.nav, st.sigma, st.Phi, st.Q
         inc = c.increments
         self.x, self.P = kf_predict(self.x, self.P, Phi, Q)
@@ -516,7 +521,8 @@ def _measurement(
     if name == "zero_velocity":
         z = src.zero_velocity
         assert z is not None
-        return meas.zero_velocity(L, nav, t, float(z.sigma[row]))
+        v = None if z.velocity is None else z.velocity[row]
+        return meas.zero_velocity(L, nav, t, float(z.sigma[row]), v)
     f = src.fixed_position
     assert f is not None
     return meas.fixed_position(L, earth, nav, t, f.position[row], float(f.sigma[row]))

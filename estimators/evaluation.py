@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexobs.datasets.data import Truth
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.state import OFF_DIAGONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
 from flexobs.models.flexure import BETA_NAMES
@@ -106,6 +106,11 @@ def true_parameters(layout: StateLayout, truth_parameters: Mapping[str, Any]) ->
         for b in layout.blocks[3:]:
             if b.name == "beta":
                 out += [float(tp[f"flexure_{n}"]) for n in BETA_NAMES]
+            elif b.name in ("gyro_bias_gm", "accel_bias_gm"):
+                out += [0.0, 0.0, 0.0]  # known only as a trajectory: true_parameters_at
+            elif b.name in ("gyro_misalignment", "accel_misalignment"):
+                m = np.asarray(tp[b.name], dtype=float)
+                out += [float(m[j, i]) for j, i in OFF_DIAGONAL]
             elif b.name == "gyro_g_sensitivity":
                 out += list(np.asarray(tp["gyro_g_sensitivity"], dtype=float).reshape(-1))
             else:
@@ -113,6 +118,40 @@ def true_parameters(layout: StateLayout, truth_parameters: Mapping[str, Any]) ->
     except KeyError:
         return None
     return np.array(out)
+
+
+def true_parameters_at(
+    layout: StateLayout, truth_parameters: Mapping[str, Any], truth: Truth | None, t: FloatArray
+) -> FloatArray | None:
+    """The true sensor states at times ``t`` (SI, shape (K, n - 9)), else None.
+
+    Where the truth records the total biases (turn-on plus the Gauss-Markov
+    part), they are interpolated linearly to ``t``: the bias blocks take the
+    total, or, when the filter carries the Gauss-Markov blocks, those take the
+    total less the turn-on constant. Elsewhere, and for every other block, the
+    constant values of :func:`true_parameters`.
+    """
+    const = true_parameters(layout, truth_parameters)
+    if const is None:
+        return None
+    t = np.asarray(t, dtype=float)
+    out = np.tile(const, (t.size, 1))
+    if truth is None:
+        return out
+    for name in ("gyro_bias", "accel_bias"):
+        values = getattr(truth, name)
+        if values is None or not layout.has(name):
+            continue
+        total = np.stack([np.interp(t, truth.t, values[:, a]) for a in range(3)], axis=1)
+        markov = f"{name}_gm"
+        k = layout.slice(markov if layout.has(markov) else name)
+        cols = slice(k.start - 9, k.stop - 9)
+        if layout.has(markov):
+            turn_on = np.asarray(truth_parameters[name], dtype=float)
+            out[:, cols] = total - turn_on
+        else:
+            out[:, cols] = total
+    return out
 
 
 def parameter_table(

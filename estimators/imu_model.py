@@ -8,12 +8,14 @@ is deliberately wrong.
 Measurement model of one IMU sample (``h`` the sample interval):
 
 .. math::
-    \Delta\theta_m &= (I + \mathrm{diag}\,s_g)(\Delta\theta + \Delta\Phi\,B)
-      + b_g h + G\,\Delta v \\
-    \Delta v_m &= (I + \mathrm{diag}\,s_a)\,\Delta v + b_a h
+    \Delta\theta_m &= (I + \mathrm{diag}\,s_g + M_g)(\Delta\theta + \Delta\Phi\,B)
+      + (b_g + x_g) h + G\,\Delta v \\
+    \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,\Delta v + (b_a + x_a) h
 
-with ``Delta Phi_i = integral of f_i w_i`` over the sample and ``B[i, j] =
-beta_ij`` (eqs. 25-26, ``physics.md``). The kHz stage inverts it with the
+with ``Delta Phi_i = integral of f_i w_i`` over the sample, ``B[i, j] =
+beta_ij`` (eqs. 25-26) and the misalignments ``M[j, i]`` (zero diagonal: the
+part of body axis ``i`` that sensor ``j`` senses); ``b`` are the turn-on biases and
+``x`` their first-order Gauss-Markov parts where carried. The kHz stage inverts it with the
 current estimates, sample by sample, and forms ``Delta Phi`` from the
 measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
 the product over each sample, not the product of means over a navigation
@@ -22,12 +24,13 @@ interval, which would lose the rectified part.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.state import OFF_DIAGONAL, StateLayout
 from flexobs.models.flexure import BETA_NAMES, FlexureCoefficients
 from flexobs.models.strapdown import NavigationIncrements, navigation_increments
 
@@ -42,6 +45,10 @@ _BETA_ROWS, _BETA_COLS = (
 )
 
 
+_OFF_ROWS, _OFF_COLS = (np.array(x) for x in zip(*OFF_DIAGONAL, strict=True))
+_MATRIX_BLOCKS = ("gyro_misalignment", "accel_misalignment")
+
+
 def _z3() -> FloatArray:
     return np.zeros(3)
 
@@ -54,19 +61,31 @@ def _z33() -> FloatArray:
 class SensorEstimates:
     """Current estimates of the sensor parameters a filter carries, SI.
 
-    ``beta`` is ``B[i, j] = beta_ij``; ``gyro_g_sensitivity`` is ``G[j, i]``.
+    ``beta`` is ``B[i, j] = beta_ij``; ``gyro_g_sensitivity`` is ``G[j, i]``; the
+    misalignments are ``M[j, i]`` with a zero diagonal.
     """
 
     gyro_bias: FloatArray = field(default_factory=_z3)
     accel_bias: FloatArray = field(default_factory=_z3)
+    gyro_bias_gm: FloatArray = field(default_factory=_z3)
+    accel_bias_gm: FloatArray = field(default_factory=_z3)
     beta: FloatArray = field(default_factory=_z33)
     gyro_scale_factor: FloatArray = field(default_factory=_z3)
+    gyro_misalignment: FloatArray = field(default_factory=_z33)
     accel_scale_factor: FloatArray = field(default_factory=_z3)
+    accel_misalignment: FloatArray = field(default_factory=_z33)
     gyro_g_sensitivity: FloatArray = field(default_factory=_z33)
 
     def copy(self) -> SensorEstimates:
         """An independent copy (its arrays are not shared)."""
         return SensorEstimates(**{k: np.array(v) for k, v in vars(self).items()})
+
+    def decay(self, dt: float, gyro_tau: float, accel_tau: float) -> None:
+        """Carry the Gauss-Markov parts forward by ``dt`` s: their expectation decays."""
+        if math.isfinite(gyro_tau):
+            self.gyro_bias_gm = self.gyro_bias_gm * math.exp(-dt / gyro_tau)
+        if math.isfinite(accel_tau):
+            self.accel_bias_gm = self.accel_bias_gm * math.exp(-dt / accel_tau)
 
     def vector(self, layout: StateLayout) -> FloatArray:
         """The sensor part of a state vector in ``layout`` order, shape (size - 9,)."""
@@ -83,6 +102,9 @@ class SensorEstimates:
     def _get(self, name: str) -> FloatArray:
         if name == "beta":
             return self.beta[_BETA_ROWS, _BETA_COLS]
+        if name in _MATRIX_BLOCKS:
+            out: FloatArray = getattr(self, name)[_OFF_ROWS, _OFF_COLS]
+            return out
         value: FloatArray = getattr(self, name)
         return value.reshape(-1).copy()
 
@@ -91,6 +113,10 @@ class SensorEstimates:
             beta = np.zeros((3, 3))
             beta[_BETA_ROWS, _BETA_COLS] = values
             self.beta = beta
+        elif name in _MATRIX_BLOCKS:
+            m = np.zeros((3, 3))
+            m[_OFF_ROWS, _OFF_COLS] = values
+            setattr(self, name, m)
         elif name == "gyro_g_sensitivity":
             self.gyro_g_sensitivity = np.asarray(values, dtype=float).reshape(3, 3)
         else:
@@ -139,12 +165,20 @@ def compensate(
     Compensated
     """
     dphi = dv * dtheta / h
-    d = dtheta - est.gyro_bias * h - dv @ est.gyro_g_sensitivity.T
-    d = d / (1.0 + est.gyro_scale_factor) - dphi @ est.beta
-    u = (dv - est.accel_bias * h) / (1.0 + est.accel_scale_factor)
+    d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
+    d = d @ _inverse_gain(est.gyro_scale_factor, est.gyro_misalignment).T - dphi @ est.beta
+    u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ _inverse_gain(
+        est.accel_scale_factor, est.accel_misalignment
+    ).T
     inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
     m = d.shape[0] // samples
     reg = dphi.reshape(m, samples, 3).sum(axis=1)
     return Compensated(
         NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
     )
+
+
+def _inverse_gain(scale_factor: FloatArray, misalignment: FloatArray) -> FloatArray:
+    """``(I + diag(s) + M)^-1``, shape (3, 3)."""
+    gain = np.eye(3) + np.diag(scale_factor) + misalignment
+    return np.asarray(np.linalg.inv(gain), dtype=np.float64)

@@ -11,7 +11,8 @@ minus predicted*; with the error convention of :mod:`flexobs.estimators.state`
   ``y = dr + dt dv - [(C l) x] dth``, in north-east-down metres;
 - GNSS velocity of the antenna: ``y = dv - [(C (w_nb x l)) x] dth``;
 - attitude reference ``C_ref = C exp([nu_b x])``: ``y = log(C_ref C_hat^T) = dth + C nu_b``;
-- zero velocity: ``y = -v_hat = dv``; fixed position: ``y = dr``.
+- zero velocity: ``y = v_m - v_hat = dv`` (``v_m`` the measured velocity, zero if not
+  given); fixed position: ``y = dr``.
 """
 
 from __future__ import annotations
@@ -132,9 +133,16 @@ def attitude(
     return Measurement("attitude", t, y, H, (C * np.square(sigma_b)) @ C.T)
 
 
-def zero_velocity(layout: StateLayout, nav: NavPoint, t: float, sigma: float) -> Measurement:
-    """A zero-velocity update (1-sigma m/s)."""
-    y = -(nav.v_n + nav.a_n * (t - nav.t))
+def zero_velocity(
+    layout: StateLayout,
+    nav: NavPoint,
+    t: float,
+    sigma: float,
+    velocity: FloatArray | None = None,
+) -> Measurement:
+    """A zero-velocity update (1-sigma m/s), of a measured ``velocity`` (NED m/s) if given."""
+    measured = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
+    y = measured - (nav.v_n + nav.a_n * (t - nav.t))
     H = _H(layout, 3)
     H[:, layout.slice("velocity")] = np.eye(3)
     return Measurement("zero_velocity", t, y, H, np.eye(3) * sigma**2)

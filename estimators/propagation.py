@@ -27,6 +27,10 @@ _SENSOR_BLOCKS = (
     "gyro_scale_factor",
     "accel_scale_factor",
     "gyro_g_sensitivity",
+    "gyro_misalignment",
+    "accel_misalignment",
+    "gyro_bias_gm",
+    "accel_bias_gm",
 )
 
 
@@ -89,21 +93,28 @@ def propagate(
     q_sensor: FloatArray,
     layout: StateLayout,
     P0: FloatArray,
+    decay: FloatArray | None = None,
 ) -> Stretch:
-    """Advance ``nav`` (in place, shape (14,), see the kernel) over the stretch ``c``."""
+    """Advance ``nav`` (in place, shape (14,), see the kernel) over the stretch ``c``.
+
+    ``decay`` (n - 9,) is the per-step transition of each sensor state
+    (``exp(-T/tau)`` for Gauss-Markov states; default 1, constants and random walks).
+    """
     m = c.regressor.shape[0]
     n = layout.size
     ns = n - 9
-    X, Y = np.eye(9), np.zeros((9, ns))
+    d = np.ones(ns) if decay is None else np.ascontiguousarray(decay, dtype=float)
+    X, Y, dacc = np.eye(9), np.zeros((9, ns)), np.ones(ns)
     Qnn, Qns, qss = np.zeros((9, 9)), np.zeros((9, ns)), np.zeros(ns)
     out_nav, out_sig = np.empty((m, 10)), np.empty((m, 9))
     inc = c.increments
     _kernel.propagate(
         flat, gravity, T, nav, inc.phi, inc.dv_b, inc.dp_b, c.regressor, gap, noise,
-        q_sensor, layout_vector(layout), X, Y, Qnn, Qns, qss, P0, out_nav, out_sig,
+        q_sensor, d, layout_vector(layout), X, Y, dacc, Qnn, Qns, qss, P0, out_nav, out_sig,
     )  # fmt: skip
     Phi = np.eye(n)
     Phi[:9, :9], Phi[:9, 9:] = X, Y
+    Phi[9:, 9:] = np.diag(dacc)
     Q = np.zeros((n, n))
     Q[:9, :9], Q[:9, 9:], Q[9:, :9] = Qnn, Qns, Qns.T
     Q[9:, 9:] = np.diag(qss)

@@ -63,6 +63,14 @@ def _triad(name: str, axes: Sequence[str], unit: str, scale: float) -> Block:
     return Block(name, tuple(f"{name}_{a}" for a in axes), unit, scale)
 
 
+OFF_DIAGONAL: Final = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
+"""``(sensor j, body axis i)`` of each misalignment component in state order (``_xy`` ...)."""
+
+
+def _pairs(name: str, unit: str, scale: float) -> Block:
+    return Block(name, tuple(f"{name}_{_XYZ[j]}{_XYZ[i]}" for j, i in OFF_DIAGONAL), unit, scale)
+
+
 BLOCKS: Final = {
     b.name: b
     for b in (
@@ -71,9 +79,13 @@ BLOCKS: Final = {
         _triad("position", _NED, "m", 1.0),
         _triad("gyro_bias", _XYZ, "deg/hr", units.DEG_PER_HR),
         _triad("accel_bias", _XYZ, "micro-g", units.MICRO_G),
+        _triad("gyro_bias_gm", _XYZ, "deg/hr", units.DEG_PER_HR),
+        _triad("accel_bias_gm", _XYZ, "micro-g", units.MICRO_G),
         Block("beta", BETA_NAMES, "arcsec/g", units.ARCSEC_PER_G),
         _triad("gyro_scale_factor", _XYZ, "ppm", units.PPM),
+        _pairs("gyro_misalignment", "arcsec", units.ARCSEC),
         _triad("accel_scale_factor", _XYZ, "ppm", units.PPM),
+        _pairs("accel_misalignment", "arcsec", units.ARCSEC),
         Block(
             "gyro_g_sensitivity",
             tuple(f"gyro_g_sensitivity_{j}{i}" for j in _XYZ for i in _XYZ),
@@ -90,9 +102,25 @@ NAVIGATION: Final = ("attitude", "velocity", "position")
 BASE: Final = (*NAVIGATION, "gyro_bias", "accel_bias")
 """The classical 15-state error model."""
 
-OPTIONAL: Final = ("beta", "gyro_scale_factor", "accel_scale_factor", "gyro_g_sensitivity")
+OPTIONAL: Final = (
+    "gyro_bias_gm",
+    "accel_bias_gm",
+    "beta",
+    "gyro_scale_factor",
+    "gyro_misalignment",
+    "accel_scale_factor",
+    "accel_misalignment",
+    "gyro_g_sensitivity",
+)
 """Blocks selected by configuration. ``gyro_g_sensitivity`` is ``G[j, i]``, the bias of
-gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes (``physics.md``)."""
+gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes. The misalignment
+blocks are ``M[j, i]`` (``_ji``), the part of body axis ``i`` that sensor ``j`` senses:
+misalignment and non-orthogonality of the triad together (six per triad). The
+``_gm`` blocks are the first-order Gauss-Markov parts of the biases; with them the
+``gyro_bias`` and ``accel_bias`` blocks are the turn-on constants alone."""
+
+MARKOV: Final = {"gyro_bias_gm": "gyro_bias", "accel_bias_gm": "accel_bias"}
+"""Gauss-Markov blocks and the bias each adds to."""
 
 
 class StateLayout:

@@ -20,6 +20,7 @@ from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf
 from flexobs.estimators.rts import rts_smooth
+from flexobs.estimators.state import StateLayout
 from flexobs.experiments.results import ResultFile
 
 
@@ -37,6 +38,13 @@ def _gnss_residual_rms(result: EskfResult) -> float | None:
     if inn is None or inn["t"].size == 0:
         return None
     return float(np.sqrt(np.mean(np.sum(inn["residual"] ** 2, axis=1))))
+
+
+def _resolved_config(config: EskfConfig, layout: StateLayout) -> dict[str, Any]:
+    """The configuration as run: the state blocks the grade chose written out."""
+    out: dict[str, Any] = config.model_dump(mode="json")
+    out["filter"]["states"] = list(layout.optional)
+    return out
 
 
 def estimate(
@@ -98,7 +106,10 @@ def estimate(
         metrics["rms_gnss_position_residual_m"] = gnss_rms
     params, sigmas = result.final_parameters(smoothed=result.smoothed is not None)
     table = ev.parameter_table(L, params, sigmas)
-    true = ev.true_parameters(L, info.truth_parameters)
+    # the parameters are reported at the end of the filter run (the start of the smoothed one)
+    t_par = result.smoothed["t"][0] if result.smoothed is not None else result.epoch_t[-1]
+    at = ev.true_parameters_at(L, info.truth_parameters, truth, np.array([t_par]))
+    true = None if at is None else at[0]
     if true is not None:
         scale = L.user_scale()[9:]
         for row, value, s in zip(table.values(), true, scale, strict=True):
@@ -128,7 +139,7 @@ def estimate(
             "state_units": list(L.units()),
             "state_scale": [float(x) for x in L.user_scale()],
             "counts": result.counts,
-            "config": config.model_dump(mode="json"),
+            "config": _resolved_config(config, L),
             "dataset": {
                 "path": os.fspath(data),
                 "scenario": info.scenario_name,

@@ -885,6 +885,7 @@ def _corrupt_samples(
     rng_vrw: np.random.Generator,
     out_dtheta: FloatArray,
     out_dv: FloatArray,
+    out_bias: FloatArray,
 ) -> None:
     """The model of the module docstring over one chunk, sample by sample.
 
@@ -896,7 +897,8 @@ def _corrupt_samples(
     quantum (zero: none) and ``q_state`` (2, 2, 3) the running input sum and
     pulse count (updated). The generators are drawn from only when their term
     is on, each in sample order, three values a sample: the numbers that
-    ``standard_normal((n, 3))`` gives.
+    ``standard_normal((n, 3))`` gives. ``out_bias`` (n, 2, 3) receives the total
+    bias of each sample, constant plus Gauss-Markov (gyro rad/s, accelerometer m/s^2).
 
     The arithmetic is that of the array form it replaces, operation for
     operation (``x @ E.T`` as ``(x0 E[c, 0] + x1 E[c, 1]) + x2 E[c, 2]``, the
@@ -923,6 +925,7 @@ def _corrupt_samples(
             if gm_on:
                 g = gm_x[0, c]
                 gm_x[0, c] = q * rng_gm.standard_normal() + phi * g
+            out_bias[k, 0, c] = bias[0, c] + g
             xc = xc + ((bias[0, c] + g) + (f0 * G[c, 0] + f1 * G[c, 1] + f2 * G[c, 2])) * h
             if arw > 0.0:
                 xc = xc + arw * rng_arw.standard_normal()
@@ -943,6 +946,7 @@ def _corrupt_samples(
             if gm_on_a:
                 g = gm_x[1, c]
                 gm_x[1, c] = q_a * rng_gm_a.standard_normal() + phi_a * g
+            out_bias[k, 1, c] = bias[1, c] + g
             yc = y[c] + (bias[1, c] + g) * h
             if vrw > 0.0:
                 yc = yc + vrw * rng_vrw.standard_normal()
@@ -1040,6 +1044,9 @@ class ImuCorruptor:
         self._q_state = np.zeros((2, 2, 3))
         self.samples_done = 0
         """Samples processed so far."""
+        self.bias = np.zeros((0, 2, 3))
+        """Total bias (turn-on plus Gauss-Markov) of each sample of the last chunk,
+        shape (n, 2, 3): gyro (rad/s) then accelerometer (m/s^2), body axes."""
 
     def apply(
         self, dtheta: ArrayLike, dv: ArrayLike, dphi: ArrayLike
@@ -1074,11 +1081,13 @@ class ImuCorruptor:
             )
         h = self.h
         if n == 0:
+            self.bias = np.zeros((0, 2, 3))
             return dtheta.copy(), dv.copy()
         gyro_gm, accel_gm = self._gyro_gm, self._accel_gm
         gm_x = np.stack([gyro_gm.x, accel_gm.x])
         dtheta_meas = np.empty((n, 3))
         dv_meas = np.empty((n, 3))
+        bias = np.empty((n, 2, 3))
         _corrupt_kernel()(
             dtheta,
             dv,
@@ -1097,7 +1106,9 @@ class ImuCorruptor:
             self._vrw_rng,
             dtheta_meas,
             dv_meas,
+            bias,
         )
+        self.bias = bias
         gyro_gm.x, accel_gm.x = gm_x[0], gm_x[1]
         self.samples_done += n
         return dtheta_meas, dv_meas

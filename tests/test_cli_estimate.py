@@ -59,7 +59,16 @@ def test_estimate_writes_a_result_and_a_json_summary(
     assert m["smoothed"]["rms_tilt_error_arcsec"] < m["filter"]["rms_tilt_error_arcsec"] * 1.5
     r = read_result(result)
     assert r.attrs["status"] == "ok" and r.attrs["dataset"]["scenario"] == "shaker-sine-dwell"
-    assert r.attrs["config"]["filter"]["states"] == ["beta"]
+    # the blocks the navigation grade calls for, written out as run
+    assert r.attrs["config"]["filter"]["states"] == [
+        "gyro_bias_gm",
+        "accel_bias_gm",
+        "beta",
+        "gyro_scale_factor",
+        "gyro_misalignment",
+        "accel_scale_factor",
+        "accel_misalignment",
+    ]
     assert r.nav["t"].size == 7000 and r.smoothed is not None
     assert set(r.innovations) == {"attitude", "fixed_position", "zero_velocity"}
     # NIS per stream is stored for every innovation

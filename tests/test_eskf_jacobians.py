@@ -45,6 +45,10 @@ SCALE = {
     "gyro_scale_factor": 1e-5,
     "accel_scale_factor": 1e-4,
     "gyro_g_sensitivity": 1e-9,
+    "gyro_misalignment": 1e-5,
+    "accel_misalignment": 1e-4,
+    "gyro_bias_gm": 1e-8,
+    "accel_bias_gm": 1e-4,
 }
 
 
@@ -84,6 +88,14 @@ def _estimates(layout: StateLayout) -> SensorEstimates:
         est.gyro_scale_factor = np.array([5.0, -3.0, 8.0]) * units.PPM
     if layout.has("accel_scale_factor"):
         est.accel_scale_factor = np.array([100.0, -60.0, 40.0]) * units.PPM
+    if layout.has("gyro_bias_gm"):
+        est.gyro_bias_gm = np.array([0.003, 0.002, -0.004]) * units.DEG_PER_HR
+    if layout.has("accel_bias_gm"):
+        est.accel_bias_gm = np.array([-5.0, 4.0, 6.0]) * units.MICRO_G
+    if layout.has("gyro_misalignment"):
+        est.gyro_misalignment = np.array([[0, 4, -2], [3, 0, 5], [-6, 1, 0]]) * units.ARCSEC
+    if layout.has("accel_misalignment"):
+        est.accel_misalignment = np.array([[0, -7, 3], [8, 0, -4], [2, 6, 0]]) * units.ARCSEC
     if layout.has("gyro_g_sensitivity"):
         est.gyro_g_sensitivity = np.arange(9.0).reshape(3, 3) * 1e-3 * units.DEG_PER_HR / units.G0
     return est
@@ -172,10 +184,17 @@ def test_transition_matches_finite_differences(flat: bool, blocks: tuple[str, ..
     # accelerometer errors). The filter treats the interval's error as one error at the
     # end of the interval: exact for biases under a uniform rotation, first order in the
     # interval's rotation (1e-3 rad here) for errors that vary from sample to sample.
-    gyro_side = {"gyro_bias", "beta", "gyro_scale_factor", "gyro_g_sensitivity"}
+    gyro_side = {
+        "gyro_bias",
+        "gyro_bias_gm",
+        "beta",
+        "gyro_scale_factor",
+        "gyro_misalignment",
+        "gyro_g_sensitivity",
+    }
     for b in layout.blocks[3:]:
         rows = slice(0, 3) if b.name in gyro_side else slice(3, 6)
-        exact = b.name in ("gyro_bias", "accel_bias")
+        exact = b.name in ("gyro_bias", "accel_bias", "gyro_bias_gm", "accel_bias_gm")
         for j in range(layout.slice(b.name).start, layout.slice(b.name).stop):
             col, col_fd = Phi[rows, j], Phi_fd[rows, j]
             size = np.abs(col_fd).max()

@@ -93,7 +93,7 @@ def run_one(case: Case, root_seed: int, run: int, folder: str | None = None) -> 
         result.nav_v[idx],
         result.nav_q[idx],
     )
-    true = ev.true_parameters(L, info.truth_parameters)
+    true = ev.true_parameters_at(L, info.truth_parameters, truth, e["t"])
     assert true is not None
     err = np.concatenate(
         [e["attitude"], e["velocity"], e["position"], true - result.epoch_params[e["index"]]],
