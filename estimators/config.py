@@ -164,11 +164,11 @@ class FilterModel:
     layout : StateLayout
     arw, vrw : float
         rad/sqrt(s), (m/s)/sqrt(s).
-    prior_sigma : ndarray, shape (n - 9,)
+    prior_sigma : ndarray, shape (layout.sensor_size,)
         Prior 1-sigma of the sensor states.
-    random_walk : ndarray, shape (n - 9,)
+    random_walk : ndarray, shape (layout.sensor_size,)
         Driving-noise PSD of the sensor states, unit^2/s (zero for constants).
-    correlation_time : ndarray, shape (n - 9,)
+    correlation_time : ndarray, shape (layout.sensor_size,)
         Correlation time of each sensor state, s: finite for the Gauss-Markov
         blocks, infinite for constants and random walks.
     """
@@ -181,7 +181,7 @@ class FilterModel:
     correlation_time: Any
 
     def decay(self, dt: float) -> FloatArray:
-        """Transition of each sensor state over ``dt`` s, shape (n - 9,)."""
+        """Transition of each sensor state over ``dt`` s, shape (layout.sensor_size,)."""
         out: FloatArray = np.exp(-dt / np.asarray(self.correlation_time, dtype=float))
         return out
 
@@ -189,7 +189,7 @@ class FilterModel:
         """Correlation times of the gyro and accel Gauss-Markov blocks (inf when not carried)."""
         L, tau = self.layout, np.asarray(self.correlation_time, dtype=float)
         return tuple(  # type: ignore[return-value]
-            float(tau[L.start(b) - 9]) if L.has(b) else math.inf
+            float(tau[L.start(b) - L.sensors.start]) if L.has(b) else math.inf
             for b in ("gyro_bias_gm", "accel_bias_gm")
         )
 
@@ -286,14 +286,14 @@ def resolve_model(config: EskfConfig, grade: Mapping[str, Any]) -> FilterModel:
             # more than it over longer runs
             per_block[f"{name}_bias"] = (math.hypot(s, i), 2.0 * i * i / t if i > 0.0 else 0.0, inf)
     sigma, rw, tau = [], [], []
-    for b in layout.blocks[3:]:
+    for b in layout.sensor_blocks:
         s_, q_, t_ = per_block[b.name]
         sigma += [s_] * b.size
         rw += [q_] * b.size
         tau += [t_] * b.size
     prior = np.array(sigma)
     if np.any(prior <= 0.0):
-        name = layout.names[9 + int(np.argmax(prior <= 0.0))]
+        name = layout.names[layout.sensors][int(np.argmax(prior <= 0.0))]
         raise DataError(
             "prior sigma is zero (the sensor grade states no such error); set it in "
             "[noise] or drop the state block",

@@ -103,7 +103,7 @@ def true_parameters(layout: StateLayout, truth_parameters: Mapping[str, Any]) ->
     tp = truth_parameters
     out = []
     try:
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             if b.name == "beta":
                 out += [float(tp[f"flexure_{n}"]) for n in BETA_NAMES]
             elif b.name in ("gyro_bias_gm", "accel_bias_gm"):
@@ -123,7 +123,7 @@ def true_parameters(layout: StateLayout, truth_parameters: Mapping[str, Any]) ->
 def true_parameters_at(
     layout: StateLayout, truth_parameters: Mapping[str, Any], truth: Truth | None, t: FloatArray
 ) -> FloatArray | None:
-    """The true sensor states at times ``t`` (SI, shape (K, n - 9)), else None.
+    """The true sensor states at times ``t`` (SI, shape (K, layout.sensor_size)), else None.
 
     Where the truth records the total biases (turn-on plus the Gauss-Markov
     part), they are interpolated linearly to ``t``: the bias blocks take the
@@ -145,7 +145,8 @@ def true_parameters_at(
         total = np.stack([np.interp(t, truth.t, values[:, a]) for a in range(3)], axis=1)
         markov = f"{name}_gm"
         k = layout.slice(markov if layout.has(markov) else name)
-        cols = slice(k.start - 9, k.stop - 9)
+        s0 = layout.sensors.start
+        cols = slice(k.start - s0, k.stop - s0)
         if layout.has(markov):
             turn_on = np.asarray(truth_parameters[name], dtype=float)
             out[:, cols] = total - turn_on
@@ -158,9 +159,10 @@ def parameter_table(
     layout: StateLayout, values: FloatArray, sigmas: FloatArray
 ) -> dict[str, dict[str, float | str]]:
     """``{name: {"value", "sigma", "unit"}}`` of the sensor states in user units."""
-    scale = layout.user_scale()[9:]
-    names = layout.names[9:]
-    unit = layout.units()[9:]
+    sensors = layout.sensors
+    scale = layout.user_scale()[sensors]
+    names = layout.names[sensors]
+    unit = layout.units()[sensors]
     return {
         n: {"value": float(v / s), "sigma": float(g / s), "unit": u}
         for n, v, g, s, u in zip(names, values, sigmas, scale, unit, strict=True)

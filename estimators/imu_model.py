@@ -14,12 +14,10 @@ Measurement model of one IMU sample (``h`` the sample interval):
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample, ``B[i, j] =
 beta_ij`` (eqs. 25-26) and the misalignments ``M[j, i]`` (zero diagonal: the
-part of body axis ``i`` that sensor ``j`` senses); ``b`` are the turn-on biases and
-``x`` their first-order Gauss-Markov parts where carried. The kHz stage inverts it with the
-current estimates, sample by sample, and forms ``Delta Phi`` from the
-measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
-the product over each sample, not the product of means over a navigation
-interval, which would lose the rectified part.
+part of body axis ``i`` that sensor ``j`` senses); ``b`` are the turn-on biases
+and ``x`` their first-order Gauss-Markov parts where carried. The kHz stage of
+the estimators' front end (:func:`flexobs.estimators.problem.compensate`)
+inverts it with the current estimates, sample by sample.
 """
 
 from __future__ import annotations
@@ -32,7 +30,6 @@ from numpy.typing import NDArray
 
 from flexobs.estimators.state import OFF_DIAGONAL, StateLayout
 from flexobs.models.flexure import BETA_NAMES, FlexureCoefficients
-from flexobs.models.strapdown import NavigationIncrements, navigation_increments
 
 FloatArray = NDArray[np.float64]
 
@@ -87,16 +84,24 @@ class SensorEstimates:
         if math.isfinite(accel_tau):
             self.accel_bias_gm = self.accel_bias_gm * math.exp(-dt / accel_tau)
 
+    def gyro_gain_inverse(self) -> FloatArray:
+        """``(I + diag(s_g) + M_g)^-1``, shape (3, 3): undoes the gyros' scale and axes."""
+        return _inverse_gain(self.gyro_scale_factor, self.gyro_misalignment)
+
+    def accel_gain_inverse(self) -> FloatArray:
+        """``(I + diag(s_a) + M_a)^-1``, shape (3, 3)."""
+        return _inverse_gain(self.accel_scale_factor, self.accel_misalignment)
+
     def vector(self, layout: StateLayout) -> FloatArray:
-        """The sensor part of a state vector in ``layout`` order, shape (size - 9,)."""
+        """The sensor part of a state vector in ``layout`` order, shape (layout.sensor_size,)."""
         out = np.zeros(layout.size)
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             out[layout.slice(b.name)] = self._get(b.name)
-        return out[9:]
+        return out[layout.sensors]
 
     def correct(self, layout: StateLayout, dx: FloatArray) -> None:
         """Add the sensor part of an error-state estimate (closed-loop feedback)."""
-        for b in layout.blocks[3:]:
+        for b in layout.sensor_blocks:
             self._set(b.name, self._get(b.name) + dx[layout.slice(b.name)])
 
     def _get(self, name: str) -> FloatArray:
@@ -123,62 +128,6 @@ class SensorEstimates:
             setattr(self, name, np.asarray(values, dtype=float).copy())
 
 
-@dataclass(frozen=True)
-class Compensated:
-    """The output of the kHz stage for a run of whole navigation intervals."""
-
-    increments: NavigationIncrements
-    """Compensated increments per interval (``dp_b`` in metres)."""
-    regressor: FloatArray
-    """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
-    last: tuple[FloatArray, FloatArray]
-    """The last compensated sample, for the next run's previous-sample terms."""
-
-
-def compensate(
-    dtheta: FloatArray,
-    dv: FloatArray,
-    h: float,
-    est: SensorEstimates,
-    samples: int,
-    previous: tuple[FloatArray, FloatArray] | None,
-    algorithm: str,
-) -> Compensated:
-    """Apply the estimates to raw samples and form the navigation-rate increments.
-
-    Parameters
-    ----------
-    dtheta, dv : ndarray, shape (n, 3)
-        Raw IMU increments (rad, m/s), ``n`` a multiple of ``samples``.
-    h : float
-        Sample interval, s.
-    est : SensorEstimates
-    samples : int
-        IMU samples per navigation interval.
-    previous : (dtheta, dv) or None
-        The compensated sample before ``dtheta[0]``.
-    algorithm : str
-        Coning and sculling algorithm (:func:`navigation_increments`).
-
-    Returns
-    -------
-    Compensated
-    """
-    dphi = dv * dtheta / h
-    d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
-    d = d @ _inverse_gain(est.gyro_scale_factor, est.gyro_misalignment).T - dphi @ est.beta
-    u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ _inverse_gain(
-        est.accel_scale_factor, est.accel_misalignment
-    ).T
-    inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
-    m = d.shape[0] // samples
-    reg = dphi.reshape(m, samples, 3).sum(axis=1)
-    return Compensated(
-        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
-    )
-
-
 def _inverse_gain(scale_factor: FloatArray, misalignment: FloatArray) -> FloatArray:
-    """``(I + diag(s) + M)^-1``, shape (3, 3)."""
     gain = np.eye(3) + np.diag(scale_factor) + misalignment
     return np.asarray(np.linalg.inv(gain), dtype=np.float64)

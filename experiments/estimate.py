@@ -18,7 +18,8 @@ from flexobs.datasets.h5io import open_dataset
 from flexobs.errors import DataError
 from flexobs.estimators import evaluation as ev
 from flexobs.estimators.config import EskfConfig, resolve_model
-from flexobs.estimators.eskf import EskfResult, InitialState, run_eskf
+from flexobs.estimators.eskf import EskfResult, run_eskf
+from flexobs.estimators.problem import InitialState
 from flexobs.estimators.rts import rts_smooth
 from flexobs.estimators.state import StateLayout
 from flexobs.experiments.results import ResultFile
@@ -111,7 +112,7 @@ def estimate(
     at = ev.true_parameters_at(L, info.truth_parameters, truth, np.array([t_par]))
     true = None if at is None else at[0]
     if true is not None:
-        scale = L.user_scale()[9:]
+        scale = L.user_scale()[L.sensors]
         for row, value, s in zip(table.values(), true, scale, strict=True):
             row["true"] = float(value / s)
         z = (params - true) / sigmas

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from flexobs.estimators.config import load_config, resolve_model
-from flexobs.estimators.imu_model import SensorEstimates, compensate
-from flexobs.estimators.propagation import noise_vector, propagate
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.imu_model import SensorEstimates
+from flexobs.estimators.problem import Intervals, compensate
+from flexobs.estimators.propagation import noise_vector, propagate_stretch
+from flexobs.estimators.state import NAV, NAV_SIZE, StateLayout
 from flexobs.models import units
 from flexobs.models.rotations import dcm_to_quat, rotvec_to_dcm
 from flexobs.models.sensors import ImuErrorSpec
@@ -43,9 +44,10 @@ def test_navigation_grade_carries_every_error_it_states() -> None:
         "accel_misalignment",
     )  # no g-sensitivity: the grade states none
     L = model.layout
-    sig = dict(zip(L.names[9:], model.prior_sigma, strict=True))
-    tau = dict(zip(L.names[9:], model.correlation_time, strict=True))
-    psd = dict(zip(L.names[9:], model.random_walk, strict=True))
+    names = L.names[L.sensors]
+    sig = dict(zip(names, model.prior_sigma, strict=True))
+    tau = dict(zip(names, model.correlation_time, strict=True))
+    psd = dict(zip(names, model.random_walk, strict=True))
     # the data sheet of ImuErrorSpec.navigation, SI
     assert sig["gyro_bias_x"] == pytest.approx(0.005 * units.DEG_PER_HR)
     assert sig["gyro_bias_gm_x"] == pytest.approx(0.003 * units.DEG_PER_HR)
@@ -67,29 +69,32 @@ def test_configured_blocks_and_zeroed_errors_shape_the_state() -> None:
     cfg = load_config(None, {"noise.accel_bias_instability_micro_g": 0.0})
     m = resolve_model(cfg, g)
     assert not m.layout.has("accel_bias_gm") and m.layout.has("gyro_bias_gm")
-    assert m.prior_sigma[m.layout.index("accel_bias_x") - 9] == pytest.approx(25.0 * units.MICRO_G)
+    assert m.prior_sigma[m.layout.index("accel_bias_x") - m.layout.sensors.start] == pytest.approx(
+        25.0 * units.MICRO_G
+    )
 
 
 def test_gauss_markov_blocks_propagate_as_the_exact_process() -> None:
     layout = StateLayout(["gyro_bias_gm", "accel_bias_gm"])
     tau_g, tau_a = 3600.0, 600.0
     sg, sa = 0.003 * units.DEG_PER_HR, 5.0 * units.MICRO_G
-    ns = layout.size - 9
+    ns, s0 = layout.sensor_size, layout.sensors.start
     q = np.zeros(ns)
     tau = np.full(ns, math.inf)
     for name, s, t in (("gyro_bias_gm", sg, tau_g), ("accel_bias_gm", sa, tau_a)):
         k = layout.slice(name)
-        q[k.start - 9 : k.stop - 9] = 2 * s * s / t
-        tau[k.start - 9 : k.stop - 9] = t
+        q[k.start - s0 : k.stop - s0] = 2 * s * s / t
+        tau[k.start - s0 : k.stop - s0] = t
     steps = 500
     dtheta = np.tile(np.array([1e-3, -2e-3, 5e-3]) * H, (N * steps, 1))
     dv = np.tile(np.array([0.1, 0.2, -9.8]) * H, (N * steps, 1))
     c = compensate(dtheta, dv, H, SensorEstimates(), N, None, "one-plus-previous")
-    nav = np.zeros(14)
-    nav[0:3] = [37.5 * units.DEG, 126.9 * units.DEG, 100.0]
-    nav[6:10] = dcm_to_quat(rotvec_to_dcm(np.array([0.01, 0.02, 0.5])))
-    st = propagate(
-        flat=False, gravity=0.0, T=T, nav=nav, c=c, gap=np.zeros(steps),
+    nav = np.zeros(NAV_SIZE)
+    nav[NAV.position] = [37.5 * units.DEG, 126.9 * units.DEG, 100.0]
+    nav[NAV.quaternion] = dcm_to_quat(rotvec_to_dcm(np.array([0.01, 0.02, 0.5])))
+    iv = Intervals(1, c.increments, c.regressor, np.zeros(steps))
+    st = propagate_stretch(
+        flat=False, gravity=0.0, T=T, nav=nav, intervals=iv,
         noise=noise_vector(0.0, 0.0, H), q_sensor=q, layout=layout,
         P0=np.eye(layout.size) * 1e-20, decay=np.exp(-T / tau),
     )  # fmt: skip
