@@ -1,13 +1,15 @@
-"""Statistical consistency gate: 50 seeded runs each on `shaker-sine-dwell` and `flight-vibration`.
+"""Consistency gate: 50 seeded runs each on `shaker-sine-dwell` and the whole `flight-vibration`.
 
 Each run draws its flexure coefficients from the filter's prior and its
 initial errors from the filter's initial covariance (`experiments/studies/consistency.py`);
-the IMU keeps only errors the filter models. The gate: the average NEES of
-the 21 states inside the two-sided 95% chi-square interval for 50 runs at
-90% or more of the epochs, and the beta errors within 3 sigma for at least
-99% of the (run, coefficient) pairs. Runs go to a pool of worker processes;
-every run's seed comes from the root seed and its index, so the figures do
-not depend on the number of workers.
+every error of the navigation grade is on and the filter carries the blocks
+the grade selects (45 states). The gate: the average NEES inside the
+two-sided 95% chi-square interval for 50 runs at 90% or more of the epochs,
+each state's average squared error inside its interval (Bonferroni over the
+states), each aiding stream's mean NIS inside its interval, and the beta
+errors within 3 sigma for at least 99% of the (run, coefficient) pairs.
+Runs go to a pool of worker processes; every run's seed comes from the root
+seed and its index, so the figures do not depend on the number of workers.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ RUNS = 50
 ROOT_SEED = 20261213
 CASES = (
     Case("shaker-sine-dwell", "shaker-sine-dwell", {}, {}),
-    # the ground, taxi, take-off and climb of the mission: phases of different vibration
-    Case("flight-vibration, first 15 min", "flight-vibration", {}, {}, duration=900.0),
+    # the whole 40-minute mission: phases of different vibration, turns, climb and descent
+    Case("flight-vibration", "flight-vibration", {}, {}),
 )
 
 
@@ -35,21 +37,34 @@ def run() -> list[Figure]:
         t = time.perf_counter()
         with ProcessPoolExecutor(workers) as ex:
             runs = list(ex.map(run_one, [case] * RUNS, [ROOT_SEED] * RUNS, range(RUNS)))
-        g = gate(runs, 21)
+        g = gate(runs)
+        n = g.get("states", 0)
         lo, hi = g.get("interval", [float("nan")] * 2)
+        slo, shi = g.get("state_interval", [float("nan")] * 2)
         figures += [
             Figure(
                 f"{case.name}: epochs with average NEES in the 95% interval",
                 100.0 * g.get("epochs_inside", 0.0),
                 "%",
                 note=f"{g['runs']} runs, {g['failed']} failed; interval [{lo:.1f}, {hi:.1f}] "
-                f"for 21 states; gate >= 90%; {'passed' if g['passed'] else 'NOT passed'}",
+                f"for {n} states; gate >= 90%; {'passed' if g['passed'] else 'NOT passed'}",
             ),
             Figure(
                 f"{case.name}: time-averaged NEES",
                 g.get("time_average_nees", float("nan")),
                 "",
-                note="expected 21",
+                note=f"expected {n}",
+            ),
+            Figure(
+                f"{case.name}: worst state's mean normalised squared error",
+                g.get("worst_state_mean", float("nan")),
+                "",
+                note=f"state {g.get('worst_state')}; interval "
+                f"[{slo:.2f}, {shi:.2f}] for every state together; NIS means "
+                + ", ".join(
+                    f"{k} {v['mean']:.2f}{'' if v['inside'] else ' (outside)'}"
+                    for k, v in g.get("nis", {}).items()
+                ),
             ),
             Figure(
                 f"{case.name}: beta errors within 3 sigma",

@@ -3,7 +3,9 @@
 The data set is made once; each filter then runs in a fresh process, so its
 peak resident memory is its own. The baseline is the plain 15-state filter
 on the same data in the same run; the target for the flexure-augmented
-21-state filter is at most 1.3 times its cost.
+21-state filter is at most 1.3 times its cost. The filter a navigation-grade
+data set selects by default (every error of the grade: 45 states) is timed
+in the same run against the 21-state one; the target stays 20 s.
 
 With ``FLEXOBS_BENCH_BASELINE=<git revision>`` in the environment the
 21-state run is also timed with the package as it was at that revision, on
@@ -45,7 +47,8 @@ rts_smooth(r)
 total = time.perf_counter() - t
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 print(json.dumps({"filter": filtered, "total": total, "peak_mib": peak, "status": r.status,
-                  "epochs": int(r.epoch_t.size), "steps": int(r.nav_t.size)}))
+                  "epochs": int(r.epoch_t.size), "steps": int(r.nav_t.size),
+                  "states": r.layout.size}))
 """
 
 
@@ -54,7 +57,7 @@ def _median(runs: list[dict[str, float]]) -> dict[str, float]:
     return runs[len(runs) // 2]
 
 
-def _filter(path: str, states: list[str], repeats: int = 3) -> dict[str, float]:
+def _filter(path: str, states: list[str] | None, repeats: int = 3) -> dict[str, float]:
     return _median(
         [json.loads(run_python(_FILTER, path, json.dumps(states))) for _ in range(repeats)]
     )
@@ -90,9 +93,19 @@ def run() -> list[Figure]:
         run_python(_DATA, "1.0", path)
         plain = _filter(path, [])
         flexure = _filter(path, ["beta"])
+        grade = _filter(path, None)
         against = _against(path, ref, tmp) if ref else []
     ratio = flexure["total"] / plain["total"]
     return [
+        Figure(
+            f"one hour at 2 kHz, ESKF + RTS, the grade's default ({grade['states']} states)",
+            grade["total"],
+            "s",
+            "21 states",
+            grade["total"] / flexure["total"],
+            f"target < 20 s; filter alone {grade['filter']:.1f} s",
+        ),
+        Figure("  peak resident memory", grade["peak_mib"], "MiB", note="target < 2048 MiB"),
         Figure(
             "one hour at 2 kHz, ESKF + RTS, 21 states (with beta)",
             flexure["total"],

@@ -5,15 +5,19 @@ coefficients from the filter's prior and the filter's initial errors from its
 initial covariance, runs the ESKF, and records per filter epoch the
 normalized estimation error squared ``e^T P^-1 e`` over every state
 (navigation errors against truth and sensor parameters against their true
-values). Over ``N`` runs the average NEES of ``n`` states must lie in the
-two-sided 95% chi-square interval ``[chi2(0.025, N n) / N, chi2(0.975, N n) / N]``
-at most epochs, and the beta errors within 3 sigma for nearly all pairs
-(``../shared/design/reliability.md``).
+values, the biases against the total bias the truth records), each state's
+squared error over its variance, and each aiding stream's NIS. Over ``N``
+runs the average NEES of ``n`` states must lie in the two-sided 95%
+chi-square interval ``[chi2(0.025, N n) / N, chi2(0.975, N n) / N]`` at most
+epochs, each state's average in that of ``N`` degrees of freedom (for all
+states together: Bonferroni-corrected), each
+stream's mean NIS in that of all its innovations, and the beta errors within
+3 sigma for nearly all pairs.
 
-The scenario is the caller's; for a fair test it should hold only errors the
-filter models (the variants here switch misalignment, scale factor, pulse
-quantization and the Gauss-Markov bias parts off). Failed runs are counted
-and reported, never dropped.
+By default every error of the grade is on and the filter carries the blocks
+the grade selects; ``MODELLED_ONLY`` switches the IMU down to the errors of
+the classical 21-state filter. Failed runs are counted and reported, never
+dropped.
 """
 
 from __future__ import annotations
@@ -46,7 +50,9 @@ MODELLED_ONLY = {
     "imu.accel_misalignment_arcsec": 0.0,
     "imu.quantization": False,
 }
-"""Scenario overrides that leave the IMU with only the errors the filter models."""
+"""Scenario overrides that leave the IMU with the errors of the classical 21-state filter
+(a case's ``overrides`` can take them; by default every error of the grade is on and
+the filter carries the blocks the grade selects)."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,7 @@ def run_one(case: Case, root_seed: int, run: int, folder: str | None = None) -> 
     config: EskfConfig = load_config(None, case.config)
     beta_sigma = config.noise.beta_arcsec_per_g
     beta = dict(zip(BETA_NAMES, rng.normal(0.0, beta_sigma, 6).round(6).tolist(), strict=True))
-    overrides = {**MODELLED_ONLY, **case.overrides, "imu.flexure_arcsec_per_g": beta}
+    overrides = {**case.overrides, "imu.flexure_arcsec_per_g": beta}
     scn, text = sc.load(case.scenario, overrides)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         path = Path(tmp) / "run.h5"
@@ -105,8 +111,16 @@ def run_one(case: Case, root_seed: int, run: int, folder: str | None = None) -> 
     out["nees"] = ev.nees(err, P)
     # per state, the squared error over its own variance: where an inconsistency sits
     out["z2_mean"] = np.mean(err**2 / np.diagonal(P, axis1=1, axis2=2), axis=0).tolist()
+    out["z2"] = err**2 / np.diagonal(P, axis1=1, axis2=2)
+    out["states"] = L.size
     k = L.slice("beta")
     out["beta_z"] = (err[-1, k] / np.sqrt(np.diag(P[-1])[k])).tolist()
+    # each aiding stream's NIS (prior innovation covariance), every innovation counted
+    out["nis"] = {
+        name: (float(np.sum(inn["nis"])), int(inn["nis"].size), int(inn["residual"].shape[1]))
+        for name, inn in result.innovations.items()
+        if inn["nis"].size
+    }
     return out
 
 
@@ -132,12 +146,21 @@ def _perturbed(exact: InitialState, frame: str, rng: np.random.Generator) -> Ini
     )
 
 
-def gate(runs: list[dict[str, Any]], n_states: int) -> dict[str, Any]:
-    """The consistency figures of a set of runs (failed ones counted, not dropped)."""
+def gate(runs: list[dict[str, Any]], n_states: int | None = None) -> dict[str, Any]:
+    """The consistency figures of a set of runs (failed ones counted, not dropped).
+
+    Pooled NEES against the two-sided 95% chi-square interval of ``N n``
+    degrees of freedom over ``N`` at each epoch; each state's normalised
+    squared error averaged over the runs and epochs against that of ``N``,
+    Bonferroni-corrected over the ``n`` states; each aiding stream's mean NIS
+    against that of all its innovations; beta errors within 3 sigma.
+    ``n_states`` defaults to the runs' own state count.
+    """
     ok = [r for r in runs if r["status"] == "ok"]
     failed = [r for r in runs if r["status"] != "ok"]
     if not ok:
         return {"runs": len(runs), "failed": len(failed), "passed": False}
+    n_states = int(ok[0]["states"]) if n_states is None else n_states
     m = min(len(r["nees"]) for r in ok)
     nees = np.array([r["nees"][:m] for r in ok])
     N = len(ok)
@@ -145,6 +168,28 @@ def gate(runs: list[dict[str, Any]], n_states: int) -> dict[str, Any]:
     hi = chi2.ppf(0.975, N * n_states) / N
     mean = nees.mean(axis=0)
     inside = float(np.mean((mean >= lo) & (mean <= hi)))
+    # each state's squared error over its variance, averaged over runs and epochs, in the
+    # chi-square interval of N runs, Bonferroni-corrected over the states: 95% for all of
+    # them together (a weakly observed state keeps its run's draw for the whole run)
+    z2 = np.mean([np.mean(r["z2"][:m], axis=0) for r in ok], axis=0)  # (n_states,)
+    a = 0.05 / n_states
+    lo1, hi1 = chi2.ppf(a / 2, N) / N, chi2.ppf(1 - a / 2, N) / N
+    per_state = (z2 >= lo1) & (z2 <= hi1)
+    # the state furthest outside, in log ratio to the interval
+    excess = np.maximum(np.log(lo1 / z2), np.log(z2 / hi1))
+    worst = int(np.argmax(excess))
+    nis: dict[str, dict[str, Any]] = {}
+    for name in sorted({k for r in ok for k in r["nis"]}):
+        total = sum(r["nis"][name][0] for r in ok if name in r["nis"])
+        count = sum(r["nis"][name][1] for r in ok if name in r["nis"])
+        dim = next(r["nis"][name][2] for r in ok if name in r["nis"])
+        band = (chi2.ppf(0.025, count * dim) / count, chi2.ppf(0.975, count * dim) / count)
+        nis[name] = {
+            "mean": total / count,
+            "expected": float(dim),
+            "interval": [float(band[0]), float(band[1])],
+            "inside": bool(band[0] <= total / count <= band[1]),
+        }
     z = np.abs(np.array([r["beta_z"] for r in ok]))
     within = float(np.mean(z <= 3.0))
     return {
@@ -158,6 +203,18 @@ def gate(runs: list[dict[str, Any]], n_states: int) -> dict[str, Any]:
         "interval": [float(lo), float(hi)],
         "epochs_inside": inside,
         "time_average_nees": float(mean.mean()),
+        "state_interval": [float(lo1), float(hi1)],
+        "state_mean": z2.tolist(),
+        "worst_state": worst,
+        "worst_state_mean": float(z2[worst]),
+        "states_inside": bool(np.all(per_state)),
+        "nis": nis,
         "beta_within_3_sigma": within,
-        "passed": bool(not failed and inside >= 0.9 and within >= 0.99),
+        "passed": bool(
+            not failed
+            and inside >= 0.9
+            and bool(np.all(per_state))
+            and all(v["inside"] for v in nis.values())
+            and within >= 0.99
+        ),
     }
