@@ -129,9 +129,10 @@ OPTIONAL: Final = (
     "gyro_g_sensitivity",
 )
 """Blocks selected by configuration. ``gyro_g_sensitivity`` is ``G[j, i]``, the bias of
-gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes. The misalignment
-blocks are ``M[j, i]`` (``_ji``), the part of body axis ``i`` that sensor ``j`` senses:
-misalignment and non-orthogonality of the triad together (six per triad). The
+gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes
+(``docs/physics.md``). The misalignment blocks are ``M[j, i]`` (``_ji``), the part
+of body axis ``i`` that sensor ``j`` senses: misalignment and non-orthogonality of
+the triad together (six per triad). The
 ``_gm`` blocks are the first-order Gauss-Markov parts of the biases; with them the
 ``gyro_bias`` and ``accel_bias`` blocks are the turn-on constants alone."""
 

@@ -210,15 +210,17 @@ def test_gaps_are_bridged_and_reported(tmp_path: Path, capsys: pytest.CaptureFix
             "0.5",
             "--rate-hz",
             str(rate),
+            "--increments-after-gap",
+            "step",  # the rows of the gap were lost
         ],
         capsys,
     )
     assert code == 0, err
     # flat frame, never moving: no heading to align to, so start from the known state
     from flexobs.datasets.h5io import open_dataset
+    from flexobs.estimators.alignment import InitialState
     from flexobs.estimators.config import load_config
     from flexobs.estimators.eskf import run_eskf
-    from flexobs.estimators.problem import InitialState
 
     init = InitialState(
         0,

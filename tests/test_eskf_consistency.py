@@ -26,6 +26,7 @@ from flexobs.experiments.studies.consistency import Case, gate, run_one
 RUNS = 10
 
 
+@pytest.mark.slow
 def test_every_error_on_nees_state_errors_and_nis_are_inside_their_intervals() -> None:
     case = Case("lab", "shaker-sine-dwell", {"imu.rate_hz": 1000.0}, {}, 140.0)
     with ProcessPoolExecutor(2) as ex:

@@ -14,9 +14,10 @@ import math
 import numpy as np
 import pytest
 
+from flexobs.datasets.data import SensorModel
+from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.config import load_config, resolve_model
-from flexobs.estimators.imu_model import SensorEstimates
-from flexobs.estimators.problem import Intervals, compensate
+from flexobs.estimators.problem import Intervals
 from flexobs.estimators.propagation import noise_vector, propagate_stretch
 from flexobs.estimators.state import NAV, NAV_SIZE, StateLayout
 from flexobs.models import units
@@ -28,8 +29,8 @@ N = 20
 T = N * H
 
 
-def _grade() -> dict[str, object]:
-    return ImuErrorSpec.preset("navigation").model_dict("navigation")
+def _grade() -> SensorModel:
+    return SensorModel.from_spec(ImuErrorSpec.preset("navigation"), "navigation")
 
 
 def test_navigation_grade_carries_every_error_it_states() -> None:

@@ -13,11 +13,15 @@ Measurement model of one IMU sample (``h`` the sample interval):
     \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,\Delta v + (b_a + x_a) h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample, ``B[i, j] =
-beta_ij`` (eqs. 25-26) and the misalignments ``M[j, i]`` (zero diagonal: the
-part of body axis ``i`` that sensor ``j`` senses); ``b`` are the turn-on biases
-and ``x`` their first-order Gauss-Markov parts where carried. The kHz stage of
-the estimators' front end (:func:`flexobs.estimators.problem.compensate`)
-inverts it with the current estimates, sample by sample.
+beta_ij`` (eqs. 25-26, ``docs/physics.md``) and the misalignments ``M[j, i]``
+(zero diagonal: the part of body axis ``i`` that sensor ``j`` senses); ``b``
+are the turn-on biases and ``x`` their first-order Gauss-Markov parts where
+carried. The kHz stage (:func:`compensate`, which every estimator reaches
+through the front end's :class:`~flexobs.estimators.problem.KhzStage`) inverts
+it with the current estimates, sample by sample, and forms ``Delta Phi`` from
+the measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
+the product over each sample, not the product of means over a navigation
+interval, which would lose the rectified part.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from numpy.typing import NDArray
 
 from flexobs.estimators.state import OFF_DIAGONAL, StateLayout
 from flexobs.models.flexure import BETA_NAMES, FlexureCoefficients
+from flexobs.models.strapdown import NavigationIncrements, navigation_increments
 
 FloatArray = NDArray[np.float64]
 
@@ -131,3 +136,56 @@ class SensorEstimates:
 def _inverse_gain(scale_factor: FloatArray, misalignment: FloatArray) -> FloatArray:
     gain = np.eye(3) + np.diag(scale_factor) + misalignment
     return np.asarray(np.linalg.inv(gain), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Compensated:
+    """The output of the kHz stage for a run of whole navigation intervals."""
+
+    increments: NavigationIncrements
+    """Compensated increments per interval (``dp_b`` in metres)."""
+    regressor: FloatArray
+    """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
+    last: tuple[FloatArray, FloatArray]
+    """The last compensated sample, for the next run's previous-sample terms."""
+
+
+def compensate(
+    dtheta: FloatArray,
+    dv: FloatArray,
+    h: float,
+    est: SensorEstimates,
+    samples: int,
+    previous: tuple[FloatArray, FloatArray] | None,
+    algorithm: str,
+) -> Compensated:
+    """Apply the estimates to raw samples and form the navigation-rate increments.
+
+    Parameters
+    ----------
+    dtheta, dv : ndarray, shape (n, 3)
+        Raw IMU increments (rad, m/s), ``n`` a multiple of ``samples``.
+    h : float
+        Sample interval, s.
+    est : SensorEstimates
+    samples : int
+        IMU samples per navigation interval.
+    previous : (dtheta, dv) or None
+        The compensated sample before ``dtheta[0]``.
+    algorithm : str
+        Coning and sculling algorithm (:func:`navigation_increments`).
+
+    Returns
+    -------
+    Compensated
+    """
+    dphi = dv * dtheta / h
+    d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
+    d = d @ est.gyro_gain_inverse().T - dphi @ est.beta
+    u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ est.accel_gain_inverse().T
+    inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
+    m = d.shape[0] // samples
+    reg = dphi.reshape(m, samples, 3).sum(axis=1)
+    return Compensated(
+        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
+    )
