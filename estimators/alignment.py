@@ -100,6 +100,7 @@ from typing import Final, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
 
 from flexobs.datasets.data import DatasetInfo, GnssStream, ImuChunk, SensorModel
 from flexobs.datasets.initial_state import user_position
@@ -214,10 +215,18 @@ from the no-crab assumption: three fixes would leave two degrees of freedom, and
 10 s fixes pin to no better than 10 deg; a fourth brings that to a few degrees."""
 
 TRACK_HEADING_SIGMA_MAX: Final = 30.0 * units.DEG
-"""A track alignment whose heading sigma exceeds this is refused: the track left it open."""
+"""A track window whose heading sigma exceeds this gives way to a later one (and, the last,
+is refused): the track left the heading open."""
+
+TRACK_CHORD_S: Final = 10.0
+"""Shortest chord of the path whose mean speed must exceed ``min_speed``, s: 1.5-m fixes
+add about 0.3 m/s to the speed along 10-s chords of a vehicle at rest."""
 
 CRAB_SPEED_FLOOR: Final = 1.0
 """Speed below which the no-crab assumption's velocity sigma stops shrinking, m/s."""
+
+MISFIT_PROBABILITY: Final = 0.99
+"""A track fit whose chi-square exceeds this quantile widens its covariance by it."""
 
 MAX_ITERATIONS: Final = 30
 """Gauss-Newton iterations of a track alignment (it converges in three to five)."""
@@ -258,6 +267,10 @@ class InitialState:
         One line for a user: what was done and why (empty: ``method`` says it).
     sensors : SensorEstimates, optional
         Starting sensor estimates; None starts them at zero.
+    correlation : ndarray, shape (9, 9), optional
+        Correlation of the attitude, velocity and position errors (in that order, each
+        north-east-down), as a fit finds them (a heading error goes with a velocity
+        error across the track); None: uncorrelated.
     """
 
     index: int
@@ -271,11 +284,19 @@ class InitialState:
     method: str
     description: str = ""
     sensors: SensorEstimates | None = None
+    correlation: FloatArray | None = None
 
     @property
     def summary(self) -> str:
         """The one line a result records."""
         return self.description or self.method
+
+    def covariance(self) -> FloatArray:
+        """Covariance of the attitude, velocity and position errors, shape (9, 9), SI."""
+        sigma = np.concatenate([self.attitude_sigma, self.velocity_sigma, self.position_sigma])
+        R = np.eye(9) if self.correlation is None else self.correlation
+        out: FloatArray = sigma[:, None] * R * sigma[None, :]
+        return out
 
 
 # --- the parts of the stated sensor model that bound an alignment ----------------------------
@@ -872,6 +893,7 @@ def _track(
     t_end = float(imu.t[-1])
     usable = np.flatnonzero((gnss.t >= t_start - eps) & (gnss.t <= t_end + eps))
     fastest = 0.0
+    vague: InitialState | None = None
     for c in range(usable.size - TRACK_MIN_FIXES + 1):
         if c == 0:
             j0, t_a = 0, t_start
@@ -882,12 +904,27 @@ def _track(
         rest = usable[c:]
         within = int(np.count_nonzero(gnss.t[rest] <= t_a + TRACK_SPAN_S + eps))
         fixes = rest[: max(TRACK_MIN_FIXES, within)]
-        p_n = _local_ned(gnss.position[fixes], gnss.position[fixes[0]], frame)
+        # the path along chords of TRACK_CHORD_S or more: the noise of 1-s fixes would
+        # lengthen a path through all of them by metres per fix
+        chords = [int(fixes[0])]
+        for k in fixes[1:]:
+            if gnss.t[k] - gnss.t[chords[-1]] >= TRACK_CHORD_S - eps or k == fixes[-1]:
+                chords.append(int(k))
+        p_n = _local_ned(gnss.position[chords], gnss.position[chords[0]], frame)
         path = float(np.sum(np.linalg.norm(np.diff(p_n[:, :2], axis=0), axis=1)))
         speed = path / float(gnss.t[fixes[-1]] - gnss.t[fixes[0]])
         fastest = max(fastest, speed)
         if speed > min_speed:
-            return _fit_track(imu, h, j0, t_a, gnss, fixes, frame, earth, model, why)
+            a = _fit_track(imu, h, j0, t_a, gnss, fixes, frame, earth, model, why)
+            if a.attitude_sigma[2] <= TRACK_HEADING_SIGMA_MAX:
+                return a
+            vague = vague or a
+    if vague is not None:
+        raise DataError(
+            f"alignment from the GNSS track: {why}, and the track leaves the heading open "
+            f"(1-sigma {math.degrees(vague.attitude_sigma[2]):.0f} deg or more, above "
+            f"{math.degrees(TRACK_HEADING_SIGMA_MAX):.0f} deg)"
+        )
     raise DataError(
         f"alignment needs a static start, GNSS velocity or a stated attitude: {why}, and the "
         f"GNSS track (positions only, {usable.size} fixes in the IMU span) never averages more "
@@ -934,11 +971,13 @@ def _fit_track(
     from levelling and the heading of the first chord carried back by the gyros'
     heading change, converges in a few iterations.
 
-    The 1-sigma is the fit's covariance, from the GNSS position sigmas (with the
-    accelerometers' white noise over the window added to each fix), so it carries
-    the fix interval, the span and the curvature of the path; the modelled
+    The 1-sigma is the fit's covariance with the GNSS position sigmas (and the
+    accelerometers' white noise over the window added to each fix) multiplied by
+    :data:`SIGMA_INFLATION`, so it carries the fix interval, the span and the curvature
+    of the path; a fit whose chi-square exceeds its :data:`MISFIT_PROBABILITY`
+    quantile has its GNSS sigmas scaled by the reduced chi-square. The modelled
     accelerometer error (tilt, ``b / g``) and gyro error over half the window
-    (attitude) are added, and the whole is inflated by :data:`SIGMA_INFLATION`.
+    (attitude), also inflated, are added in quadrature.
     """
     eps = 1e-6 * h
     t_fix = gnss.t[fixes] - t_a
@@ -987,15 +1026,17 @@ def _fit_track(
     )
     w_fix = 1.0 / sig_fix**2
 
-    # start: levelling on the first second (or the window), the first chord's heading
+    # start: levelling on the first second (or the window), the heading of the first
+    # chord of TRACK_CHORD_S or more (or of the whole track), turned back by the gyros
     n1 = max(1, min(m, round(SUBWINDOW_S / h)))
     roll, pitch = level(V[n1] / tau[n1])
-    chord = y[1] - y[0]
-    t_mid = 0.5 * (t_fix[0] + t_fix[1])
+    k1 = min(int(np.searchsorted(t_fix, t_fix[0] + TRACK_CHORD_S - eps)), t_fix.size - 1)
+    chord = y[k1] - y[0]
+    t_mid = 0.5 * (t_fix[0] + t_fix[k1])
     x_mid = euler_to_dcm(roll, pitch, 0.0) @ quat_to_dcm(q[int(np.searchsorted(tau, t_mid))])[:, 0]
     yaw = math.atan2(chord[1], chord[0]) - math.atan2(x_mid[1], x_mid[0])
     C = euler_to_dcm(roll, pitch, yaw)
-    u = np.array([_norm(chord[:2]) / float(t_fix[1] - t_fix[0]), 0.0, 0.0])
+    u = np.array([_norm(chord[:2]) / float(t_fix[k1] - t_fix[0]), 0.0, 0.0])
     p0 = y[0] - C @ (u * t_fix[0] + P_k[0]) - 0.5 * g_n * t_fix[0] ** 2
 
     K = t_fix.size
@@ -1027,12 +1068,26 @@ def _fit_track(
         u = u + dx[6:9]
         if _norm(dx[3:6]) < 1e-12 and _norm(dx[6:9]) < 1e-9:
             break
+    # a fit clearly worse than its sigmas say (chi-square beyond its 99 % quantile: fixes
+    # noisier than stated, multipath, a sliding vehicle) scales the GNSS sigmas by the
+    # reduced chi-square
+    dof = r.size - 9
+    chi_square = float(r @ (wt * r))
+    misfit = chi_square / dof if chi_square > chi2.ppf(MISFIT_PROBABILITY, dof) else 1.0
     # the covariance with the GNSS sigmas inflated (the crab allowance is a sigma already)
-    wt[: 3 * K] /= SIGMA_INFLATION**2
+    wt[: 3 * K] /= misfit * SIGMA_INFLATION**2
     cov = np.linalg.inv(J.T @ (wt[:, None] * J))
     v0 = C @ u
     Jv = np.hstack([-skew(v0), C])
     cov_v = Jv @ cov[3:9, 3:9] @ Jv.T
+    # attitude, velocity and position errors from (p0, rotation, u)
+    A = np.zeros((9, 9))
+    A[0:3, 3:6] = np.eye(3)
+    A[3:6, 3:9] = Jv
+    A[6:9, 0:3] = np.eye(3)
+    nav_cov = A @ cov @ A.T
+    d = np.sqrt(np.diag(nav_cov))
+    correlation = nav_cov / np.outer(d, d)
 
     T = t_last
     att = np.sqrt(np.diag(cov[3:6, 3:6]))
@@ -1047,11 +1102,6 @@ def _fit_track(
     )
     attitude_sigma[:2] = np.maximum(attitude_sigma[:2], TILT_SIGMA_FLOOR)
     attitude_sigma[2] = min(max(attitude_sigma[2], HEADING_SIGMA_FLOOR), math.pi)
-    if attitude_sigma[2] > TRACK_HEADING_SIGMA_MAX:
-        raise DataError(
-            f"alignment from the GNSS track: {why}, and the heading from {K} fixes over "
-            f"{T:.0f} s is uncertain by {math.degrees(attitude_sigma[2]):.0f} deg"
-        )
     velocity_sigma = np.sqrt(np.diag(cov_v) + VELOCITY_MARGIN**2)
     position_sigma = np.maximum(np.sqrt(np.diag(cov[0:3, 0:3])), POSITION_SIGMA_FLOOR)
     speed = math.hypot(v0[0], v0[1])
@@ -1072,6 +1122,7 @@ def _fit_track(
         position_sigma=position_sigma,
         method="gnss-track",
         description=description,
+        correlation=correlation,
     )
 
 
@@ -1079,6 +1130,10 @@ def _fit_track(
 
 ALIGNMENT_MARGIN_S: Final = 240.0
 """IMU data read for an alignment beyond the static window, s: room for a moving one."""
+
+
+STATED_POSITION_SIGMA_M: Final = 10.0
+"""1-sigma of a stated start position that states no sigma, for a static alignment, m."""
 
 
 class AlignmentSource(Protocol):
@@ -1162,9 +1217,11 @@ def initial_state(src: AlignmentSource, config: EskfConfig, h: float) -> Initial
                 "(or import with --initial-attitude-deg)",
                 field="initial.velocity_m_per_s",
             )
-        known = given_position
+        known, known_sigma = given_position, ini.position_sigma_m
         if known is None and stated is not None:
             known = stated.position
+            if known_sigma is None and stated.position_sigma is not None:
+                known_sigma = tuple(stated.position_sigma)
         imu = src.read_imu(
             0, min(src.imu_count, round((ini.align_static_s + ALIGNMENT_MARGIN_S) / h))
         )
@@ -1176,6 +1233,7 @@ def initial_state(src: AlignmentSource, config: EskfConfig, h: float) -> Initial
             info.sensor_model,
             static_s=ini.align_static_s,
             position=known,
+            position_sigma_m=STATED_POSITION_SIGMA_M if known_sigma is None else known_sigma,
         )
     return _stated(src, config, h, t_first, q, attitude_from, given_position)
 
