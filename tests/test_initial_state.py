@@ -119,14 +119,23 @@ def test_static_flat_log_runs_from_the_stated_attitude(
     with open_dataset(data) as ds:
         r = run_eskf(ds, load_config(None, {}))
         accel_bias = ds.info.sensor_model.accel_bias_total
+        accel_misalignment = ds.info.sensor_model.accel.misalignment_sigma
     assert r.ok and r.nav_t[-1] == pytest.approx(120.0)
     np.testing.assert_allclose(_euler_deg(r.nav_q[-1]), ATTITUDE_DEG, atol=1e-3)
     assert np.abs(r.nav_v[-1]).max() < 0.01
     # the default sigmas of a stated state, and their growth free inertial: the tilt sigma
     # of 0.005 deg makes g * 8.7e-5 * 120 s = 0.10 m/s of north velocity sigma, with the
-    # 0.02 m/s of the start and the accelerometer bias prior over 120 s
+    # 0.02 m/s of the start, the accelerometer bias prior over 120 s and the horizontal
+    # accelerometers' misalignment prior (the grade's, carried by default) times g
     np.testing.assert_allclose(np.degrees(r.nav_sigma[0, :3]), [0.005, 0.005, 0.02], rtol=0.01)
-    expected = np.linalg.norm([G * math.radians(0.005) * 120.0, 0.02, accel_bias * 120.0])
+    expected = np.linalg.norm(
+        [
+            G * math.radians(0.005) * 120.0,
+            0.02,
+            accel_bias * 120.0,
+            G * accel_misalignment * 120.0,
+        ]
+    )
     assert r.nav_sigma[-1, 3] == pytest.approx(expected, rel=0.01)
 
 
