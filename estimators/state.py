@@ -136,9 +136,6 @@ the triad together (six per triad). The
 ``_gm`` blocks are the first-order Gauss-Markov parts of the biases; with them the
 ``gyro_bias`` and ``accel_bias`` blocks are the turn-on constants alone."""
 
-MARKOV: Final = {"gyro_bias_gm": "gyro_bias", "accel_bias_gm": "accel_bias"}
-"""Gauss-Markov blocks and the bias each adds to."""
-
 
 class StateLayout:
     """The blocks of one filter's error state and their slices.
