@@ -19,8 +19,10 @@ from benchmarks import (  # noqa: E402
     bench_consistency,
     bench_datasets,
     bench_estimation,
+    bench_montecarlo,
     bench_rotations,
     bench_simulation,
+    bench_smoother,
     bench_startup,
 )
 from benchmarks.common import Figure, machine, print_figure  # noqa: E402
@@ -34,7 +36,9 @@ SUITES = {
     "exact-kinematics simulation": bench_simulation,
     "data-set generation": bench_datasets,
     "estimation": bench_estimation,
+    "smoother": bench_smoother,
     "consistency": bench_consistency,
+    "Monte Carlo engine": bench_montecarlo,
 }
 
 

@@ -86,6 +86,11 @@ class NoiseSection(_Model):
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
+    static_estimate: Literal["inflate", "replace", "off"] = "inflate"
+    """Noise measured on a static stretch of the log: where the grade is optimistic
+    (``inflate``), in place of the grade (``replace``), or not at all (``off``)."""
+    static_min_s: Annotated[float, Field(ge=5.0, le=3600.0)] = 20.0
+    static_search_s: Annotated[float, Field(gt=0.0, le=86400.0)] = 600.0
 
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -146,11 +151,15 @@ class InitialSection(_Model):
 
 class GatingSection(_Model):
     probability: Prob = 0.9999
+    reanchor_after: Annotated[int, Field(ge=0)] = 3
+    """Rejections in a row of a position or velocity stream after which the filter
+    re-anchors to it with inflated covariance (0: never)."""
 
 
 class WatchdogSection(_Model):
     max_attitude_sigma_deg: Pos = 10.0
     max_consecutive_rejections: Annotated[int, Field(ge=1)] = 30
+    max_consecutive_reanchors: Annotated[int, Field(ge=1)] = 5
 
 
 class GapsSection(_Model):
@@ -176,6 +185,18 @@ class AidingSection(_Model):
         return v
 
 
+class SmootherSection(_Model):
+    """The GTSAM smoother (``--method gtsam``)."""
+
+    mode: Literal["batch", "incremental", "fixed-lag"] = "batch"
+    lag_s: Pos = 30.0
+    """Lag of the fixed-lag smoother, s."""
+    robust: bool = False
+    """Huber kernel on every aiding factor, at the chi-square quantile of ``gating.probability``."""
+    max_iterations: Annotated[int, Field(ge=1, le=10000)] = 100
+    """Levenberg-Marquardt iterations before a batch run is reported as not converged."""
+
+
 class EskfConfig(_Model):
     filter: FilterSection = FilterSection()
     noise: NoiseSection = NoiseSection()
@@ -184,6 +205,7 @@ class EskfConfig(_Model):
     watchdog: WatchdogSection = WatchdogSection()
     gaps: GapsSection = GapsSection()
     aiding: AidingSection = AidingSection()
+    smoother: SmootherSection = SmootherSection()
 
     @model_validator(mode="after")
     def _consistent(self) -> EskfConfig:

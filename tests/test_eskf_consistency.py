@@ -1,45 +1,84 @@
 """Consistency of the filter over seeded runs, every error of the grade on: the small gate.
 
-Ten runs of the first 140 s of ``shaker-sine-dwell`` at 1 kHz (rest, then the
-x dwells), each with its own seed, every error of the navigation grade on
-(the filter carries the 45 states the grade selects), true flexure
-coefficients drawn from the filter's prior and initial errors drawn from its
-initial covariance (``experiments/studies/consistency.py``). Bounds, all
-two-sided 95% chi-square intervals for N = 10 runs: the pooled NEES of 45
-states in ``[chi2.ppf(0.025, 450) / 10, chi2.ppf(0.975, 450) / 10] = [39.3,
-51.1]`` at 90% of the epochs or more and on average; each state's mean
-squared error in ``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10]`` with
-``a = 0.05 / 45`` (all states together at 95%); each stream's mean NIS in the
-interval of all its innovations; every beta error within 3 sigma for 99% of
-the pairs. ``make bench`` runs the full gate with 50 runs on two scenarios.
+A campaign of the Monte Carlo runner (``benchmarks/campaigns/consistency-shaker.toml``
+cut short): ten runs of the first 140 s of ``shaker-sine-dwell`` at 1 kHz (rest,
+then the x dwells), campaign seed 7, each run with its own seed, every error of
+the navigation grade on (the filter carries its default states, the 45 the
+grade selects), true flexure coefficients drawn from the filter's prior and
+initial errors drawn from its initial covariance. Bounds, all two-sided 95%
+chi-square intervals for N = 10 runs: the pooled NEES of 45 states in
+``[chi2.ppf(0.025, 450) / 10, chi2.ppf(0.975, 450) / 10] = [39.3, 51.1]`` at
+90% of the epochs or more and on average; each state's mean squared error in
+``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10]`` with ``a = 0.05 / 45``
+(all states together at 95%); each stream's mean NIS in the interval of all its
+innovations; every beta error within 3 sigma for 99% of the pairs. The same
+runs through a filter without the flexure states (every other block kept, 39
+states; the flexure then shows up as unmodelled gyro drift under the in-phase
+dwell) must fail the gate. ``make bench`` runs the full gate with 50 runs on
+two scenarios (``benchmarks/campaigns/``).
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import pytest
 from scipy.stats import chi2
 
-from flexobs.experiments.studies.consistency import Case, gate, run_one
+from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
 
 RUNS = 10
+STATES = 45
+SPEC = Path(__file__).resolve().parents[1] / "benchmarks" / "campaigns" / "consistency-shaker.toml"
+NO_FLEXURE = """
+[[estimator]]
+name = "no-flexure"
+method = "eskf"
+set = { "filter.states" = [
+    "gyro_bias_gm", "accel_bias_gm", "gyro_scale_factor", "gyro_misalignment",
+    "accel_scale_factor", "accel_misalignment",
+] }
+"""
 
 
 @pytest.mark.slow
-def test_every_error_on_nees_state_errors_and_nis_are_inside_their_intervals() -> None:
-    case = Case("lab", "shaker-sine-dwell", {"imu.rate_hz": 1000.0}, {}, 140.0)
-    with ProcessPoolExecutor(2) as ex:
-        runs = list(ex.map(run_one, [case] * RUNS, [7] * RUNS, range(RUNS)))
-    g = gate(runs)
-    assert g["failed"] == 0, g["failures"]
-    assert g["states"] == 45
-    n = RUNS * 45
-    assert g["interval"] == pytest.approx([chi2.ppf(0.025, n) / RUNS, chi2.ppf(0.975, n) / RUNS])
-    assert g["epochs_inside"] >= 0.9
-    assert g["interval"][0] < g["time_average_nees"] < g["interval"][1]
-    assert g["states_inside"], (g["worst_state"], g["worst_state_mean"], g["state_interval"])
-    assert set(g["nis"]) == {"fixed_position", "attitude", "zero_velocity"}
-    for name, v in g["nis"].items():
+def test_every_error_on_nees_state_errors_and_nis_are_inside_their_intervals(
+    tmp_path: Path,
+) -> None:
+    text = (
+        SPEC.read_text(encoding="utf-8")
+        .replace(
+            'scenario = "shaker-sine-dwell"', 'scenario = "shaker-sine-dwell"\nduration_s = 140'
+        )
+        .replace("[[draw]]", '[set]\n"imu.rate_hz" = 1000.0\n\n[[draw]]', 1)
+    )
+    spec = tmp_path / "gate.toml"
+    spec.write_text(text + NO_FLEXURE, encoding="utf-8")
+    s = run_campaign(
+        load_campaign(spec, runs=RUNS, seed=7), tmp_path / "out", Cluster(workers=2), report=False
+    )
+    good, plain = s["estimators"]
+    assert good["failed"] == 0, good["failures"]
+    n = good["nees"]
+    assert n["states"] == STATES
+    assert n["band"] == pytest.approx(
+        [chi2.ppf(0.025, RUNS * STATES) / RUNS, chi2.ppf(0.975, RUNS * STATES) / RUNS]
+    )
+    assert n["fraction_in_band"] >= 0.9
+    assert n["band"][0] < n["mean"] < n["band"][1]
+    st = good["states"]
+    a = 0.05 / STATES
+    assert st["band"] == pytest.approx(
+        [chi2.ppf(a / 2, RUNS) / RUNS, chi2.ppf(1 - a / 2, RUNS) / RUNS]
+    )
+    assert len(st["mean"]) == STATES
+    assert st["all_inside"], (st["worst"], st["worst_mean"], st["band"])
+    assert set(good["nis"]) == {"fixed_position", "attitude", "zero_velocity"}
+    for name, v in good["nis"].items():
         assert v["inside"], (name, v)
-    assert g["beta_within_3_sigma"] >= 0.99
+    assert good["beta_within_3sigma"] >= 0.99
+    assert good["consistent"]
+    # the unmodelled flexure: the gate catches it
+    assert plain["nees"]["states"] == STATES - 6
+    assert plain["beta_within_3sigma"] is None
+    assert not plain["consistent"]
