@@ -170,6 +170,7 @@ def test_unconverged_run_is_failed_with_its_reason(
     is marked failed with the reason, the result is still written, the exit status is 1."""
     out = tmp_path / "failed.h5"
     argv = ["estimate", str(data), "--method", "gtsam", "--set", "smoother.max_iterations=1"]
+    argv += ["--set", 'filter.states=["beta"]']
     assert main([*argv, "-o", str(out), "--json"]) == 1
     s = json.loads(capsys.readouterr().out)
     assert s["status"] == "failed"
@@ -188,9 +189,11 @@ def test_cli_gtsam_writes_the_filters_result(
     data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out_g, out_e = tmp_path / "g.h5", tmp_path / "e.h5"
-    assert main(["estimate", str(data), "--method", "gtsam", "-o", str(out_g), "--json"]) == 0
+    states = ["--set", 'filter.states=["beta"]']
+    argv = ["estimate", str(data), *states, "--method", "gtsam", "-o", str(out_g), "--json"]
+    assert main(argv) == 0
     s_g = json.loads(capsys.readouterr().out)
-    assert main(["estimate", str(data), "--smooth", "-o", str(out_e), "--json"]) == 0
+    assert main(["estimate", str(data), *states, "--smooth", "-o", str(out_e), "--json"]) == 0
     s_e = json.loads(capsys.readouterr().out)
     assert s_g.keys() == s_e.keys()
     assert s_g["parameters"].keys() == s_e["parameters"].keys()
