@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flexobs.datasets.data import SensorModel
@@ -24,6 +25,8 @@ from flexobs.models import units
 from flexobs.models.attitude import CONING_ALGORITHMS
 from flexobs.models.sensors import AccelSpec, GyroSpec
 from flexobs.tomlconfig import read_text_file, read_toml, validate
+
+FloatArray = NDArray[np.float64]
 
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -39,7 +42,8 @@ class FilterSection(_Model):
     nav_rate_hz: Annotated[float, Field(gt=0.0, le=2000.0)] = 100.0
     coning: str = "one-plus-previous"
     epoch_interval_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
-    states: tuple[str, ...] = ("beta",)
+    states: tuple[str, ...] | None = None
+    """Optional state blocks; ``None``: :func:`default_states` for the data set's grade."""
 
     @field_validator("coning")
     @classmethod
@@ -52,7 +56,9 @@ class FilterSection(_Model):
 
     @field_validator("states")
     @classmethod
-    def _states(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+    def _states(cls, v: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        if v is None:
+            return v
         for s in v:
             if s not in OPTIONAL:
                 raise ValueError(
@@ -76,7 +82,9 @@ class NoiseSection(_Model):
     accel_bias_correlation_time_s: Pos | None = None
     beta_arcsec_per_g: NonNeg = 1.0
     gyro_scale_factor_ppm: NonNeg | None = None
+    gyro_misalignment_arcsec: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
+    accel_misalignment_arcsec: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
     static_estimate: Literal["inflate", "replace", "off"] = "inflate"
     """Noise measured on a static stretch of the log: where the grade is optimistic
@@ -206,9 +214,6 @@ class EskfConfig(_Model):
             raise ValueError("filter.epoch_interval_s is shorter than one navigation interval")
         return self
 
-    def layout(self) -> StateLayout:
-        return StateLayout(self.filter.states)
-
 
 def load_config(path: str | None, overrides: Mapping[str, Any] | None = None) -> EskfConfig:
     """The configuration from a TOML file (or the defaults) with ``--set`` overrides."""
@@ -230,7 +235,10 @@ class FilterModel:
     prior_sigma : ndarray, shape (layout.sensor_size,)
         Prior 1-sigma of the sensor states.
     random_walk : ndarray, shape (layout.sensor_size,)
-        Random-walk PSD of the sensor states, unit^2/s (biases; zero for constants).
+        Driving-noise PSD of the sensor states, unit^2/s (zero for constants).
+    correlation_time : ndarray, shape (layout.sensor_size,)
+        Correlation time of each sensor state, s: finite for the Gauss-Markov
+        blocks, infinite for constants and random walks.
     """
 
     layout: StateLayout
@@ -238,6 +246,20 @@ class FilterModel:
     vrw: float
     prior_sigma: Any
     random_walk: Any
+    correlation_time: Any
+
+    def decay(self, dt: float) -> FloatArray:
+        """Transition of each sensor state over ``dt`` s, shape (layout.sensor_size,)."""
+        out: FloatArray = np.exp(-dt / np.asarray(self.correlation_time, dtype=float))
+        return out
+
+    def markov_times(self) -> tuple[float, float]:
+        """Correlation times of the gyro and accel Gauss-Markov blocks (inf when not carried)."""
+        L, tau = self.layout, np.asarray(self.correlation_time, dtype=float)
+        return tuple(  # type: ignore[return-value]
+            float(tau[L.start(b) - L.sensors.start]) if L.has(b) else math.inf
+            for b in ("gyro_bias_gm", "accel_bias_gm")
+        )
 
 
 def _pick(value: float | None, stated: float, scale: float) -> float:
@@ -245,10 +267,21 @@ def _pick(value: float | None, stated: float, scale: float) -> float:
     return stated if value is None else float(value) * scale
 
 
+def default_states(sigmas: Mapping[str, float]) -> tuple[str, ...]:
+    """The state blocks a filter carries by default: ``beta`` and every error the grade states.
+
+    ``sigmas`` holds the resolved 1-sigma of each optional block (the
+    configured value, else the data set's stated sensor model). A sensor
+    error that the filter neither estimates nor budgets biases the states it
+    resembles (``docs/estimation.md``, "Every error of the grade"), so each
+    block whose 1-sigma is non-zero is carried.
+    """
+    return ("beta", *(b for b in OPTIONAL if b != "beta" and sigmas.get(b, 0.0) > 0.0))
+
+
 def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
     """Resolve the noise of ``config`` against a data set's stated sensor model."""
     n = config.noise
-    layout = config.layout()
     gyro, accel = stated.gyro, stated.accel
     arw = _pick(n.gyro_arw_deg_per_sqrt_hr, gyro.arw, units.DEG_PER_SQRT_HR)
     vrw = _pick(n.accel_vrw_micro_g_per_sqrt_hz, accel.vrw, units.MICRO_G_PER_SQRT_HZ)
@@ -259,53 +292,64 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
         sigma: float | None,
         inst: float | None,
         tau: float | None,
-    ) -> tuple[float, float]:
+    ) -> tuple[float, float, float]:
         s = _pick(sigma, spec.bias_sigma, scale)
         i = _pick(inst, spec.bias_instability, scale)
         t = _pick(tau, spec.bias_correlation_time, 1.0)
-        # constant plus Gauss-Markov, carried as one random walk: exact growth for t << tau
-        return math.hypot(s, i), (2.0 * i * i / t if i > 0.0 and t > 0.0 else 0.0)
+        return s, (i if t > 0.0 else 0.0), t
 
-    g_sig, g_rw = bias(
+    g_s, g_i, g_t = bias(
         gyro,
         units.DEG_PER_HR,
         n.gyro_bias_deg_per_hr,
         n.gyro_bias_instability_deg_per_hr,
         n.gyro_bias_correlation_time_s,
     )
-    a_sig, a_rw = bias(
+    a_s, a_i, a_t = bias(
         accel,
         units.MICRO_G,
         n.accel_bias_micro_g,
         n.accel_bias_instability_micro_g,
         n.accel_bias_correlation_time_s,
     )
-    per_block = {
-        "gyro_bias": (g_sig, g_rw),
-        "accel_bias": (a_sig, a_rw),
-        "beta": (n.beta_arcsec_per_g * units.ARCSEC_PER_G, 0.0),
-        "gyro_scale_factor": (
-            _pick(n.gyro_scale_factor_ppm, gyro.scale_factor_sigma, units.PPM),
-            0.0,
+    sigmas = {
+        "gyro_bias_gm": g_i,
+        "accel_bias_gm": a_i,
+        "beta": n.beta_arcsec_per_g * units.ARCSEC_PER_G,
+        "gyro_scale_factor": _pick(n.gyro_scale_factor_ppm, gyro.scale_factor_sigma, units.PPM),
+        "gyro_misalignment": _pick(
+            n.gyro_misalignment_arcsec, gyro.misalignment_sigma, units.ARCSEC
         ),
-        "accel_scale_factor": (
-            _pick(n.accel_scale_factor_ppm, accel.scale_factor_sigma, units.PPM),
-            0.0,
+        "accel_scale_factor": _pick(n.accel_scale_factor_ppm, accel.scale_factor_sigma, units.PPM),
+        "accel_misalignment": _pick(
+            n.accel_misalignment_arcsec, accel.misalignment_sigma, units.ARCSEC
         ),
-        "gyro_g_sensitivity": (
-            _pick(
-                n.gyro_g_sensitivity_deg_per_hr_per_g,
-                gyro.g_sensitivity_sigma,
-                units.DEG_PER_HR / units.G0,
-            ),
-            0.0,
+        "gyro_g_sensitivity": _pick(
+            n.gyro_g_sensitivity_deg_per_hr_per_g,
+            gyro.g_sensitivity_sigma,
+            units.DEG_PER_HR / units.G0,
         ),
     }
-    sigma, rw = [], []
+    states = config.filter.states
+    layout = StateLayout(default_states(sigmas) if states is None else states)
+    inf = math.inf
+    # (1-sigma, driving PSD, correlation time) per block
+    per_block: dict[str, tuple[float, float, float]] = {b: (v, 0.0, inf) for b, v in sigmas.items()}
+    for name, (s, i, t) in (("gyro", (g_s, g_i, g_t)), ("accel", (a_s, a_i, a_t))):
+        if layout.has(f"{name}_bias_gm"):
+            # the turn-on constant and the exact first-order Gauss-Markov process apart
+            per_block[f"{name}_bias"] = (s, 0.0, inf)
+            per_block[f"{name}_bias_gm"] = (i, 2.0 * i * i / t, t)
+        else:
+            # both carried as one random walk: the Gauss-Markov growth for t << tau,
+            # more than it over longer runs
+            per_block[f"{name}_bias"] = (math.hypot(s, i), 2.0 * i * i / t if i > 0.0 else 0.0, inf)
+    sigma, rw, tau = [], [], []
     for b in layout.sensor_blocks:
-        s, q = per_block[b.name]
-        sigma += [s] * b.size
-        rw += [q] * b.size
+        s_, q_, t_ = per_block[b.name]
+        sigma += [s_] * b.size
+        rw += [q_] * b.size
+        tau += [t_] * b.size
     prior = np.array(sigma)
     if np.any(prior <= 0.0):
         name = layout.names[layout.sensors][int(np.argmax(prior <= 0.0))]
@@ -314,4 +358,4 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
             "[noise] or drop the state block",
             field=name,
         )
-    return FilterModel(layout, arw, vrw, prior, np.array(rw))
+    return FilterModel(layout, arw, vrw, prior, np.array(rw), np.array(tau))

@@ -188,6 +188,8 @@ class Eskf:
         self.x = np.zeros(n)
         self.noise = noise_vector(model.arw, model.vrw, self.h, *problem.gap_noise)
         self.q_sensor = np.asarray(model.random_walk, dtype=float)
+        self.decay = model.decay(self.T)
+        self.markov_times = model.markov_times()
         self.mean_rate = np.zeros(3)
         self.vibration_var = np.zeros(3)
         self.last_a = np.zeros(3)
@@ -210,7 +212,10 @@ class Eskf:
             q_sensor=self.q_sensor,
             layout=self.layout,
             P0=self.P,
+            decay=self.decay,
         )
+        # the expectation of a Gauss-Markov bias decays between updates
+        self.sensors.decay(m * self.T, *self.markov_times)
         out_nav, out_sig, Phi, Q = st.nav, st.sigma, st.Phi, st.Q
         self.x, self.P = kf_predict(self.x, self.P, Phi, Q)
         self.last_Q = Q
@@ -526,7 +531,7 @@ def _measurement(
     if name == "attitude":
         return meas.attitude(L, nav, t, ob.value, ob.sigma)
     if name == "zero_velocity":
-        return meas.zero_velocity(L, nav, t, ob.sigma)
+        return meas.zero_velocity(L, nav, t, ob.sigma, ob.value)
     return meas.fixed_position(L, earth, nav, t, ob.value, ob.sigma)
 
 

@@ -11,7 +11,8 @@ minus predicted*; with the error convention of :mod:`flexobs.estimators.state`
   ``y = dr + dt dv - [(C l) x] dth``, in north-east-down metres;
 - GNSS velocity of the antenna: ``y = dv - [(C (w_nb x l)) x] dth``;
 - attitude reference ``C_ref = C exp([nu_b x])``: ``y = log(C_ref C_hat^T) = dth + C nu_b``;
-- zero velocity: ``y = -v_hat = dv``; fixed position: ``y = dr``.
+- zero velocity: ``y = v_m - v_hat = dv`` (``v_m`` the measured velocity, zero if not
+  given); fixed position: ``y = dr``.
 """
 
 from __future__ import annotations
@@ -155,10 +156,18 @@ def attitude(
 
 
 def zero_velocity(
-    layout: StateLayout, nav: NavPoint, t: float, sigma: FloatArray | float
+    layout: StateLayout,
+    nav: NavPoint,
+    t: float,
+    sigma: FloatArray | float,
+    velocity: FloatArray | None = None,
 ) -> Measurement:
-    """A zero-velocity update (1-sigma m/s, one for all axes or per NED axis, shape (3,))."""
-    y = -(nav.v_n + nav.a_n * (t - nav.t))
+    """A zero-velocity update of a measured ``velocity`` (NED m/s; zero if not given).
+
+    ``sigma``: 1-sigma m/s, one for all axes or per NED axis, shape (3,).
+    """
+    measured = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
+    y = measured - (nav.v_n + nav.a_n * (t - nav.t))
     H = _H(layout, 3)
     H[:, layout.slice("velocity")] = np.eye(3)
     return Measurement("zero_velocity", t, y, H, _diagonal(sigma))

@@ -372,7 +372,8 @@ class Observation:
                    coordinates (3,)
     gnss_velocity  antenna ``v_n``, m/s (3,)    NED m/s                        yes
     attitude       reference ``q_nb`` (4,)      body-axis rotation error, rad  no
-    zero_velocity  zero ``v_n``, m/s (3,)       NED m/s                        no
+    zero_velocity  measured ``v_n`` (zero when  NED m/s                        no
+                   the stream has none), m/s
     fixed_position IMU position, model          NED m                          no
                    coordinates (3,)
     ============== ============================ ============================== ==========
@@ -414,7 +415,8 @@ def observation(src: DataSource, a: Aiding) -> Observation:
     if name == "zero_velocity":
         z = src.zero_velocity
         assert z is not None
-        return Observation(name, a.t, row, np.zeros(3), _row_sigma(z.sigma, row))
+        v = np.zeros(3) if z.velocity is None else np.asarray(z.velocity[row], dtype=float)
+        return Observation(name, a.t, row, v, _row_sigma(z.sigma, row))
     f = src.fixed_position
     assert f is not None
     return Observation(name, a.t, row, f.position[row], _row_sigma(f.sigma, row))

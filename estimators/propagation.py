@@ -27,6 +27,10 @@ _SENSOR_BLOCKS = (
     "gyro_scale_factor",
     "accel_scale_factor",
     "gyro_g_sensitivity",
+    "gyro_misalignment",
+    "accel_misalignment",
+    "gyro_bias_gm",
+    "accel_bias_gm",
 )
 
 
@@ -96,22 +100,29 @@ def propagate_stretch(
     q_sensor: FloatArray,
     layout: StateLayout,
     P0: FloatArray,
+    decay: FloatArray | None = None,
 ) -> Stretch:
-    """Advance ``nav`` (in place, shape (NAV_SIZE,), see the kernel) over ``intervals``."""
+    """Advance ``nav`` (in place, shape (NAV_SIZE,), see the kernel) over ``intervals``.
+
+    ``decay`` (layout.sensor_size,) is the per-step transition of each sensor
+    state (``exp(-T/tau)`` for Gauss-Markov states; default 1: constants and
+    random walks).
+    """
     m = intervals.count
     n, ne, ns = layout.size, NAV_ERROR_SIZE, layout.sensor_size
     nv, sv = layout.navigation, layout.sensors
-    X, Y = np.eye(ne), np.zeros((ne, ns))
+    d = np.ones(ns) if decay is None else np.ascontiguousarray(decay, dtype=float)
+    X, Y, dacc = np.eye(ne), np.zeros((ne, ns)), np.ones(ns)
     Qnn, Qns, qss = np.zeros((ne, ne)), np.zeros((ne, ns)), np.zeros(ns)
     out_nav, out_sig = np.empty((m, NAV_SOLUTION_SIZE)), np.empty((m, ne))
     inc = intervals.increments
     _kernel.advance_stretch(
         flat, gravity, T, nav, inc.phi, inc.dv_b, inc.dp_b, intervals.regressor,
-        intervals.bridged, noise, q_sensor, layout_vector(layout), X, Y, Qnn, Qns, qss, P0,
-        out_nav, out_sig,
+        intervals.bridged, noise, q_sensor, d, layout_vector(layout), X, Y, dacc, Qnn, Qns,
+        qss, P0, out_nav, out_sig,
     )  # fmt: skip
     Phi = np.eye(n)
-    Phi[nv, nv], Phi[nv, sv] = X, Y
+    Phi[nv, nv], Phi[nv, sv], Phi[sv, sv] = X, Y, np.diag(dacc)
     Q = np.zeros((n, n))
     Q[nv, nv], Q[nv, sv], Q[sv, nv] = Qnn, Qns, Qns.T
     Q[sv, sv] = np.diag(qss)

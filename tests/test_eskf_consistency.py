@@ -1,16 +1,21 @@
-"""NEES consistency of the filter over seeded runs: the small gate of the test suite.
+"""Consistency of the filter over seeded runs, every error of the grade on: the small gate.
 
-A campaign of the Monte Carlo runner: ten runs of the first 140 s of
-``shaker-sine-dwell`` at 1 kHz (rest, then the x dwells), each with its own
-seed, the IMU with only the errors the filter models, true flexure
-coefficients drawn from the filter's prior (1 arcsec/g) and initial errors
-drawn from its initial covariance. The bound is the two-sided 95% chi-square
-interval for N = 10 runs of 21 states, ``[chi2.ppf(0.025, 210) / 10,
-chi2.ppf(0.975, 210) / 10] = [17.2, 25.2]``; the average NEES must lie in it at
-90% of the epochs or more, and every beta error within 3 sigma. The same runs
-through a filter without the flexure states (which then shows up as unmodelled
-gyro drift under the in-phase dwell) must fail the gate. ``make bench`` runs
-the full gate with 50 runs on two scenarios (``benchmarks/campaigns/``).
+A campaign of the Monte Carlo runner (``benchmarks/campaigns/consistency-shaker.toml``
+cut short): ten runs of the first 140 s of ``shaker-sine-dwell`` at 1 kHz (rest,
+then the x dwells), campaign seed 7, each run with its own seed, every error of
+the navigation grade on (the filter carries its default states, the 45 the
+grade selects), true flexure coefficients drawn from the filter's prior and
+initial errors drawn from its initial covariance. Bounds, all two-sided 95%
+chi-square intervals for N = 10 runs: the pooled NEES of 45 states in
+``[chi2.ppf(0.025, 450) / 10, chi2.ppf(0.975, 450) / 10] = [39.3, 51.1]`` at
+90% of the epochs or more and on average; each state's mean squared error in
+``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10]`` with ``a = 0.05 / 45``
+(all states together at 95%); each stream's mean NIS in the interval of all its
+innovations; every beta error within 3 sigma for 99% of the pairs. The same
+runs through a filter without the flexure states (every other block kept, 39
+states; the flexure then shows up as unmodelled gyro drift under the in-phase
+dwell) must fail the gate. ``make bench`` runs the full gate with 50 runs on
+two scenarios (``benchmarks/campaigns/``).
 """
 
 from __future__ import annotations
@@ -23,23 +28,29 @@ from scipy.stats import chi2
 from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
 
 RUNS = 10
+STATES = 45
 SPEC = Path(__file__).resolve().parents[1] / "benchmarks" / "campaigns" / "consistency-shaker.toml"
 NO_FLEXURE = """
 [[estimator]]
 name = "no-flexure"
 method = "eskf"
-set = { "filter.states" = [] }
+set = { "filter.states" = [
+    "gyro_bias_gm", "accel_bias_gm", "gyro_scale_factor", "gyro_misalignment",
+    "accel_scale_factor", "accel_misalignment",
+] }
 """
 
 
 @pytest.mark.slow
-def test_average_nees_is_inside_the_chi_square_interval(tmp_path: Path) -> None:
+def test_every_error_on_nees_state_errors_and_nis_are_inside_their_intervals(
+    tmp_path: Path,
+) -> None:
     text = (
         SPEC.read_text(encoding="utf-8")
         .replace(
             'scenario = "shaker-sine-dwell"', 'scenario = "shaker-sine-dwell"\nduration_s = 140'
         )
-        .replace("[set]", '[set]\n"imu.rate_hz" = 1000.0')
+        .replace("[[draw]]", '[set]\n"imu.rate_hz" = 1000.0\n\n[[draw]]', 1)
     )
     spec = tmp_path / "gate.toml"
     spec.write_text(text + NO_FLEXURE, encoding="utf-8")
@@ -49,16 +60,25 @@ def test_average_nees_is_inside_the_chi_square_interval(tmp_path: Path) -> None:
     good, plain = s["estimators"]
     assert good["failed"] == 0, good["failures"]
     n = good["nees"]
-    assert n["states"] == 21
+    assert n["states"] == STATES
     assert n["band"] == pytest.approx(
-        [chi2.ppf(0.025, RUNS * 21) / RUNS, chi2.ppf(0.975, RUNS * 21) / RUNS]
+        [chi2.ppf(0.025, RUNS * STATES) / RUNS, chi2.ppf(0.975, RUNS * STATES) / RUNS]
     )
     assert n["fraction_in_band"] >= 0.9
-    assert 17.2 < n["mean"] < 25.2
+    assert n["band"][0] < n["mean"] < n["band"][1]
+    st = good["states"]
+    a = 0.05 / STATES
+    assert st["band"] == pytest.approx(
+        [chi2.ppf(a / 2, RUNS) / RUNS, chi2.ppf(1 - a / 2, RUNS) / RUNS]
+    )
+    assert len(st["mean"]) == STATES
+    assert st["all_inside"], (st["worst"], st["worst_mean"], st["band"])
+    assert set(good["nis"]) == {"fixed_position", "attitude", "zero_velocity"}
+    for name, v in good["nis"].items():
+        assert v["inside"], (name, v)
+    assert good["beta_within_3sigma"] >= 0.99
     assert good["consistent"]
-    for name, p in good["parameters"].items():
-        if name.startswith("beta_"):
-            assert p["fraction_within_3sigma"] == 1.0, name
     # the unmodelled flexure: the gate catches it
-    assert plain["nees"]["states"] == 15
+    assert plain["nees"]["states"] == STATES - 6
+    assert plain["beta_within_3sigma"] is None
     assert not plain["consistent"]

@@ -47,12 +47,13 @@ sigma = 1.0
 [[estimator]]
 name = "eskf"
 method = "eskf"
+set = { "filter.states" = ["beta"] }
 
 [[estimator]]
 name = "eskf-rts"
 method = "eskf"
 smooth = true
-set = { "filter.epoch_interval_s" = 0.5 }
+set = { "filter.epoch_interval_s" = 0.5, "filter.states" = ["beta"] }
 """
 
 FLEXOBS = [sys.executable, "-m", "flexobs"]

@@ -123,3 +123,40 @@ def test_parameter_figures() -> None:
 def test_no_completed_run_has_no_nees() -> None:
     s = stats.nees_summary([], np.zeros(0), 21)
     assert s["epochs"] == 0 and not stats.consistent(s, failed=0)
+
+
+def test_per_state_band_is_bonferroni_corrected_and_catches_one_bad_state() -> None:
+    # a weakly observed state keeps its run's draw: its squared error over its variance,
+    # averaged over a run's epochs, is chi2(1); over N runs the mean is chi2(N) / N
+    rng = np.random.default_rng(np.random.SeedSequence(5))
+    runs, n = 50, 45
+    per_run = [rng.chisquare(1, n) for _ in range(runs)]
+    names = [f"s{i}" for i in range(n)]
+    s = stats.state_summary(per_run, names)
+    a = 0.05 / n
+    assert s["band"] == pytest.approx(
+        [chi2.ppf(a / 2, runs) / runs, chi2.ppf(1 - a / 2, runs) / runs]
+    )
+    assert s["all_inside"] and s["names"] == names
+    # one state whose sigma is understated by two: its mean is four times chi2(N) / N
+    bad = [np.where(np.arange(n) == 17, 4.0 * r, r) for r in per_run]
+    s = stats.state_summary(bad, names)
+    assert not s["all_inside"] and s["worst"] == "s17" and not s["inside"][17]
+    assert sum(s["inside"]) == n - 1
+    nees = {"epochs": 1, "fraction_in_band": 1.0, "band": [44.0, 46.0], "mean": 45.0}
+    assert not stats.consistent(nees, failed=0, states=s)
+    assert stats.consistent(nees, failed=0, states=stats.state_summary(per_run))
+
+
+def test_beta_pairs_and_the_other_parts_of_the_gate() -> None:
+    z = [np.zeros(6), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 3.5])]
+    assert stats.beta_within_3sigma(z) == pytest.approx(11 / 12)
+    assert stats.beta_within_3sigma([np.zeros(0)]) is None
+    nees = {"epochs": 1, "fraction_in_band": 1.0, "band": [44.0, 46.0], "mean": 45.0}
+    assert not stats.consistent(nees, failed=0, beta_within=11 / 12)
+    assert stats.consistent(nees, failed=0, beta_within=1.0)
+    # a stream's NIS outside its band fails the gate
+    nis = {"attitude": {"inside": True}, "fixed_position": {"inside": False}}
+    assert not stats.consistent(nees, failed=0, nis=nis)
+    # the time-averaged NEES outside its band fails it, though most epochs are inside
+    assert not stats.consistent({**nees, "mean": 47.0}, failed=0)

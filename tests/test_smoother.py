@@ -39,6 +39,9 @@ from flexobs.experiments.cli import main
 from flexobs.experiments.results import read_result
 
 LAG_S = 10.0
+# the gtsam smoother carries the optional block beta only (SUPPORTED_BLOCKS): the filter it
+# is compared with carries the same 21 states, not the grade's default
+STATES = {"filter.states": ["beta"]}
 
 
 @pytest.fixture(scope="module")
@@ -51,14 +54,14 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def runs(data: Path) -> dict[str, Any]:
-    config = load_config(None)
+    config = load_config(None, STATES)
     with open_dataset(data) as src:
         eskf = run_eskf(src, config)
         gtsam = run_smoother(src, config)
         out = {"eskf": eskf, "gtsam": gtsam}
         # the smoother's initial guess is a filter run: the same one (before RTS) serves
         for mode in ("incremental", "fixed-lag"):
-            c = load_config(None, {"smoother.mode": mode, "smoother.lag_s": LAG_S})
+            c = load_config(None, {**STATES, "smoother.mode": mode, "smoother.lag_s": LAG_S})
             out[mode] = run_smoother(src, c, filter_run=eskf)
         rts_smooth(eskf)
     return out
@@ -141,12 +144,12 @@ def test_huber_kernel_downweights_outliers(data: Path, runs: dict[str, Any]) -> 
     """Two seconds of fixed-position fixes 5 cm off (their sigma is 1 mm): with the Huber kernel
     at the gate's quantile they are flagged and beta stays where the clean data put it."""
     clean: EskfResult = runs["gtsam"]
-    config = load_config(None, {"smoother.robust": True})
+    config = load_config(None, {**STATES, "smoother.robust": True})
     window = (100.0, 102.0)
     with open_dataset(data) as src:
         bad = _Outliers(src, window, 0.05)
         robust = run_smoother(bad, config, filter_run=runs["eskf"])
-        plain = run_smoother(bad, load_config(None), filter_run=runs["eskf"])
+        plain = run_smoother(bad, load_config(None, STATES), filter_run=runs["eskf"])
     assert robust.ok and plain.ok
     inn = robust.innovations["fixed_position"]
     inside = (inn["t"] >= window[0]) & (inn["t"] <= window[1])
@@ -167,6 +170,7 @@ def test_unconverged_run_is_failed_with_its_reason(
     is marked failed with the reason, the result is still written, the exit status is 1."""
     out = tmp_path / "failed.h5"
     argv = ["estimate", str(data), "--method", "gtsam", "--set", "smoother.max_iterations=1"]
+    argv += ["--set", 'filter.states=["beta"]']
     assert main([*argv, "-o", str(out), "--json"]) == 1
     s = json.loads(capsys.readouterr().out)
     assert s["status"] == "failed"
@@ -185,9 +189,11 @@ def test_cli_gtsam_writes_the_filters_result(
     data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out_g, out_e = tmp_path / "g.h5", tmp_path / "e.h5"
-    assert main(["estimate", str(data), "--method", "gtsam", "-o", str(out_g), "--json"]) == 0
+    states = ["--set", 'filter.states=["beta"]']
+    argv = ["estimate", str(data), *states, "--method", "gtsam", "-o", str(out_g), "--json"]
+    assert main(argv) == 0
     s_g = json.loads(capsys.readouterr().out)
-    assert main(["estimate", str(data), "--smooth", "-o", str(out_e), "--json"]) == 0
+    assert main(["estimate", str(data), *states, "--smooth", "-o", str(out_e), "--json"]) == 0
     s_e = json.loads(capsys.readouterr().out)
     assert s_g.keys() == s_e.keys()
     assert s_g["parameters"].keys() == s_e["parameters"].keys()

@@ -33,7 +33,8 @@ def test_flight_segment_agrees_with_eskf_rts(tmp_path: Path) -> None:
     scn, text = sc.load("flight-vibration", {})
     path = tmp_path / "flight.h5"
     sm.run(sm.prepare(scn, text, duration=300.0), path)
-    config = load_config(None)
+    # the smoother carries the optional block beta only: so does the filter it is compared with
+    config = load_config(None, {"filter.states": ["beta"]})
     with open_dataset(path) as src:
         e = run_eskf(src, config)
         g = run_smoother(src, config, filter_run=e)

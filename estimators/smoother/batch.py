@@ -374,7 +374,8 @@ def run_smoother(
         ``method = "gtsam"``; ``status = "failed"`` with the reason when the
         optimizer did not converge.
     """
-    _check_layout(config.layout())
+    if config.filter.states is not None:  # refused before the filter pass; else in _Builder
+        _check_layout(StateLayout(config.filter.states))
     mode = config.smoother.mode
     inp = prepare(src, config, initial, progress, filter_run)
     b = _Builder(inp, config)

@@ -167,6 +167,11 @@ def _estimator_summary(
         np.asarray(series[0]["nees_t"]) if series else np.zeros(0),
         int(series[0]["nees_states"]) if series else 0,
     )
+    states = stats.state_summary(
+        [np.asarray(s["state_nmse"]) for s in series],
+        series[0]["state_names"] if series else None,
+    )
+    beta_within = stats.beta_within_3sigma([np.asarray(s["beta_z"]) for s in series])
     nis: dict[str, Any] = {}
     streams = sorted({s for g in ok for s in g["series"]["nis"]})
     for s in streams:
@@ -214,9 +219,13 @@ def _estimator_summary(
         "completed": len(ok),
         "failed": len(failures),
         "failures": failures,
-        "consistent": stats.consistent(nees, len(failures)),
+        "consistent": stats.consistent(
+            nees, len(failures), states=states, nis=nis, beta_within=beta_within
+        ),
         "nees": nees,
+        "states": states,
         "nis": nis,
+        "beta_within_3sigma": beta_within,
         "parameters": parameters,
         "rms": rms,
         "residual_drift": drift,

@@ -67,6 +67,13 @@ class Outcome:
     nees_t: FloatArray = field(default_factory=lambda: np.zeros(0))
     nees: FloatArray = field(default_factory=lambda: np.zeros(0))
     nees_states: int = 0
+    state_nmse: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """Per state, shape (nees_states,): its squared error over its variance, averaged over
+    the epochs of the NEES (where an inconsistency sits)."""
+    state_names: tuple[str, ...] = ()
+    """The names of the NEES states, in the filter's order."""
+    beta_z: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """Final error of each flexure coefficient over its sigma, shape (6,) (empty without)."""
     nis: dict[str, tuple[FloatArray, int]] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
     residual_rms: dict[str, float] = field(default_factory=dict)
@@ -253,17 +260,26 @@ def _run(
     with open_dataset(data) as src:
         truth, truth_parameters = src.truth, src.info.truth_parameters
     L = r.layout
-    true = ev.true_parameters(L, truth_parameters)
-    if r.ok and truth is not None and true is not None and r.epoch_t.size:
+    if r.ok and truth is not None and r.epoch_t.size:
         idx = r.epoch_index - 1
         e = ev.errors(r.frame, truth, r.epoch_t, r.nav_position[idx], r.nav_v[idx], r.nav_q[idx])
+        # bias states against the total bias the truth records at each epoch
+        true = ev.true_parameters_at(L, truth_parameters, truth, e["t"])
+        if true is None:
+            return out
         err = np.concatenate(
             [e["attitude"], e["velocity"], e["position"], true - r.epoch_params[e["index"]]],
             axis=1,
         )
+        P = r.P_post[e["index"]]
         out.nees_t = e["t"]
-        out.nees = ev.nees(err, r.P_post[e["index"]])
+        out.nees = ev.nees(err, P)
         out.nees_states = L.size
+        out.state_names = L.names
+        out.state_nmse = np.mean(err**2 / np.diagonal(P, axis1=1, axis2=2), axis=0)
+        if L.has("beta") and e["t"].size:
+            k = L.slice("beta")
+            out.beta_z = err[-1, k] / np.sqrt(np.diag(P[-1])[k])
     return out
 
 

@@ -114,6 +114,9 @@ def summarize(
         series["nees_t"] = o.nees_t.tolist()
         series["nees"] = o.nees.tolist()
         series["nees_states"] = o.nees_states
+        series["state_nmse"] = o.state_nmse.tolist()
+        series["state_names"] = list(o.state_names)
+        series["beta_z"] = o.beta_z.tolist()
     for stream in sorted(o.nis):
         values, dim = o.nis[stream]
         if values.size:

@@ -4,12 +4,18 @@ NEES: over ``N`` runs of ``n`` states, the run-average NEES at an epoch of a
 consistent estimator is ``chi2(N n) / N``; it must lie in the two-sided 95%
 interval ``[chi2.ppf(0.025, N n) / N, chi2.ppf(0.975, N n) / N]`` at most
 epochs (:data:`GATE_FRACTION`, which leaves the binomial slack of the 5% that
-fall outside by chance). NIS: the innovations of a consistent filter are
+fall outside by chance), and its time average in the band too. Each state:
+its squared error over its own variance, averaged over the epochs of a run and
+over the ``N`` runs, lies in ``[chi2.ppf(a/2, N) / N, chi2.ppf(1 - a/2, N) / N]``
+with ``a = 0.05 / n`` (Bonferroni: all ``n`` states together at 95%; a weakly
+observed state keeps its run's draw for the whole run, so a run counts as one
+degree of freedom). NIS: the innovations of a consistent filter are
 white with the covariance ``H P- H^T + R``, so the mean of ``M`` NIS values
 of dimension ``d`` is ``chi2(M d) / M``. Parameters: the error of the
 estimate against truth over its sigma is standard normal, within 3 sigma in
-99.7% of the runs. Failed runs are counted and listed, never dropped; they
-fail the gate.
+99.7% of the runs; the gate asks :data:`BETA_FRACTION` of the (run,
+coefficient) pairs of the flexure coefficients. Failed runs are counted and
+listed, never dropped; they fail the gate.
 """
 
 from __future__ import annotations
@@ -28,6 +34,9 @@ LEVEL: Final = 0.95
 
 GATE_FRACTION: Final = 0.9
 """Epochs whose run-average NEES must lie in the band for the gate to pass."""
+
+BETA_FRACTION: Final = 0.99
+"""(Run, coefficient) pairs of the flexure errors that must lie within 3 sigma."""
 
 
 def band(samples: int, dof: int, level: float = LEVEL) -> tuple[float, float]:
@@ -95,13 +104,78 @@ def nis_summary(per_run: Sequence[dict[str, Any]]) -> dict[str, Any]:
     for r in per_run:
         lo, hi = band(int(r["count"]), dof)
         inside += lo <= r["sum"] / r["count"] <= hi
+    lo, hi = band(count, dof)
     return {
         "mean": total / count,
         "dof": dof,
         "count": count,
-        "band": list(band(count, dof)),
+        "band": [lo, hi],
+        "inside": bool(lo <= total / count <= hi),
         "fraction_runs_in_band": inside / len(per_run),
     }
+
+
+def state_summary(
+    per_run: Sequence[FloatArray], names: Sequence[str] | None = None, level: float = LEVEL
+) -> dict[str, Any]:
+    """Each state's normalised squared error over the runs against its corrected band.
+
+    Parameters
+    ----------
+    per_run : sequence of ndarray, each shape (n,)
+        Per completed run, each state's squared error over its variance averaged over
+        the run's epochs (dimensionless).
+    names : sequence of str, optional
+        The states' names, shape (n,); ``worst`` is then a name, else an index.
+    level : float
+        Probability that every one of the ``n`` states lies in its band together.
+
+    Returns
+    -------
+    dict
+        ``mean`` (n,) over the runs, ``band`` (the same for every state: ``N`` degrees
+        of freedom, Bonferroni-corrected over the states), ``inside`` (n,) flags,
+        ``all_inside``, and ``worst`` (the state furthest outside, by log ratio to the
+        band) with its ``worst_mean``; ``names`` when given.
+    """
+    if not per_run or not len(per_run[0]):
+        return {
+            "names": None,
+            "mean": [],
+            "band": None,
+            "inside": [],
+            "all_inside": False,
+            "worst": None,
+            "worst_mean": None,
+        }
+    z2 = np.mean(np.array([np.asarray(r, dtype=float) for r in per_run]), axis=0)
+    n, runs = z2.size, len(per_run)
+    lo, hi = band(runs, 1, 1.0 - (1.0 - level) / n)
+    inside = (z2 >= lo) & (z2 <= hi)
+    with np.errstate(divide="ignore"):
+        excess = np.maximum(np.log(lo / z2), np.log(z2 / hi))
+    worst = int(np.argmax(excess))
+    return {
+        "names": list(names) if names is not None else None,
+        "mean": [float(x) for x in z2],
+        "band": [lo, hi],
+        "inside": [bool(x) for x in inside],
+        "all_inside": bool(np.all(inside)),
+        "worst": names[worst] if names is not None else worst,
+        "worst_mean": float(z2[worst]),
+    }
+
+
+def beta_within_3sigma(per_run: Sequence[FloatArray]) -> float | None:
+    """Fraction of (run, coefficient) pairs whose flexure error is within 3 sigma.
+
+    ``per_run`` items: the final error over sigma of each coefficient, shape (6,);
+    None without any.
+    """
+    z = [np.abs(np.asarray(r, dtype=float)) for r in per_run if len(r)]
+    if not z:
+        return None
+    return float(np.mean(np.concatenate(z) <= 3.0))
 
 
 def parameter_summary(
@@ -124,6 +198,30 @@ def parameter_summary(
     }
 
 
-def consistent(nees: dict[str, Any], failed: int) -> bool:
-    """The gate: no failed run, and the run-average NEES in its band at most epochs."""
-    return bool(failed == 0 and nees["epochs"] and nees["fraction_in_band"] >= GATE_FRACTION)
+def consistent(
+    nees: dict[str, Any],
+    failed: int,
+    *,
+    states: dict[str, Any] | None = None,
+    nis: dict[str, dict[str, Any]] | None = None,
+    beta_within: float | None = None,
+) -> bool:
+    """The gate: every part given must pass.
+
+    No failed run; the run-average NEES in its band at :data:`GATE_FRACTION` of the
+    epochs or more, and its time average in the band too; with
+    ``states`` (:func:`state_summary`) every state inside its band; with ``nis``
+    (:func:`nis_summary` by stream) every stream's mean inside its band; with
+    ``beta_within`` (:func:`beta_within_3sigma`) at least :data:`BETA_FRACTION`.
+    """
+    ok = bool(failed == 0 and nees["epochs"] and nees["fraction_in_band"] >= GATE_FRACTION)
+    if ok:
+        lo, hi = nees["band"]
+        ok = bool(lo <= nees["mean"] <= hi)
+    if states is not None:
+        ok = ok and bool(states["all_inside"])
+    if nis is not None:
+        ok = ok and all(v["inside"] for v in nis.values())
+    if beta_within is not None:
+        ok = ok and beta_within >= BETA_FRACTION
+    return ok
