@@ -31,10 +31,11 @@ from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
 from flexobs.datasets.h5io import open_dataset
 from flexobs.errors import DataError
-from flexobs.estimators.config import load_config
+from flexobs.estimators.config import load_config, resolve_model
 from flexobs.estimators.eskf import EskfResult, run_eskf
 from flexobs.estimators.rts import rts_smooth
 from flexobs.estimators.smoother import run_smoother
+from flexobs.estimators.smoother.batch import smoother_states
 from flexobs.experiments.cli import main
 from flexobs.experiments.results import read_result
 
@@ -183,6 +184,18 @@ def test_unsupported_state_block_is_refused(data: Path) -> None:
     config = load_config(None, {"filter.states": ["beta", "gyro_scale_factor"]})
     with open_dataset(data) as src, pytest.raises(DataError, match="gyro_scale_factor"):
         run_smoother(src, config)
+
+
+def test_default_states_are_the_grades_blocks_the_smoother_carries(data: Path) -> None:
+    """With ``filter.states`` left out, the navigation grade selects 45 filter states
+    (``default_states``); the smoother carries beta of them and names the rest."""
+    config = load_config(None, {})
+    with open_dataset(data) as src:
+        chosen, left_out = smoother_states(config, src.info.sensor_model)
+        assert chosen.filter.states == ("beta",)
+        assert set(left_out) >= {"gyro_misalignment", "accel_misalignment", "gyro_scale_factor"}
+        full = resolve_model(config, src.info.sensor_model).layout
+        assert set(left_out) == set(full.optional) - {"beta"}
 
 
 def test_cli_gtsam_writes_the_filters_result(

@@ -35,10 +35,11 @@ from gtsam.symbol_shorthand import B, V, X
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
+from flexobs.datasets.data import SensorModel
 from flexobs.errors import DataError
 from flexobs.estimators import eskf
 from flexobs.estimators.alignment import InitialState
-from flexobs.estimators.config import EskfConfig
+from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.measurements import vibration_variance
 from flexobs.estimators.problem import Aiding, DataSource
 from flexobs.estimators.smoother.graph import (
@@ -85,6 +86,22 @@ def _check_layout(layout: StateLayout) -> None:
                 f"it supports {', '.join(SUPPORTED_BLOCKS)}",
                 field="filter.states",
             )
+
+
+def smoother_states(config: EskfConfig, stated: SensorModel) -> tuple[EskfConfig, tuple[str, ...]]:
+    """The configuration with the grade's default blocks that the smoother carries.
+
+    With ``filter.states`` left out, the filter carries every block the grade
+    makes matter (:func:`~flexobs.estimators.config.default_states`); the
+    smoother carries those of :data:`SUPPORTED_BLOCKS` and reports the others
+    (returned second) in the result's counts, ``grade_blocks_not_carried``.
+    """
+    blocks = resolve_model(config, stated).layout.optional
+    kept = tuple(b for b in blocks if b in SUPPORTED_BLOCKS)
+    filt = config.filter.model_copy(update={"states": kept})
+    return config.model_copy(update={"filter": filt}), tuple(
+        b for b in blocks if b not in SUPPORTED_BLOCKS
+    )
 
 
 def _noise(sigma: FloatArray, robust: float | None) -> Any:
@@ -374,8 +391,11 @@ def run_smoother(
         ``method = "gtsam"``; ``status = "failed"`` with the reason when the
         optimizer did not converge.
     """
-    if config.filter.states is not None:  # refused before the filter pass; else in _Builder
+    left_out: tuple[str, ...] = ()
+    if config.filter.states is not None:  # refused before the filter pass
         _check_layout(StateLayout(config.filter.states))
+    else:
+        config, left_out = smoother_states(config, src.info.sensor_model)
     mode = config.smoother.mode
     inp = prepare(src, config, initial, progress, filter_run)
     b = _Builder(inp, config)
@@ -416,7 +436,10 @@ def run_smoother(
         reason = f"GTSAM {mode} failed: {first}"
     info["mode"] = mode
     status = "failed" if reason else "ok"
-    return _result(b, sol, info, status, reason, lagged)
+    result = _result(b, sol, info, status, reason, lagged)
+    if left_out:
+        result.counts["grade_blocks_not_carried"] = list(left_out)
+    return result
 
 
 def _check_error(
