@@ -511,7 +511,11 @@ class Result:
             values = self.file.epochs["params"][-1]
             sigmas = self.file.epochs["sigma"][-1, 9:]
         scale = layout.user_scale()[9:]
-        true = ev.true_parameters(layout, self.file.attrs.get("truth_parameters") or {})
+        stored = self.file.attrs.get("parameters_true")
+        if stored is not None:
+            true: FloatArray | None = np.asarray(stored, dtype=float)
+        else:
+            true = ev.true_parameters(layout, self.file.attrs.get("truth_parameters") or {})
         truth = np.full(scale.shape, np.nan) if true is None else true / scale
         return [
             _Row(n, float(v / s), float(g / s), float(t), u)

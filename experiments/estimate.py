@@ -190,6 +190,9 @@ def estimate(
                 for k, v in info.truth_parameters.items()
             },
             "metrics": metrics,
+            # the true sensor parameters where the parameters are reported (SI, state order):
+            # a Gauss-Markov bias moves, so the stated constants alone are not its truth
+            "parameters_true": None if true is None else [float(v) for v in true],
         },
         nav={
             "t": result.nav_t,

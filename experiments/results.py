@@ -72,6 +72,7 @@ class ResultFile:
 
 
 _JSON_ATTRS: Final = (
+    "parameters_true",
     "state_names",
     "state_units",
     "state_scale",
@@ -192,7 +193,8 @@ def covariance_blocks(
     """
     names = list(state_names)
     beta = [i for i, s in enumerate(names) if s.startswith("beta_")]
-    bias = [i for i, s in enumerate(names) if s.startswith("gyro_bias_")]
+    # the turn-on bias block only (not gyro_bias_gm_*, the Gauss-Markov terms)
+    bias = [names.index(f"gyro_bias_{a}") for a in "xyz" if f"gyro_bias_{a}" in names]
     if not beta:
         return {}
     P = np.asarray(P, dtype=float)

@@ -49,7 +49,9 @@ folder = Path(tempfile.mkdtemp())
 scn, text = sc.load("shaker-sine-dwell", {"imu.rate_hz": 1000.0} if QUICK else {})
 path = folder / "shaker.h5"
 sm.run(sm.prepare(scn, text, duration=200.0 if QUICK else None), path)
-config = load_config(None)
+# the state both carry: navigation, biases and beta (the smoother carries beta of the
+# optional blocks; the filter's default on this grade adds misalignments and more)
+config = load_config(None, {"filter.states": ["beta"]})
 eskf = estimate(path, config, smooth=True)
 gtsam = estimate(path, config, method="gtsam")
 print(eskf.summary["status"], gtsam.summary["status"])

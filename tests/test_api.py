@@ -145,7 +145,21 @@ def test_parameters_table(data: flexobs.Dataset, result: flexobs.Result) -> None
 
 
 def test_covariance_by_block(result: flexobs.Result) -> None:
-    assert result.blocks == ["attitude", "velocity", "position", "gyro_bias", "accel_bias", "beta"]
+    # the navigation grade's default blocks (docs/estimation.md, "Every error of the grade")
+    assert result.blocks == [
+        "attitude",
+        "velocity",
+        "position",
+        "gyro_bias",
+        "accel_bias",
+        "gyro_bias_gm",
+        "accel_bias_gm",
+        "beta",
+        "gyro_scale_factor",
+        "gyro_misalignment",
+        "accel_scale_factor",
+        "accel_misalignment",
+    ]
     p = result.parameters
     for block, names in (("beta", list(SHAKER_BETA)), ("gyro_bias", ["gyro_bias_x"])):
         P = result.covariance(block)
@@ -159,8 +173,8 @@ def test_covariance_by_block(result: flexobs.Result) -> None:
     np.testing.assert_allclose(
         np.radians(np.sqrt(np.diag(att))), result.file.epochs["sigma"][-1, 0:3], rtol=1e-12
     )
-    with pytest.raises(flexobs.FlexobsError, match="no block 'gyro_scale_factor'"):
-        result.covariance("gyro_scale_factor")
+    with pytest.raises(flexobs.FlexobsError, match="no block 'gyro_g_sensitivity'"):
+        result.covariance("gyro_g_sensitivity")
 
 
 def test_navigation_and_errors_against_truth(data: flexobs.Dataset, result: flexobs.Result) -> None:

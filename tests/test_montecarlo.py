@@ -127,6 +127,8 @@ def test_outputs_of_a_campaign(one_worker: Path, spec: Path) -> None:
 def test_the_smoother_runs_beside_the_filter_on_the_same_data(tmp_path: Path) -> None:
     """ESKF + RTS and the GTSAM batch smoother solve one problem on each run's data.
 
+    Both carry the same 21 states (the smoother carries beta of the optional blocks).
+
     They agree on beta within 0.2 of the smaller sigma (the bound of
     ``tests/test_smoother.py``, which holds the two to it on a longer run), and both
     report the NEES of the same 21 states.
@@ -139,11 +141,12 @@ def test_the_smoother_runs_beside_the_filter_on_the_same_data(tmp_path: Path) ->
 name = "eskf-rts"
 method = "eskf"
 smooth = true
+set = { "filter.states" = ["beta"] }
 
 [[estimator]]
 name = "smoother"
 method = "gtsam"
-set = { "smoother.mode" = "batch" }
+set = { "smoother.mode" = "batch", "filter.states" = ["beta"] }
 """,
         encoding="utf-8",
     )
