@@ -44,7 +44,7 @@ COMMANDS: Final[dict[str, Command]] = {
         "import_", "import a recorded IMU log (and GNSS log) from CSV into a data set"
     ),
     "estimate": Command(
-        "estimate", "run a navigation filter (ESKF, optional RTS smoothing) on a data set"
+        "estimate", "run the ESKF (optional RTS smoothing) or the GTSAM smoother on a data set"
     ),
     "export": Command("export", "export a result's navigation solution as CSV"),
     "observability": Command(

@@ -25,7 +25,7 @@ def register(sub: Subparsers) -> None:
     """Add the ``estimate`` subcommand to the subparsers ``sub``."""
     p = sub.add_parser(
         "estimate",
-        help="run a navigation filter (ESKF, optional RTS smoothing) on a data set",
+        help="run the ESKF (optional RTS smoothing) or the GTSAM smoother on a data set",
         description="Estimate the navigation solution and the sensor errors, flexure "
         "coefficients included, from a flexobs data set (simulated or imported), and write "
         "one HDF5 result file.",
