@@ -84,6 +84,9 @@ class Imu(_Model):
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
     quantization: bool = True
+    flexure_model: Literal["first-order", "exact"] = "first-order"
+    """How the gyros sense the flexure: ``first-order`` (eq. 26) or along the ``exact``
+    unit sensing axes of eqs. (22)-(24)."""
 
     def datasheet_overrides(self) -> dict[str, float | None]:
         """The data-sheet figures this scenario sets, by ``ImuErrorSpec`` keyword."""

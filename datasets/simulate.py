@@ -5,6 +5,13 @@ Every random stream derives from the scenario's seed (or the one given):
 stream never shifts when another is switched off, and the same seed gives
 the same file, byte for byte. The IMU is generated and written in chunks of
 :data:`CHUNK` samples, so memory does not grow with the duration.
+
+Flexure: by default the gyros sense the first-order flexed rate of eq. (26),
+``dtheta + dphi @ B`` with ``dphi`` the integral of ``f_i w_i`` over each sample.
+With ``[imu] flexure_model = "exact"`` they sense the rate along the exact unit
+sensing axes of eqs. (22)-(24) (:func:`flexobs.models.flexure.sensed_rate_exact`),
+integrated over each sample by the same quadrature as the truth increments
+(:func:`exact_flexure_increments`); the sensor errors then act on that.
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ from flexobs.datasets.vibration import (
 )
 from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
-from flexobs.models.flexure import FlexureCoefficients
+from flexobs.models.flexure import FlexureCoefficients, sensed_rate_exact
 from flexobs.models.isolator import Isolator
 from flexobs.models.rotations import dcm_to_quat, quat_multiply, rotvec_to_quat
 from flexobs.models.sensors import ImuCorruptor, ImuErrorSpec
@@ -299,11 +306,18 @@ def run(
         phases=windows,
     )
     streams = _Aiding(sim, windows)
+    exact = scn.imu.flexure_model == "exact"
     with DatasetWriter(path, info) as writer:
         for start, count in _chunks(sim.samples, CHUNK):
             t_end = h * np.arange(start + 1, start + count + 1, dtype=np.float64)
-            inc = truth.increments(t_end, h, sim.nodes, sim.pieces)
-            dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi)
+            if exact:
+                dtheta_f, dv_exact = exact_flexure_increments(
+                    truth, t_end, h, sim.nodes, sim.pieces, errors.flexure
+                )
+                dtheta, dv = corruptor.apply(dtheta_f, dv_exact, np.zeros_like(dv_exact))
+            else:
+                inc = truth.increments(t_end, h, sim.nodes, sim.pieces)
+                dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi)
             writer.append_imu(ImuChunk(t_end, dtheta, dv))
             t_a, t_b = start * h, (start + count) * h
             writer.append_truth(
@@ -314,6 +328,36 @@ def run(
                 progress(count)
         streams.write(writer)
     return info
+
+
+def exact_flexure_increments(
+    truth: TruthTrajectory,
+    t_end: FloatArray,
+    h: float,
+    nodes: int,
+    pieces: int,
+    beta: FlexureCoefficients,
+) -> tuple[FloatArray, FloatArray]:
+    """Angle increments sensed along the exact flexed axes of eqs. (22)-(24), and ``dv``.
+
+    The rate along each unit sensing axis (:func:`~flexobs.models.flexure.sensed_rate_exact`
+    at the specific force of the node) is integrated over each sample ``(t_end - h,
+    t_end]`` with the nodes and weights of
+    :meth:`~flexobs.datasets.truth.TruthTrajectory.increments`; with ``beta`` zero it
+    is that method's ``dtheta`` to rounding.
+
+    Returns
+    -------
+    dtheta_f : ndarray, shape (n, 3)
+        Flexed angle increments, rad (before every other sensor error).
+    dv : ndarray, shape (n, 3)
+        Exact velocity increments, m/s.
+    """
+    w, f, weights = truth.node_values(t_end, h, nodes, pieces)
+    return (
+        np.einsum("j,njk->nk", weights, sensed_rate_exact(beta, f, w)),
+        np.einsum("j,njk->nk", weights, f),
+    )
 
 
 def _truth_between(

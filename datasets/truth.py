@@ -328,6 +328,37 @@ class TruthTrajectory:
             out = self._increments_compiled(t_end, h, nodes, pieces)
             if out is not None:
                 return out
+        w, f, wt = self.node_values(t_end, h, nodes, pieces)
+        return Increments(
+            np.einsum("j,njk->nk", wt, w),
+            np.einsum("j,njk->nk", wt, f),
+            np.einsum("j,njk->nk", wt, f * w),
+        )
+
+    def node_values(
+        self, t_end: FloatArray, h: float, nodes: int = 4, pieces: int = 1
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Body rate and specific force at the quadrature nodes of :meth:`increments`.
+
+        Parameters
+        ----------
+        t_end : ndarray, shape (n,)
+            Ends of the intervals ``(t_end - h, t_end]``, s.
+        h : float
+            Interval length, s.
+        nodes, pieces : int
+            As in :meth:`increments`.
+
+        Returns
+        -------
+        w, f : ndarray, shape (n, m, 3)
+            ``w_ib_b`` (rad/s) and ``f_ib_b`` (m/s^2) at the ``m = nodes * pieces`` nodes
+            of each interval.
+        weights : ndarray, shape (m,)
+            Quadrature weights, s: ``np.einsum("j,njk->nk", weights, w)`` is ``dtheta``.
+        """
+        t_end = np.asarray(t_end, dtype=float)
+        n = t_end.shape[0]
         x, weights = _gauss_legendre(nodes)
         hp = h / pieces
         offsets = (hp * (np.arange(pieces)[:, None] + 0.5 * (x + 1.0))).ravel()
@@ -336,13 +367,10 @@ class TruthTrajectory:
         vib = self.block_motion(t) if self.vibration else None
         w_ib_b, f_ib_b = self._measured(slow, vib)
         m = offsets.size
-        w = w_ib_b.reshape(n, m, 3)
-        f = f_ib_b.reshape(n, m, 3)
-        wt = np.tile(0.5 * hp * weights, pieces)
-        return Increments(
-            np.einsum("j,njk->nk", wt, w),
-            np.einsum("j,njk->nk", wt, f),
-            np.einsum("j,njk->nk", wt, f * w),
+        return (
+            w_ib_b.reshape(n, m, 3),
+            f_ib_b.reshape(n, m, 3),
+            np.tile(0.5 * hp * weights, pieces),
         )
 
     def _increments_compiled(

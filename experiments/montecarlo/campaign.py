@@ -172,6 +172,12 @@ def _estimator_summary(
         series[0]["state_names"] if series else None,
     )
     beta_within = stats.beta_within_3sigma([np.asarray(s["beta_z"]) for s in series])
+    blocks: dict[str, Any] = {}
+    for b in series[0].get("block_nees", {}) if series else {}:
+        got = [np.asarray(s["block_nees"][b]) for s in series if b in s.get("block_nees", {})]
+        dof = int(series[0]["block_dof"][b])
+        if len(got) == len(series) and dof:
+            blocks[b] = stats.block_summary(got, dof)
     nis: dict[str, Any] = {}
     streams = sorted({s for g in ok for s in g["series"]["nis"]})
     for s in streams:
@@ -222,7 +228,9 @@ def _estimator_summary(
         "consistent": stats.consistent(
             nees, len(failures), states=states, nis=nis, beta_within=beta_within
         ),
+        "blocks_consistent": stats.blocks_consistent(blocks, len(failures)),
         "nees": nees,
+        "blocks": blocks,
         "states": states,
         "nis": nis,
         "beta_within_3sigma": beta_within,

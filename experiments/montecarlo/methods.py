@@ -72,6 +72,16 @@ class Outcome:
     the epochs of the NEES (where an inconsistency sits)."""
     state_names: tuple[str, ...] = ()
     """The names of the NEES states, in the filter's order."""
+    state_mean_z: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """Per state, shape (nees_states,): its error over its sigma averaged over the epochs (an
+    offset the whole run long shows here, a covariance too small or too large does not)."""
+    final_z: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """Per state, shape (nees_states,): the error over sigma at the last epoch."""
+    block_nees: dict[str, FloatArray] = field(default_factory=dict)
+    """Per state block (``attitude``, ``beta``, ...), shape (K,): the NEES of that block alone
+    against its marginal covariance, at the epochs of ``nees``."""
+    block_states: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """The state names of each block of ``block_nees``."""
     beta_z: FloatArray = field(default_factory=lambda: np.zeros(0))
     """Final error of each flexure coefficient over its sigma, shape (6,) (empty without)."""
     nis: dict[str, tuple[FloatArray, int]] = field(default_factory=dict)
@@ -276,7 +286,15 @@ def _run(
         out.nees = ev.nees(err, P)
         out.nees_states = L.size
         out.state_names = L.names
-        out.state_nmse = np.mean(err**2 / np.diagonal(P, axis1=1, axis2=2), axis=0)
+        z = err / np.sqrt(np.diagonal(P, axis1=1, axis2=2))
+        out.state_nmse = np.mean(z**2, axis=0)
+        out.state_mean_z = np.mean(z, axis=0)
+        out.final_z = z[-1]
+        out.block_nees = {
+            b.name: ev.nees(err[:, L.slice(b.name)], P[:, L.slice(b.name), L.slice(b.name)])
+            for b in L.blocks
+        }
+        out.block_states = {b.name: b.components for b in L.blocks}
         if L.has("beta") and e["t"].size:
             k = L.slice("beta")
             out.beta_z = err[-1, k] / np.sqrt(np.diag(P[-1])[k])

@@ -116,7 +116,11 @@ def summarize(
         series["nees_states"] = o.nees_states
         series["state_nmse"] = o.state_nmse.tolist()
         series["state_names"] = list(o.state_names)
+        series["state_mean_z"] = o.state_mean_z.tolist()
+        series["final_z"] = o.final_z.tolist()
         series["beta_z"] = o.beta_z.tolist()
+        series["block_nees"] = {k: v.tolist() for k, v in o.block_nees.items()}
+        series["block_dof"] = {k: len(o.block_states[k]) for k in o.block_nees}
     for stream in sorted(o.nis):
         values, dim = o.nis[stream]
         if values.size:
@@ -181,14 +185,16 @@ def _execute(job: RunJob) -> dict[str, Any]:
             result_path = None
             if job.results_dir is not None:
                 result_path = Path(job.results_dir) / f"{job.key}-{plan.name}.h5"
+            started = time.perf_counter()
             try:
                 o = METHODS[plan.method].run(plan.options, data, initial_error, result_path)
             except Exception as exc:
                 o = Outcome("failed", one_line(exc))
+            seconds = time.perf_counter() - started
             o.reason = clean(o.reason)
             windows = free_inertial_windows(scn, o.outages_s, sim.duration)
             row, series = summarize(o, windows)
-            record["rows"][plan.name] = {"row": row, "series": series}
+            record["rows"][plan.name] = {"row": row, "series": series, "seconds": seconds}
             if o.status != "ok":
                 record["status"] = "failed"
                 record["reason"] = record["reason"] or f"{plan.name}: {o.reason}"

@@ -14,8 +14,11 @@ white with the covariance ``H P- H^T + R``, so the mean of ``M`` NIS values
 of dimension ``d`` is ``chi2(M d) / M``. Parameters: the error of the
 estimate against truth over its sigma is standard normal, within 3 sigma in
 99.7% of the runs; the gate asks :data:`BETA_FRACTION` of the (run,
-coefficient) pairs of the flexure coefficients. Failed runs are counted and
-listed, never dropped; they fail the gate.
+coefficient) pairs of the flexure coefficients. Blocks: the NEES of one state
+block alone (the attitude, the flexure coefficients) against its marginal
+covariance, of the block's dimension, with the band and epoch fraction of the
+pooled NEES. Failed runs are counted and listed, never dropped; they fail the
+gate.
 """
 
 from __future__ import annotations
@@ -89,6 +92,32 @@ def nees_summary(series: Sequence[FloatArray], t: FloatArray, states: int) -> di
         "t": [float(x) for x in t[:m]],
         "average": [float(x) for x in avg],
     }
+
+
+BLOCK_GATE: Final = ("attitude", "beta")
+"""The state blocks whose own NEES the block gate checks (:func:`blocks_consistent`)."""
+
+
+def block_summary(series: Sequence[FloatArray], dof: int) -> dict[str, Any]:
+    """One state block's run-average NEES per epoch against the band of its ``dof``.
+
+    As :func:`nees_summary` without the series: ``mean``, ``states`` (``dof``),
+    ``epochs``, ``band``, ``fraction_in_band``.
+    """
+    out = nees_summary(series, np.zeros(0), dof)
+    del out["t"], out["average"]
+    return out
+
+
+def blocks_consistent(blocks: dict[str, dict[str, Any]], failed: int) -> bool | None:
+    """The block gate: no failed run, and the NEES of each block of :data:`BLOCK_GATE`
+    in its band at :data:`GATE_FRACTION` of the epochs or more; None without them."""
+    if not all(b in blocks for b in BLOCK_GATE):
+        return None
+    return failed == 0 and all(
+        blocks[b]["epochs"] > 0 and blocks[b]["fraction_in_band"] >= GATE_FRACTION
+        for b in BLOCK_GATE
+    )
 
 
 def nis_summary(per_run: Sequence[dict[str, Any]]) -> dict[str, Any]:
