@@ -1,21 +1,28 @@
-"""Consistency of the filter over seeded runs, every error of the grade on: the small gate.
+"""Consistency over seeded runs, every error of the grade on: the small gate.
 
 A campaign of the Monte Carlo runner (``benchmarks/campaigns/consistency-shaker.toml``
 cut short): ten runs of the first 140 s of ``shaker-sine-dwell`` at 1 kHz (rest,
 then the x dwells), campaign seed 7, each run with its own seed, every error of
-the navigation grade on (the filter carries its default states, the 45 the
-grade selects), true flexure coefficients drawn from the filter's prior and
-initial errors drawn from its initial covariance. Bounds, all two-sided 95%
-chi-square intervals for N = 10 runs: the pooled NEES of 45 states in
+the navigation grade on, the truth independent of the filter's model: the gyros
+sense along the exact flexed axes of eqs. (22)-(24) (the filter models eq. 26),
+the true flexure coefficients are drawn uniformly in [-sqrt(3), sqrt(3)] arcsec/g
+(the variance of the filter's Gaussian prior, not its shape), and the initial
+errors from the initial covariance. The filter carries its default states (the 45
+the grade selects). Bounds, all two-sided 95% chi-square intervals for N = 10
+runs, of the same distributions as the 50-run gate of ``make bench`` (wider, for
+the fewer runs): the pooled NEES of 45 states in
 ``[chi2.ppf(0.025, 450) / 10, chi2.ppf(0.975, 450) / 10] = [39.3, 51.1]`` at
-90% of the epochs or more and on average; each state's mean squared error in
-``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10]`` with ``a = 0.05 / 45``
-(all states together at 95%); each stream's mean NIS in the interval of all its
-innovations; every beta error within 3 sigma for 99% of the pairs. The same
+90% of the epochs or more and on average (50 runs: [42.4, 47.7]); each state's
+mean squared error in ``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10] =
+[0.13, 3.11]`` with ``a = 0.05 / 45`` (all states together at 95%; 50 runs:
+[0.47, 1.78]); each stream's mean NIS in the interval of all its innovations;
+every beta error within 3 sigma for 99% of the pairs. The GTSAM smoother on the
+same runs: the NEES of its attitude (3 states) and of its beta block (6) at the
+keyframes, each in ``[chi2.ppf(0.025, 10 d) / 10, chi2.ppf(0.975, 10 d) / 10]``
+(``[1.68, 4.70]`` and ``[4.05, 8.33]``) at 90% of the keyframes or more. The same
 runs through a filter without the flexure states (every other block kept, 39
 states; the flexure then shows up as unmodelled gyro drift under the in-phase
-dwell) must fail the gate. ``make bench`` runs the full gate with 50 runs on
-two scenarios (``benchmarks/campaigns/``).
+dwell) must fail the gate.
 """
 
 from __future__ import annotations
@@ -50,7 +57,7 @@ def gate_summary(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         .replace(
             'scenario = "shaker-sine-dwell"', 'scenario = "shaker-sine-dwell"\nduration_s = 140'
         )
-        .replace("[[draw]]", '[set]\n"imu.rate_hz" = 1000.0\n\n[[draw]]', 1)
+        .replace("[set]\n", '[set]\n"imu.rate_hz" = 1000.0\n', 1)
     )
     spec = tmp_path / "gate.toml"
     spec.write_text(text + NO_FLEXURE, encoding="utf-8")
@@ -63,7 +70,7 @@ def gate_summary(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 def test_every_error_on_nees_state_errors_and_nis_are_inside_their_intervals(
     gate_summary: dict[str, Any],
 ) -> None:
-    good, plain = gate_summary["estimators"]
+    good, _, plain = gate_summary["estimators"]
     assert good["failed"] == 0, good["failures"]
     n = good["nees"]
     assert n["states"] == STATES
@@ -91,13 +98,43 @@ def test_every_error_on_nees_state_errors_and_nis_are_inside_their_intervals(
 
 
 @pytest.mark.slow
+def test_smoother_attitude_and_beta_nees_are_inside_their_intervals(
+    gate_summary: dict[str, Any],
+) -> None:
+    smoother = gate_summary["estimators"][1]
+    assert smoother["method"] == "gtsam"
+    assert smoother["failed"] == 0, smoother["failures"]
+    for block, dof in (("attitude", 3), ("beta", 6)):
+        b = smoother["blocks"][block]
+        assert b["states"] == dof
+        assert b["band"] == pytest.approx(
+            [chi2.ppf(0.025, RUNS * dof) / RUNS, chi2.ppf(0.975, RUNS * dof) / RUNS]
+        )
+        assert b["fraction_in_band"] >= 0.9, (block, b)
+    assert smoother["blocks_consistent"]
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     reason="zero-velocity NIS 3.22 against [2.81, 3.20] with these draws (nine of the ten "
     "runs above 3): the innovation covariance at rest is about 7% short",
     strict=True,
 )
 def test_zero_velocity_nis_is_inside_its_interval(gate_summary: dict[str, Any]) -> None:
-    good, _ = gate_summary["estimators"]
+    good = gate_summary["estimators"][0]
     v = good["nis"]["zero_velocity"]
     assert v["inside"], v
     assert good["consistent"]
+
+
+def test_the_gate_s_truth_is_not_the_filter_s_model() -> None:
+    for spec in (SPEC, SPEC.with_name("consistency-flight.toml")):
+        c = load_campaign(spec)
+        assert c.runs >= 50 and c.duration_s is None  # the whole scenario
+        (draw,) = c.draws
+        assert draw.expanded_keys()[0].startswith("imu.flexure_arcsec_per_g.")
+        assert draw.distribution == "uniform"  # the filter's prior is normal
+        assert (draw.high - draw.low) ** 2 / 12 == pytest.approx(1.0)  # its variance, (arcsec/g)^2
+    shaker = load_campaign(SPEC)
+    assert shaker.overrides["imu.flexure_model"] == "exact"
+    assert {e.method for e in shaker.estimators} == {"eskf", "gtsam"}
