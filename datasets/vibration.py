@@ -103,6 +103,10 @@ class Sinusoids:
 
     def motion(self, t: FloatArray) -> BlockMotion:
         out = BlockMotion.zeros(t.shape[0])
+        if self.window is not None and t.size:
+            on, off = self.window
+            if t.max() <= on - 0.5 * self.ramp or t.min() >= off + 0.5 * self.ramp:
+                return out  # off: the window's gain and its derivatives are zero there
         for f, a, pa, r, pr in zip(
             self.frequency_hz,
             self.accel,
