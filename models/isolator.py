@@ -126,3 +126,44 @@ class Isolator:
         u, theta = q[:, :3], q[:, 3:]
         imu = u - skew(self.imu_offset) @ theta  # u + theta x r_imu
         return np.concatenate([C_bi @ imu, C_bi @ theta], axis=1)
+
+
+def rectified_products(
+    isolator: Isolator, frequency_hz: ArrayLike, base_psd: ArrayLike
+) -> FloatArray:
+    r"""Mean same-axis products ``E[f_i w_i]`` of the block under random base vibration.
+
+    For base acceleration along body axis ``j`` with one-sided PSD ``S_j(f)``
+    (independent axes), the block's IMU acceleration is ``a = -w^2 u`` and its
+    rate ``w = i w theta`` (:meth:`Isolator.response`), so
+
+    .. math:: E[a_i \omega_i] = \sum_j \int_0^\infty
+              \mathrm{Re}\bigl(a_{ij}(f)\,\overline{\omega_{ij}(f)}\bigr) S_j(f)\,df .
+
+    These are the rectified products that drive flexure (``docs/physics.md``);
+    the block's rotation of the steady specific force and its coning rate add
+    terms smaller by the rotation per unit acceleration (about 1e-4 here),
+    which are left out.
+
+    Parameters
+    ----------
+    isolator : Isolator
+    frequency_hz : array_like, shape (nf,)
+        Increasing positive frequencies, Hz, fine enough for the isolator's modes.
+    base_psd : array_like, shape (nf, 3)
+        Base-acceleration PSD per body axis at those frequencies, (m/s^2)^2/Hz.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``E[f_i w_i]``, (m/s^2)(rad/s).
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    S = np.asarray(base_psd, dtype=float)
+    w = 2 * np.pi * f
+    R = isolator.response(f)  # (nf, 6, 3)
+    a = -(w**2)[:, None, None] * R[:, :3]
+    rate = 1j * w[:, None, None] * R[:, 3:]
+    density = np.einsum("fij,fj->fi", np.real(a * np.conj(rate)), S)
+    out: FloatArray = np.trapezoid(density, f, axis=0)
+    return out
