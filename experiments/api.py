@@ -769,3 +769,66 @@ def batch(
             progress=progress,
         )
     return _table(pd.read_csv(Path(folder) / "batch.csv"))
+
+
+# --- excitation design ------------------------------------------------------------------------
+
+
+def design(
+    axes: list[str] | None = None,
+    *,
+    config: str | os.PathLike[str] | Mapping[str, Any] | EskfConfig | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    progress: bool = False,
+) -> pd.DataFrame:
+    """Sweep what makes the flexure coefficients observable, as ``flexobs design`` does.
+
+    Every profile of the chosen sweep axes is analysed without a noise
+    realisation (``docs/design.md``): the filter's covariance recursion on the
+    profile's navigation-rate regressors.
+
+    Parameters
+    ----------
+    axes : list of str, optional
+        Sweep axes (default all): ``manoeuvre``, ``switching``, ``mount``, ``modes``,
+        ``phase``, ``dwell``, ``dominant-axis``, ``side-mount``, ``calibration``.
+    config, overrides : optional
+        The filter configuration, as :func:`configuration` takes it (the states and
+        priors the analysis assumes).
+    progress : bool
+        Print each profile's name on stderr as it is analysed.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per profile and coefficient (``kind == "coefficient"``) or
+        eigen-direction (``kind == "direction"``, ``name`` the combination), with
+        columns ``profile``, ``axis``, ``realistic``, ``value`` (the swept value),
+        ``minutes``, ``kind``, ``name``, ``ratio`` (posterior over prior sigma) and
+        ``class``. ``attrs["findings"]`` holds the findings as sentences,
+        ``attrs["best_realistic"]`` and ``attrs["best"]`` the best profiles' names.
+
+    Raises
+    ------
+    FlexobsError
+        An unknown sweep axis or a bad configuration.
+    """
+    import pandas as pd
+
+    from flexobs.experiments.studies import design as de
+
+    cfg = configuration(config, overrides)
+
+    def report(i: int, n: int, name: str) -> None:
+        if progress:
+            print(f"[{i + 1}/{n}] {name}", file=sys.stderr)
+
+    try:
+        sweep = de.run_sweep(axes, config=cfg, progress=report)
+    except ValueError as exc:
+        raise FlexobsError(str(exc)) from None
+    frame = pd.DataFrame(de.table(sweep))
+    frame.attrs["findings"] = list(sweep.findings)
+    frame.attrs["best_realistic"] = sweep.best_realistic
+    frame.attrs["best"] = sweep.best
+    return frame

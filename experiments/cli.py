@@ -51,6 +51,9 @@ COMMANDS: Final[dict[str, Command]] = {
         "observability",
         "report which flexure coefficients and combinations a result could learn",
     ),
+    "design": Command(
+        "design", "sweep flight profiles for what makes the flexure coefficients observable"
+    ),
     "montecarlo": Command(
         "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
     ),

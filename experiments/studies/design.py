@@ -697,7 +697,7 @@ def run_sweep(
 
 
 def _rank(o: Outcome) -> tuple[int, float]:
-    return (o.observable, -float(np.max(o.ratios)))
+    return (o.observable, -float(np.sum(o.ratios)))
 
 
 def findings(sweep: Sweep) -> list[str]:
@@ -846,3 +846,37 @@ def table(sweep: Sweep) -> list[dict[str, Any]]:
             rows.append({**base, "kind": "direction", "name": ob.describe(d.weights, BETA_NAMES),
                          "ratio": d.ratio, "class": d.cls})  # fmt: skip
     return rows
+
+
+def leg_drift(
+    ps: ProfileSystem, window: tuple[float, float], beta_true: Sequence[float]
+) -> tuple[FloatArray, FloatArray]:
+    """Flexure drift on a free-inertial leg, uncorrected and what the calibration leaves.
+
+    Parameters
+    ----------
+    ps : ProfileSystem
+    window : (float, float)
+        The leg, s.
+    beta_true : sequence of float, shape (6,)
+        The true coefficients, arcsec/g.
+
+    Returns
+    -------
+    uncorrected : ndarray, shape (3,)
+        Mean gyro error over the leg from ``beta_true Phi``, deg/hr.
+    residual : ndarray, shape (3,)
+        1-sigma of the mean gyro error after correcting with the estimate at the
+        leg's start, ``sqrt(diag(A P_beta A^T))`` with ``A`` the leg's mean
+        products arranged per gyro, deg/hr.
+    """
+    inside = (ps.t > window[0]) & (ps.t <= window[1])
+    c = ps.products[inside].mean(axis=0)
+    A = np.zeros((3, 6))
+    for k in range(6):
+        A[_BETA_J[k], k] = c[_BETA_I[k]]
+    k0 = max(int(np.searchsorted(ps.t, window[0])) - 1, 0)
+    b = np.asarray(beta_true, dtype=float) * units.ARCSEC_PER_G
+    unc = A @ b / units.DEG_PER_HR
+    res = np.sqrt(np.maximum(np.diag(A @ ps.P_beta[k0] @ A.T), 0.0)) / units.DEG_PER_HR
+    return unc, res
