@@ -18,6 +18,7 @@ from pathlib import Path  # noqa: E402
 from benchmarks import (  # noqa: E402
     bench_consistency,
     bench_datasets,
+    bench_design,
     bench_estimation,
     bench_montecarlo,
     bench_observability,
@@ -40,6 +41,7 @@ SUITES = {
     "smoother": bench_smoother,
     "consistency": bench_consistency,
     "observability": bench_observability,
+    "excitation design": bench_design,
     "Monte Carlo engine": bench_montecarlo,
 }
 

@@ -194,7 +194,9 @@ def _vehicle_kinematics(
     p = np.broadcast_to(start, (t.size, 3)).copy()
     for _ in range(2):
         rate = earth.position_rate(p, v)
-        p = start + np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * dt * (rate[1:] + rate[:-1]), axis=0)])
+        p = start + np.concatenate(
+            [np.zeros((1, 3)), np.cumsum(0.5 * dt * (rate[1:] + rate[:-1]), axis=0)]
+        )
     lat, h = earth.lat_h(p)
     w_ie = earth.earth_rate_n(lat)
     w_en = earth.transport_rate_n(lat, h, v)
@@ -242,11 +244,11 @@ def analyse_profile(
     n = L.size
     T = 1.0 / step_hz
     per = max(1, round(epoch_s / T))
-    K = int(math.floor(scn.duration_s / (per * T) + 1e-9))
+    K = math.floor(scn.duration_s / (per * T) + 1e-9)
     steps = K * per
-    t_grid = 0.5 * T * np.arange(2 * steps + 1)  # step ends (even) and midpoints (odd)
+    t_grid: FloatArray = 0.5 * T * np.arange(2 * steps + 1, dtype=np.float64)  # step ends (even) and midpoints (odd)
     kin = _vehicle_kinematics(mission, earth, start, t_grid)
-    pos, vel, C, w_b, f_b, w_in = kin
+    pos, vel, C, w_b, f_b, w_in = (np.asarray(x, dtype=np.float64) for x in kin)
     mid = slice(1, None, 2)
     # midpoint rule over a step: the smooth motion's rate changes by far less than 1e-6
     # of itself within 0.1 s, and the products of the vehicle's own f and w with it
@@ -283,7 +285,9 @@ def analyse_profile(
 
     beta = [L.index(b) for b in BETA_NAMES]
     P_beta = np.empty((K, 6, 6))
-    keep = (np.empty((K, n, n)), np.empty((K, n, n)), np.empty((K, n, n))) if keep_matrices else None
+    keep = (
+        (np.empty((K, n, n)), np.empty((K, n, n)), np.empty((K, n, n))) if keep_matrices else None
+    )
     eye = np.eye(n)
     nav = np.zeros(NAV_SIZE)
     for k in range(K):
@@ -326,7 +330,7 @@ def analyse_profile(
             if gnss.velocity:
                 mv = meas.gnss_velocity(L, point, te, vel[e], sv, arm)
                 Y += mv.H.T @ (mv.H / sv[:, None] ** 2)
-            P = np.linalg.solve(eye + P @ Y, P)
+            P = np.asarray(np.linalg.solve(eye + P @ Y, P), dtype=np.float64)
         P = 0.5 * (P + P.T)
         P_beta[k] = P[np.ix_(beta, beta)]
         if keep is not None:
@@ -389,7 +393,7 @@ def phase_reduction(ps: ProfileSystem) -> dict[str, FloatArray]:
     S = ob.normalised(ps.P_beta, prior)
     out = {}
     for name, windows in ps.phases.items():
-        red, _ = ob.window_reduction(ps.t, S, [tuple(w) for w in windows], np.eye(6))
+        red, _ = ob.window_reduction(ps.t, S, [(float(w[0]), float(w[1])) for w in windows], np.eye(6))
         out[name] = red
     return out
 
@@ -419,7 +423,7 @@ def lookalike_residual(ps: ProfileSystem, coefficient: str, lookalikes: Sequence
     A = np.concatenate(rows)  # (6 K, 1 + m)
     y, M = A[:, 0], A[:, 1:]
     coef, *_ = np.linalg.lstsq(M, y, rcond=None)
-    return float(np.linalg.norm(y - M @ coef) / max(np.linalg.norm(y), 1e-300))
+    return float(np.linalg.norm(y - M @ coef)) / max(float(np.linalg.norm(y)), 1e-300)
 
 
 # --- the sweep ----------------------------------------------------------------------------------
@@ -464,8 +468,12 @@ def _seg(phase: str, duration: float, **kw: Any) -> dict[str, Any]:
     }
 
 
-def _random(phases: list[str], psd: tuple[list[float], list[float]], scale: float = 1.0,
-            axis_scale: Sequence[float] = (1.0, 1.0, 1.0)) -> dict[str, Any]:  # fmt: skip
+def _random(
+    phases: list[str],
+    psd: tuple[list[float], list[float]],
+    scale: float = 1.0,
+    axis_scale: Sequence[float] = (1.0, 1.0, 1.0),
+) -> dict[str, Any]:
     return {
         "phases": phases,
         "psd_hz": psd[0],
@@ -487,10 +495,17 @@ def _scenario(
         "name": name,
         "description": "excitation-design profile",
         "seed": 3,
-        "earth": {"model": "wgs84", "start_lat_deg": 37.46, "start_lon_deg": 126.44,
-                  "start_alt_m": 6000.0},  # fmt: skip
-        "mission": {"initial_heading_deg": 330.0, "initial_speed_m_per_s": 220.0,
-                    "segment": segments},  # fmt: skip
+        "earth": {
+            "model": "wgs84",
+            "start_lat_deg": 37.46,
+            "start_lon_deg": 126.44,
+            "start_alt_m": 6000.0,
+        },
+        "mission": {
+            "initial_heading_deg": 330.0,
+            "initial_speed_m_per_s": 220.0,
+            "segment": segments,
+        },
         "imu": {"rate_hz": 2000.0, "grade": "navigation"},
         "vibration": {
             "isolator": dict(isolator or {}),
@@ -529,8 +544,11 @@ def _manoeuvres() -> list[tuple[str, list[dict[str, Any]]]]:
             out.append(
                 (
                     f"turn {deg:.0f} {side}",
-                    [_seg("cruise", straight), _seg("turn", d, heading_change_deg=sign * deg),
-                     _seg("cruise", 1800.0 - straight - d)],  # fmt: skip
+                    [
+                        _seg("cruise", straight),
+                        _seg("turn", d, heading_change_deg=sign * deg),
+                        _seg("cruise", 1800.0 - straight - d),
+                    ],
                 )
             )
     orbits = [_seg("cruise", 300.0)]
@@ -544,20 +562,25 @@ def _manoeuvres() -> list[tuple[str, list[dict[str, Any]]]]:
     out.append(("s-turns", s_turns))
     climbs = [_seg("cruise", 300.0)]
     for fp in (3.0, -3.0, 3.0, -3.0):
-        climbs += [_seg("climb", 200.0, flight_path_deg=fp, speed_m_per_s=200.0),
-                   _seg("cruise", 175.0, flight_path_deg=0.0)]  # fmt: skip
+        climbs += [
+            _seg("climb", 200.0, flight_path_deg=fp, speed_m_per_s=200.0),
+            _seg("cruise", 175.0, flight_path_deg=0.0),
+        ]
     out.append(("step climbs", climbs))
     return out
 
 
-def _dominant(length_min: float, mount: Sequence[float], scale: float = 1.5) -> tuple[
-    list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:  # fmt: skip
+def _dominant(
+    length_min: float, mount: Sequence[float], scale: float = 1.5
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
     L = 60.0 * length_min
     segs = [_seg("lead", 300.0)]
     random = [_random(["lead"], CRUISE_PSD)]
     for axis, sc_ in (("x", (4.0, 1.0, 1.0)), ("y", (1.0, 4.0, 1.0)), ("z", (1.0, 1.0, 4.0))):
-        segs += [_seg(f"dwell-{axis}", 0.5 * L, heading_change_deg=360.0 if axis != "y" else -360.0),
-                 _seg(f"dwell-{axis}", 0.5 * L)]  # fmt: skip
+        segs += [
+            _seg(f"dwell-{axis}", 0.5 * L, heading_change_deg=360.0 if axis != "y" else -360.0),
+            _seg(f"dwell-{axis}", 0.5 * L),
+        ]
         random.append(_random([f"dwell-{axis}"], CLIMB_PSD, scale, sc_))
     return segs, random, {"mounting_deg": list(mount)}
 
@@ -567,7 +590,9 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
     chosen = set(AXES if axes is None else axes)
     unknown = chosen - set(AXES)
     if unknown:
-        raise ValueError(f"unknown sweep axis {sorted(unknown)[0]!r}; expected some of {', '.join(AXES)}")
+        raise ValueError(
+            f"unknown sweep axis {sorted(unknown)[0]!r}; expected some of {', '.join(AXES)}"
+        )
     out: list[Profile] = []
     cruise = [_random(["cruise", "turn", "climb"], CRUISE_PSD)]
     if "manoeuvre" in chosen:
@@ -582,11 +607,15 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
     if "mount" in chosen:
         for deg in (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0):
             name = f"isolator turned {deg:g} deg about its normal"
-            scn = _scenario(name, _switching(), random=[_random(["on"], CLIMB_PSD)],
-                            isolator={"mounting_deg": [0.0, 0.0, deg]})  # fmt: skip
+            scn = _scenario(
+                name,
+                _switching(),
+                random=[_random(["on"], CLIMB_PSD)],
+                isolator={"mounting_deg": [0.0, 0.0, deg]},
+            )
             out.append(Profile(name, "mount", scn, True, deg))
     if "modes" in chosen:
-        variants = {
+        variants: dict[str, dict[str, Any]] = {
             "rocking modes 0.7x": {"rotation_hz": [60.0, 63.0, 70.0]},
             "rocking modes 1.5x": {"rotation_hz": [128.0, 135.0, 150.0]},
             "damping 0.04": {"damping_ratio": 0.04},
@@ -594,16 +623,25 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
             "CG offset 3x": {"cg_offset_m": [0.006, -0.0045, -0.045]},
         }
         for name, iso in variants.items():
-            scn = _scenario(name, _switching(), random=[_random(["on"], CLIMB_PSD)],
-                            isolator={"mounting_deg": list(STANDARD_MOUNT_DEG), **iso})  # fmt: skip
+            scn = _scenario(
+                name,
+                _switching(),
+                random=[_random(["on"], CLIMB_PSD)],
+                isolator={"mounting_deg": list(STANDARD_MOUNT_DEG), **iso},
+            )
             out.append(Profile(name, "modes", scn, True))
     if "phase" in chosen:
         for deg in (0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0):
             name = f"tones, linear {deg:g} deg from angular"
             tones = [
-                {"frequency_hz": 60.0, "accel_g": [1.0, 1.0, 1.0], "accel_phase_deg": [deg] * 3,
-                 "rotation_arcsec": [20.0, 20.0, 20.0], "window_s": [600.0 * i + 60.0, 600.0 * i + 360.0],
-                 "ramp_s": 4.0}  # fmt: skip
+                {
+                    "frequency_hz": 60.0,
+                    "accel_g": [1.0, 1.0, 1.0],
+                    "accel_phase_deg": [deg] * 3,
+                    "rotation_arcsec": [20.0, 20.0, 20.0],
+                    "window_s": [600.0 * i + 60.0, 600.0 * i + 360.0],
+                    "ramp_s": 4.0,
+                }
                 for i in range(3)
             ]
             segs = [_seg("cruise", 1800.0)]
@@ -612,22 +650,40 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
         tones = []
         for i, axis in enumerate("xyz"):
             a = [1.0 if c == axis else 0.0 for c in "xyz"]
-            tones.append({"frequency_hz": 60.0, "accel_g": a, "accel_phase_deg": [90.0] * 3,
-                          "rotation_arcsec": [20.0 * x for x in a],
-                          "window_s": [60.0 + 600.0 * i, 540.0 + 600.0 * i], "ramp_s": 4.0})  # fmt: skip
+            tones.append(
+                {
+                    "frequency_hz": 60.0,
+                    "accel_g": a,
+                    "accel_phase_deg": [90.0] * 3,
+                    "rotation_arcsec": [20.0 * x for x in a],
+                    "window_s": [60.0 + 600.0 * i, 540.0 + 600.0 * i],
+                    "ramp_s": 4.0,
+                }
+            )
         name = "single-axis tone dwells x, y, z"
-        out.append(Profile(name, "dwell", _scenario(name, [_seg("cruise", 1800.0)], sine=tones), False))
+        out.append(
+            Profile(name, "dwell", _scenario(name, [_seg("cruise", 1800.0)], sine=tones), False)
+        )
     if "dominant-axis" in chosen:
         for minutes in (2.5, 5.0, 10.0):
             segs, rnd, iso = _dominant(minutes, STANDARD_MOUNT_DEG)
             name = f"dominant axis x, y, z, {minutes:g} min phases"
-            out.append(Profile(name, "dominant-axis", _scenario(name, segs, random=rnd, isolator=iso),
-                               False, minutes))  # fmt: skip
+            out.append(
+                Profile(
+                    name,
+                    "dominant-axis",
+                    _scenario(name, segs, random=rnd, isolator=iso),
+                    False,
+                    minutes,
+                )
+            )
     if "side-mount" in chosen:
         for mount in (SIDE_MOUNT_DEG, (0.0, 90.0, 45.0)):
             segs, rnd, iso = _dominant(10.0, mount)
             name = f"side mount {tuple(int(m) for m in mount)}, dominant axis 10 min phases"
-            out.append(Profile(name, "side-mount", _scenario(name, segs, random=rnd, isolator=iso), False))
+            out.append(
+                Profile(name, "side-mount", _scenario(name, segs, random=rnd, isolator=iso), False)
+            )
     if "calibration" in chosen:
         for name, real in (("flight-calibration", True), ("flight-calibration-side-mount", False)):
             out.append(Profile(name, "calibration", sc.load(name)[0], real))
@@ -706,10 +762,14 @@ def findings(sweep: Sweep) -> list[str]:
     idx = {n: i for i, n in enumerate(BETA_NAMES)}
     man = sweep.by_axis("manoeuvre")
     if man:
-        worst = {c: max(o.ratios[idx[c]] for _, _, o in man) for c in ("beta_xz", "beta_yz", "beta_zx", "beta_zy")}
+        worst = {
+            c: max(o.ratios[idx[c]] for _, _, o in man)
+            for c in ("beta_xz", "beta_yz", "beta_zx", "beta_zy")
+        }
         best = {c: min(o.ratios[idx[c]] for _, _, o in man) for c in worst}
         text = (
-            f"Manoeuvres alone ({len(man)} profiles: turns of 90, 180 and 360 deg both ways, orbits, "
+            f"Manoeuvres alone ({len(man)} profiles: turns of 90, 180 and 360 deg both ways, "
+            "orbits, "
             f"S-turns, step climbs) leave beta_xz at {best['beta_xz']:.2f}-{worst['beta_xz']:.2f}, "
             f"beta_yz at {best['beta_yz']:.2f}-{worst['beta_yz']:.2f} and beta_zx at "
             f"{best['beta_zx']:.2f}-{worst['beta_zx']:.2f} of their prior."
@@ -722,7 +782,8 @@ def findings(sweep: Sweep) -> list[str]:
                 ["accel_bias_x", "accel_bias_y", "attitude_n", "attitude_e"],
             )
             text += (
-                " In level flight the x-gyro error of a turn is beta_zx f_z w_z = -g beta_zx psi_dot "
+                " In level flight the x-gyro error of a turn is beta_zx f_z w_z "
+                "= -g beta_zx psi_dot "
                 "for any bank (f_z = -g / cos(bank), w_z = psi_dot cos(bank)); integrated in the "
                 "navigation frame it is a tilt that turns with the heading, whose velocity error "
                 "is that of a body-x accelerometer bias, plus a constant tilt: fitted by those "
@@ -745,7 +806,8 @@ def findings(sweep: Sweep) -> list[str]:
         xy = ", ".join(f"{v:g} deg {o.ratios[idx['beta_xy']]:.2f}" for v, _, o in rows)
         out.append(
             "Turning the isolator about its own normal keeps Phi_x = -Phi_y: the x/y product "
-            f"ratio is {min(ratios):.2f} to {max(ratios):.2f} at every angle away from 0 and 90 deg, "
+            f"ratio is {min(ratios):.2f} to {max(ratios):.2f} at every angle away from 0 and "
+            "90 deg, "
             f"and only the size changes, as |sin 2 theta| (largest departure from the fit "
             f"{100 * dev:.0f}% of its amplitude; the CG offsets across the normal leave a few "
             "per cent at 0 and 90 deg). The isolator's rocking about its x and y axes, seen in "
@@ -764,7 +826,9 @@ def findings(sweep: Sweep) -> list[str]:
         last = dom[-1]
         ppx = phase_products(last[1])
         ratio_txt = ", ".join(
-            f"{k} {v[0] / v[1]:.2f}" for k, v in ppx.items() if k.startswith("dwell") and abs(v[1]) > 0
+            f"{k} {v[0] / v[1]:.2f}"
+            for k, v in ppx.items()
+            if k.startswith("dwell") and abs(v[1]) > 0
         )
         out.append(
             "What breaks the tie is a dominant vibration axis that changes between long phases: "
@@ -777,15 +841,23 @@ def findings(sweep: Sweep) -> list[str]:
     if side:
         best_side = min(side, key=lambda x: float(np.max(x[2].ratios)))
         pz = phase_products(best_side[1])
-        share = max(abs(v[2]) / max(np.linalg.norm(v), 1e-300) for k, v in pz.items() if k.startswith("dwell"))
+        share = max(
+            abs(v[2]) / max(np.linalg.norm(v), 1e-300)
+            for k, v in pz.items()
+            if k.startswith("dwell")
+        )
         std = dom[-1][2].ratios if dom else None
         out.append(
             "beta_zx and beta_zy move only when the mount puts the isolator's rocking products "
             f"onto sensor z: with the isolator on its side ({best_side[0].name}) the z product "
             f"reaches {100 * share:.0f}% of the products in a dwell phase and the result is "
             f"{_fmt(best_side[2].ratios)}"
-            + (f", against zx {std[idx['beta_zx']]:.2f} and zy {std[idx['beta_zy']]:.2f} "
-               "on the usual mount." if std is not None else ".")  # fmt: skip
+            + (
+                f", against zx {std[idx['beta_zx']]:.2f} and zy {std[idx['beta_zy']]:.2f} "
+                "on the usual mount."
+                if std is not None
+                else "."
+            )
         )
     phase = sweep.by_axis("phase")
     if phase:
@@ -807,7 +879,9 @@ def findings(sweep: Sweep) -> list[str]:
     sw = sweep.by_axis("switching")
     if sw:
         p, _, o = min(sw, key=lambda x: float(np.min(x[2].ratios)))
-        dirs = "; ".join(f"{ob.describe(d.weights, BETA_NAMES)} {d.ratio:.2f}" for d in o.directions[:3])
+        dirs = "; ".join(
+            f"{ob.describe(d.weights, BETA_NAMES)} {d.ratio:.2f}" for d in o.directions[:3]
+        )
         out.append(
             "Switching the vibration on and off separates flexure from the gyro biases, but "
             "only along the fixed direction of the products: the best directions with "
@@ -840,11 +914,25 @@ def table(sweep: Sweep) -> list[dict[str, Any]]:
             "minutes": float(s.t[-1] / 60.0),
         }
         for n, r in zip(BETA_NAMES, o.ratios, strict=True):
-            rows.append({**base, "kind": "coefficient", "name": n, "ratio": float(r),
-                         "class": ob.classify(float(r))})  # fmt: skip
+            rows.append(
+                {
+                    **base,
+                    "kind": "coefficient",
+                    "name": n,
+                    "ratio": float(r),
+                    "class": ob.classify(float(r)),
+                }
+            )
         for d in o.directions:
-            rows.append({**base, "kind": "direction", "name": ob.describe(d.weights, BETA_NAMES),
-                         "ratio": d.ratio, "class": d.cls})  # fmt: skip
+            rows.append(
+                {
+                    **base,
+                    "kind": "direction",
+                    "name": ob.describe(d.weights, BETA_NAMES),
+                    "ratio": d.ratio,
+                    "class": d.cls,
+                }
+            )
     return rows
 
 
@@ -880,3 +968,42 @@ def leg_drift(
     unc = A @ b / units.DEG_PER_HR
     res = np.sqrt(np.maximum(np.diag(A @ ps.P_beta[k0] @ A.T), 0.0)) / units.DEG_PER_HR
     return unc, res
+
+
+def scenario_toml(scn: sc.Scenario) -> str:
+    """A profile as scenario TOML text, for ``flexobs simulate`` (the confirming runs)."""
+    import json
+
+    def value(v: object) -> str:
+        return json.dumps(v)
+
+    d = scn.model_dump(exclude_none=True)
+    lines = [
+        f"name = {value(d['name'])}",
+        f"description = {value(d['description'])}",
+        f"seed = {d['seed']}",
+    ]
+
+    def table(prefix: str, t: dict[str, Any]) -> None:
+        simple = {
+            k: v
+            for k, v in t.items()
+            if not isinstance(v, dict)
+            and not (isinstance(v, list) and v and isinstance(v[0], dict))
+        }
+        lines.append(f"[{prefix}]")
+        for k, v in simple.items():
+            lines.append(f"{k} = {value(v)}")
+        for k, v in t.items():
+            if isinstance(v, dict):
+                table(f"{prefix}.{k}", v)
+            elif isinstance(v, list) and v and isinstance(v[0], dict):
+                for item in v:
+                    lines.append(f"[[{prefix}.{k}]]")
+                    for kk, vv in item.items():
+                        lines.append(f"{kk} = {value(vv)}")
+
+    for key in ("earth", "mission", "imu", "vibration", "gnss"):
+        if key in d:
+            table(key, d[key])
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,144 @@
+"""Excitation design: known answers of the noise-free analysis and its agreement with the filter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import flexobs
+from flexobs.datasets import scenario as sc
+from flexobs.datasets.vibration import AccelerationPsd, Sinusoids
+from flexobs.estimators import observability as ob
+from flexobs.experiments.studies import design as de
+from flexobs.models import units
+from flexobs.models.isolator import Isolator, rectified_products
+
+F = np.geomspace(10.0, 2000.0, 4000)
+PSD = AccelerationPsd((10.0, 40.0, 500.0, 2000.0), (0.001, 0.004, 0.004, 0.001))
+
+
+def _products(mount_deg: tuple[float, float, float], axis_scale=(1.0, 1.0, 1.0)) -> np.ndarray:
+    iso = Isolator(mounting=np.radians(mount_deg))
+    return rectified_products(iso, F, PSD(F) * np.asarray(axis_scale))
+
+
+def test_tone_products_are_the_closed_form() -> None:
+    # mean(f w) = (1/2) a nu A sin(phase) for f = a sin(nu t + phase), phi = A sin(nu t)
+    a, A, f = 9.80665, 100.0 * units.ARCSEC, 60.0
+    for deg in (0.0, 30.0, 90.0, 150.0, 180.0):
+        tone = Sinusoids(
+            (f,),
+            (np.array([a, 0.0, 0.0]),),
+            (np.radians([deg, 0, 0]),),
+            (np.array([A, 0.0, 0.0]),),
+            (np.zeros(3),),
+        )
+        got = de._tone_products(tone)[0]
+        want = 0.5 * a * 2 * np.pi * f * A * math.sin(math.radians(deg))
+        assert got == pytest.approx(want, abs=1e-12 * a * 2 * np.pi * f * A)
+
+
+def test_turning_the_isolator_about_its_normal_keeps_phi_x_minus_phi_y() -> None:
+    # no CG offset across the normal: the rocking products are exactly -1 in ratio and
+    # scale as sin 2 theta
+    iso = {"cg_offset": np.array([0.0, 0.0, -0.015])}
+    amp = []
+    for deg in (15.0, 30.0, 45.0, 60.0):
+        p = rectified_products(Isolator(mounting=np.radians([0, 0, deg]), **iso), F, PSD(F))
+        assert p[0] / p[1] == pytest.approx(-1.0, abs=1e-9)
+        assert abs(p[2]) < 1e-9 * abs(p[0])
+        amp.append(p[0] / math.sin(2 * math.radians(deg)))
+    assert np.ptp(amp) < 1e-9 * abs(amp[0])
+    # at 0 deg nothing is left but what the CG offsets give
+    p0 = rectified_products(Isolator(mounting=np.zeros(3), **iso), F, PSD(F))
+    assert np.max(np.abs(p0)) < 1e-9 * abs(amp[0])
+
+
+def test_a_dominant_axis_breaks_the_ratio_and_a_side_mount_reaches_z() -> None:
+    even = _products(de.STANDARD_MOUNT_DEG)
+    x_dom = _products(de.STANDARD_MOUNT_DEG, (4.0, 1.0, 1.0))
+    assert even[0] / even[1] == pytest.approx(-1.0, abs=0.03)
+    assert abs(x_dom[0] / x_dom[1] + 1.0) > 0.5
+    # the usual mount puts (almost) nothing on sensor z; on its side it does
+    assert abs(x_dom[2]) < 0.01 * np.linalg.norm(x_dom)
+    side = _products(de.SIDE_MOUNT_DEG, (4.0, 1.0, 1.0))
+    assert abs(side[2]) > 0.3 * np.linalg.norm(side)
+
+
+def _switching_profile(isolator: dict | None = None, minutes: float = 2.0) -> sc.Scenario:
+    return de._scenario(
+        "test",
+        de._switching(minutes, 2),
+        random=[de._random(["on"], de.CLIMB_PSD, 2.0)],
+        isolator=isolator,
+    )
+
+
+def test_level_flight_turns_leave_beta_zx_looking_like_an_accelerometer_bias() -> None:
+    segs = [de._seg("cruise", 120.0)]
+    for sign in (1.0, -1.0):
+        segs += [de._seg("turn", 120.0, heading_change_deg=sign * 360.0), de._seg("cruise", 60.0)]
+    scn = de._scenario("orbits", segs, random=[de._random(["cruise", "turn"], de.CRUISE_PSD)])
+    ps = de.analyse_profile(scn, keep_matrices=True)
+    o = de.outcome(ps)
+    assert o.ratios[de.BETA_NAMES.index("beta_zx")] > 0.95
+    lookalikes = ["accel_bias_x", "accel_bias_y", "attitude_n", "attitude_e"]
+    assert de.lookalike_residual(ps, "beta_zx", lookalikes) < 0.1
+    # a gyro bias is not such a lookalike of it: the fit leaves most of the signature
+    assert de.lookalike_residual(ps, "beta_zx", ["gyro_bias_z"]) > 0.5
+
+
+def test_switching_on_the_usual_mount_teaches_one_combination_per_gyro() -> None:
+    ps = de.analyse_profile(_switching_profile({"mounting_deg": [0.0, 0.0, 45.0]}))
+    o = de.outcome(ps)
+    r = dict(zip(de.BETA_NAMES, o.ratios, strict=True))
+    # the products lie along (1, -1, 0): x and y gyros learn beta_yx and beta_xy, and
+    # nothing reaches beta_zx, beta_zy (no z product, no turns)
+    assert r["beta_xy"] < 0.8 and r["beta_yx"] < 0.8
+    assert r["beta_zx"] > 0.99 and r["beta_zy"] > 0.99
+    # the z gyro sees only beta_xz - beta_yz: the sum stays at its prior
+    s = np.array([0, 1, 0, 1, 0, 0]) / math.sqrt(2)
+    S = ob.normalised(ps.P_beta[-1], ps.P0[np.ix_(ps.beta, ps.beta)])
+    assert math.sqrt(s @ S @ s) > 0.99
+
+
+def test_no_rectification_at_zero_and_180_degrees() -> None:
+    for deg, learned in ((0.0, False), (180.0, False), (90.0, True)):
+        tones = [
+            {
+                "frequency_hz": 60.0,
+                "accel_g": [1.0, 1.0, 1.0],
+                "accel_phase_deg": [deg] * 3,
+                "rotation_arcsec": [20.0] * 3,
+                "window_s": [60.0, 300.0],
+                "ramp_s": 4.0,
+            }
+        ]
+        scn = de._scenario("tones", [de._seg("cruise", 480.0)], sine=tones)
+        o = de.outcome(de.analyse_profile(scn))
+        assert (float(np.min(o.ratios)) < 0.9) == learned, (deg, o.ratios)
+
+
+@pytest.mark.slow
+def test_noise_free_recursion_agrees_with_the_filter_covariance() -> None:
+    # A 10-minute profile on the side-mounted isolator with vibration switched on and
+    # off, simulated at 2 kHz and run through the filter's 45-state default: the
+    # recursion on navigation-rate regressors (10 Hz) must give every coefficient's
+    # sigma ratio within 0.05 of the filter's (the fluctuation of the regressors about
+    # their mean, left out by the analysis, is the largest difference). Seed 3.
+    scn = _switching_profile({"mounting_deg": list(de.SIDE_MOUNT_DEG)}, minutes=2.5)
+    ps = de.analyse_profile(scn)
+    want = de.outcome(ps).ratios
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "profile.toml"
+        path.write_text(de.scenario_toml(scn), encoding="utf-8")
+        data = flexobs.simulate(path, seed=3)
+        result = flexobs.estimate(data)
+    P = result.covariance("beta")
+    got = np.sqrt(np.diag(P)) / 1.0  # the prior is 1 arcsec/g
+    assert np.max(np.abs(got - want)) < 0.05, (got, want)
