@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,3 +143,67 @@ def test_noise_free_recursion_agrees_with_the_filter_covariance() -> None:
     P = result.covariance("beta")
     got = np.sqrt(np.diag(P)) / 1.0  # the prior is 1 arcsec/g
     assert np.max(np.abs(got - want)) < 0.05, (got, want)
+
+
+BETA_ZERO = {f"imu.flexure_arcsec_per_g.{n}": 0.0 for n in de.BETA_NAMES}
+
+
+def _leg_drift(result: flexobs.Result, leg: tuple[float, float]) -> np.ndarray:
+    """Attitude drift over a free-inertial leg: error change over its length, deg/hr (3,)."""
+    e = result.errors()
+    assert e is not None
+    a, b = np.searchsorted(e.t, leg[0]), np.searchsorted(e.t, leg[1]) - 1
+    return (e.attitude[b] - e.attitude[a]) / units.DEG / ((e.t[b] - e.t[a]) / 3600.0)
+
+
+@pytest.mark.slow
+def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) -> None:
+    # The built-in flight that reaches all six observable (seed 3): after it, the
+    # attitude drift of the flexure filter on the 30-minute free-inertial leg is at
+    # most 1.2 times that of an oracle (the same data without flexure, which is the
+    # true beta removed exactly; the same random streams) and at most 0.3 times that
+    # of the filter without beta states (uncorrected).
+    name = "flight-calibration-side-mount"
+    scn, _ = sc.load(name)
+    leg = tuple(scn.gnss.outages_s[0])
+    data = flexobs.simulate(name, path=tmp_path / "data.h5")
+    oracle_data = flexobs.simulate(name, overrides=BETA_ZERO, path=tmp_path / "oracle.h5")
+    flexure = flexobs.estimate(data)
+    ratios = np.sqrt(np.diag(flexure.covariance("beta")))  # prior 1 arcsec/g
+    assert np.all(ratios <= 0.3), ratios
+    plain_states = {"filter.states": [b for b in flexure.blocks[3:] if b not in
+                                      ("gyro_bias", "accel_bias", "beta")]}  # fmt: skip
+    plain = flexobs.estimate(data, overrides=plain_states)
+    oracle = flexobs.estimate(oracle_data, overrides=plain_states)
+    d_flex, d_plain, d_oracle = (
+        np.linalg.norm(_leg_drift(r, leg)) for r in (flexure, plain, oracle)
+    )
+    assert d_flex <= 1.2 * d_oracle, (d_flex, d_oracle)
+    assert d_flex <= 0.3 * d_plain, (d_flex, d_plain)
+
+
+def test_design_api_returns_the_table_and_findings() -> None:
+    frame = flexobs.design(["dwell"])
+    assert set(frame.columns) >= {"profile", "axis", "kind", "name", "ratio", "class"}
+    coef = frame[frame["kind"] == "coefficient"]
+    assert sorted(coef["name"]) == sorted(de.BETA_NAMES)
+    assert len(frame[frame["kind"] == "direction"]) == 6
+    # each class is the ratio's
+    for r, c in zip(frame["ratio"], frame["class"], strict=True):
+        assert c == ob.classify(float(r))
+    assert any("Single-axis dwells" in f for f in frame.attrs["findings"])
+
+
+def test_design_command_refuses_an_unknown_axis() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "flexobs", "design", "--axes", "loops"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert "loops" in lines[-1] and "Traceback" not in proc.stderr

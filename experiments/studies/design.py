@@ -246,7 +246,9 @@ def analyse_profile(
     per = max(1, round(epoch_s / T))
     K = math.floor(scn.duration_s / (per * T) + 1e-9)
     steps = K * per
-    t_grid: FloatArray = 0.5 * T * np.arange(2 * steps + 1, dtype=np.float64)  # step ends (even) and midpoints (odd)
+    t_grid: FloatArray = (
+        0.5 * T * np.arange(2 * steps + 1, dtype=np.float64)
+    )  # step ends (even) and midpoints (odd)
     kin = _vehicle_kinematics(mission, earth, start, t_grid)
     pos, vel, C, w_b, f_b, w_in = (np.asarray(x, dtype=np.float64) for x in kin)
     mid = slice(1, None, 2)
@@ -393,7 +395,9 @@ def phase_reduction(ps: ProfileSystem) -> dict[str, FloatArray]:
     S = ob.normalised(ps.P_beta, prior)
     out = {}
     for name, windows in ps.phases.items():
-        red, _ = ob.window_reduction(ps.t, S, [(float(w[0]), float(w[1])) for w in windows], np.eye(6))
+        red, _ = ob.window_reduction(
+            ps.t, S, [(float(w[0]), float(w[1])) for w in windows], np.eye(6)
+        )
         out[name] = red
     return out
 
@@ -603,7 +607,7 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
             name = f"vibration on/off every {minutes:g} min"
             segs = _switching(minutes, max(1, round(15.0 / minutes)))
             scn = _scenario(name, segs, random=[_random(["on"], CLIMB_PSD)])
-            out.append(Profile(name, "switching", scn, True, minutes))
+            out.append(Profile(name, "switching", scn, False, minutes))
     if "mount" in chosen:
         for deg in (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0):
             name = f"isolator turned {deg:g} deg about its normal"
@@ -613,7 +617,7 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
                 random=[_random(["on"], CLIMB_PSD)],
                 isolator={"mounting_deg": [0.0, 0.0, deg]},
             )
-            out.append(Profile(name, "mount", scn, True, deg))
+            out.append(Profile(name, "mount", scn, False, deg))
     if "modes" in chosen:
         variants: dict[str, dict[str, Any]] = {
             "rocking modes 0.7x": {"rotation_hz": [60.0, 63.0, 70.0]},
@@ -629,7 +633,7 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
                 random=[_random(["on"], CLIMB_PSD)],
                 isolator={"mounting_deg": list(STANDARD_MOUNT_DEG), **iso},
             )
-            out.append(Profile(name, "modes", scn, True))
+            out.append(Profile(name, "modes", scn, False))
     if "phase" in chosen:
         for deg in (0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0):
             name = f"tones, linear {deg:g} deg from angular"
@@ -661,9 +665,14 @@ def profiles(axes: Iterable[str] | None = None) -> list[Profile]:
                 }
             )
         name = "single-axis tone dwells x, y, z"
-        out.append(
-            Profile(name, "dwell", _scenario(name, [_seg("cruise", 1800.0)], sine=tones), False)
-        )
+        segs = []
+        for sign in (1.0, -1.0, 1.0):
+            segs += [
+                _seg("cruise", 60.0),
+                _seg("cruise", 240.0, heading_change_deg=sign * 360.0),
+                _seg("cruise", 300.0),
+            ]
+        out.append(Profile(name, "dwell", _scenario(name, segs, sine=tones), False))
     if "dominant-axis" in chosen:
         for minutes in (2.5, 5.0, 10.0):
             segs, rnd, iso = _dominant(minutes, STANDARD_MOUNT_DEG)
@@ -867,14 +876,17 @@ def findings(sweep: Sweep) -> list[str]:
             "product, (1/2) a nu A sin(phase): at 0 and 180 deg nothing rectifies and nothing is "
             f"learned from the tones; the best coefficient's ratio by phase: {txt}. Equal tones "
             "on all axes give equal products, so per gyro only the sum of its two coefficients "
-            "is learned."
+            "is learned: each coefficient then cannot go below 1/sqrt(2) = 0.71 of its prior."
         )
     dwell = sweep.by_axis("dwell")
     if dwell:
+        r = dwell[0][2].ratios
+        n_obs = int(np.count_nonzero(r <= ob.OBSERVABLE_MAX))
         out.append(
-            "Single-axis dwells (one axis at a time, 8 minutes each, in quadrature) give each "
-            f"product alone and teach all six: {_fmt(dwell[0][2].ratios)}; a shaker does this, "
-            "an aircraft does not."
+            "Single-axis dwells (tones on one axis at a time, 8 minutes each, in quadrature, an "
+            "orbit in each) give each product alone, so each coefficient is learned from its "
+            f"own dwell: {_fmt(r)} ({n_obs} of 6 observable); a shaker does this, an aircraft "
+            "does not."
         )
     sw = sweep.by_axis("switching")
     if sw:
@@ -891,9 +903,17 @@ def findings(sweep: Sweep) -> list[str]:
     if real:
         bp, bo = max(real, key=lambda x: _rank(x[1]))
         sweep.best_realistic = bp.name
+        left = [n for n, x in zip(BETA_NAMES, bo.ratios, strict=True) if x > ob.OBSERVABLE_MAX]
         out.append(
             f"Best profile an aircraft with its usual installation can fly: {bp.name}, "
-            f"{bo.observable} of 6 observable ({_fmt(bo.ratios)})."
+            f"{bo.observable} of 6 observable ({_fmt(bo.ratios)})"
+            + (
+                f"; {', '.join(left)} stay above 0.3: they need a dominant vibration axis "
+                "that changes and, for the z row, a side-mounted isolator, which an aircraft "
+                "does not give."
+                if left
+                else "."
+            )
         )
     if sweep.profiles:
         ap, ao = max(zip(sweep.profiles, sweep.outcomes, strict=True), key=lambda x: _rank(x[1]))
