@@ -44,16 +44,16 @@ def test_tone_products_are_the_closed_form() -> None:
 def test_turning_the_isolator_about_its_normal_keeps_phi_x_minus_phi_y() -> None:
     # no CG offset across the normal: the rocking products are exactly -1 in ratio and
     # scale as sin 2 theta
-    iso = {"cg_offset": np.array([0.0, 0.0, -0.015])}
+    cg = np.array([0.0, 0.0, -0.015])
     amp = []
     for deg in (15.0, 30.0, 45.0, 60.0):
-        p = rectified_products(Isolator(mounting=np.radians([0, 0, deg]), **iso), F, PSD(F))
+        p = rectified_products(Isolator(mounting=np.radians([0, 0, deg]), cg_offset=cg), F, PSD(F))
         assert p[0] / p[1] == pytest.approx(-1.0, abs=1e-9)
         assert abs(p[2]) < 1e-9 * abs(p[0])
         amp.append(p[0] / math.sin(2 * math.radians(deg)))
     assert np.ptp(amp) < 1e-9 * abs(amp[0])
     # at 0 deg nothing is left but what the CG offsets give
-    p0 = rectified_products(Isolator(mounting=np.zeros(3), **iso), F, PSD(F))
+    p0 = rectified_products(Isolator(mounting=np.zeros(3), cg_offset=cg), F, PSD(F))
     assert np.max(np.abs(p0)) < 1e-9 * abs(amp[0])
 
 
@@ -165,7 +165,9 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     # of the filter without beta states (uncorrected).
     name = "flight-calibration-side-mount"
     scn, _ = sc.load(name)
-    leg = tuple(scn.gnss.outages_s[0])
+    assert scn.gnss is not None
+    a, b = scn.gnss.outages_s[0]
+    leg = (float(a), float(b))
     data = flexobs.simulate(name, path=tmp_path / "data.h5")
     oracle_data = flexobs.simulate(name, overrides=BETA_ZERO, path=tmp_path / "oracle.h5")
     flexure = flexobs.estimate(data)
