@@ -209,7 +209,8 @@ def _vehicle_kinematics(
 
 
 def _outage(t: float, windows: Sequence[Sequence[float]]) -> bool:
-    return any(a <= t < b for a, b in windows)
+    """Whether ``t`` falls in a GNSS outage (both ends included, as the simulator has it)."""
+    return any(a <= t <= b for a, b in windows)
 
 
 def analyse_profile(
