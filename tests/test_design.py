@@ -194,6 +194,9 @@ def test_design_api_returns_the_table_and_findings() -> None:
     for r, c in zip(frame["ratio"], frame["class"], strict=True):
         assert c == ob.classify(float(r))
     assert any("Single-axis dwells" in f for f in frame.attrs["findings"])
+    from flexobs.experiments.reports.design import ratio_figure
+
+    assert len(ratio_figure(frame).axes) == 1
 
 
 def test_design_command_refuses_an_unknown_axis() -> None:

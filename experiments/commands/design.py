@@ -45,7 +45,11 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument(
-        "-o", "--output", type=Path, metavar="DIR", help="write design.csv and design.json here"
+        "-o",
+        "--output",
+        type=Path,
+        metavar="DIR",
+        help="write design.csv, design.json and the figure design.png here",
     )
     p.add_argument("--config", metavar="FILE.toml", help="filter configuration (states, priors)")
     add_set_option(p, "configuration")
@@ -101,6 +105,9 @@ def _run(args: argparse.Namespace) -> int:
         args.output.mkdir(parents=True, exist_ok=True)
         write_text_atomic(args.output / "design.csv", frame.to_csv(index=False))
         write_text_atomic(args.output / "design.json", json.dumps(report, indent=2))
+        from flexobs.experiments.reports.design import write_figure
+
+        write_figure(frame, args.output)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
