@@ -212,3 +212,17 @@ def test_design_command_refuses_an_unknown_axis() -> None:
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert "loops" in lines[-1] and "Traceback" not in proc.stderr
+
+
+def test_z_gyro_information_grows_about_as_the_square_of_the_phase_length() -> None:
+    # x-, y-, z-dominant phases on the usual mount: the information on beta_xz and
+    # beta_yz (1 / ratio^2 - 1) from phases of 2.5 and 5 minutes; the design tool
+    # reports an exponent near 2 (2.1 over 2.5-10 minutes)
+    info = []
+    for minutes in (2.5, 5.0):
+        segs, rnd, iso = de._dominant(minutes, de.STANDARD_MOUNT_DEG)
+        o = de.outcome(de.analyse_profile(de._scenario("dom", segs, random=rnd, isolator=iso)))
+        r = o.ratios[[de.BETA_NAMES.index("beta_xz"), de.BETA_NAMES.index("beta_yz")]]
+        info.append(float(np.mean(1.0 / r**2 - 1.0)))
+    slope = math.log(info[1] / info[0]) / math.log(2.0)
+    assert 1.5 < slope < 2.7, slope
