@@ -26,9 +26,6 @@ from flexobs.datasets import scenario as sc
 from flexobs.datasets.data import DatasetInfo
 from flexobs.datasets.h5io import DatasetReader, open_dataset
 from flexobs.errors import DataError, FlexobsError
-from flexobs.estimators import evaluation as ev
-from flexobs.estimators.config import EskfConfig, load_config
-from flexobs.estimators.state import StateLayout
 from flexobs.experiments.results import ResultFile, is_result, read_result, write_result
 from flexobs.models import units
 from flexobs.tomlconfig import validate
@@ -37,17 +34,32 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
+    from flexobs.estimators.config import EskfConfig
+    from flexobs.estimators.state import StateLayout
+
 __all__ = [
+    "Campaign",
     "Dataset",
     "NavErrors",
     "Navigation",
+    "Observability",
+    "Paper",
     "Result",
+    "ScenarioInfo",
     "batch",
+    "campaign",
     "configuration",
+    "demo",
     "estimate",
+    "import_log",
+    "import_options",
     "load",
     "methods",
     "montecarlo",
+    "observability",
+    "paper",
+    "paper_inputs",
+    "scenario",
     "scenarios",
     "simulate",
 ]
@@ -63,6 +75,13 @@ def _table(df: Any) -> Any:
     """A run table with its ``reason`` column as text ("" for a run that has none)."""
     df["reason"] = df["reason"].fillna("").astype(str)
     return df
+
+
+def _write_png(fig: Figure, path: str | os.PathLike[str], dpi: float) -> Path:
+    from flexobs.atomic import write_bytes_atomic
+    from flexobs.experiments.reports.html import figure_png
+
+    return write_bytes_atomic(path, figure_png(fig, dpi=dpi))
 
 
 def methods() -> list[str]:
@@ -128,7 +147,16 @@ class Dataset:
         IMU samples.
     duration_s : float
         Time the IMU samples cover, s.
+    warnings : tuple of str
+        What :func:`import_log` found suspicious in the logs (units that look wrong,
+        gaps), one line each; empty for a simulated or loaded data set.
+    import_summary : str
+        The one line ``flexobs import`` prints for a data set :func:`import_log` wrote
+        (samples, span, rate, GNSS, frame); empty otherwise.
     """
+
+    warnings: tuple[str, ...] = ()
+    import_summary: str = ""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
@@ -190,12 +218,35 @@ class Dataset:
             shutil.copyfile(self.path, tmp)
         return Dataset._written(path, self.info, self.imu_count, self.duration_s)
 
-    def plot(self) -> Figure:
-        """The quick-look figure (``flexobs plot``): ground track, vibration PSDs, ``f_i w_i``."""
+    def summary(self) -> dict[str, Any]:
+        """What ``flexobs info --json`` prints: metadata, IMU span, rate and gaps, streams,
+        truth, true flexure (arcsec/g), initial state, flight phases; times in s."""
+        from flexobs.experiments.reports.info import summarize
+
+        with self.open() as reader:
+            return summarize(reader)
+
+    def describe(self) -> str:
+        """The text ``flexobs info`` prints (:meth:`summary` laid out for reading)."""
+        from flexobs.experiments.reports.info import format_summary
+
+        return format_summary(self.summary())
+
+    def plot(self, path: str | os.PathLike[str] | None = None, *, dpi: float = 100.0) -> Figure:
+        """The quick-look figure (``flexobs plot``): ground track, vibration PSDs, ``f_i w_i``.
+
+        Parameters
+        ----------
+        path : path, optional
+            Also write the figure there as PNG (atomically), at ``dpi`` dots per inch.
+        """
         from flexobs.experiments.reports.quicklook import quicklook_figure
 
         with self.open() as reader:
-            return quicklook_figure(reader)
+            fig = quicklook_figure(reader)
+        if path is not None:
+            _write_png(fig, path, dpi)
+        return fig
 
 
 def simulate(
@@ -275,7 +326,7 @@ def load(path: str | os.PathLike[str]) -> Dataset | Result:
         No such file, or a file neither kind of reader accepts (one line naming it).
     """
     if is_result(path):
-        return Result(read_result(path))
+        return Result(read_result(path), path=path)
     return Dataset(path)
 
 
@@ -301,6 +352,8 @@ def configuration(
     FlexobsError
         An unknown key or a value out of range (one line naming the key).
     """
+    from flexobs.estimators.config import EskfConfig, load_config
+
     over = dict(overrides or {})
     if source is None or isinstance(source, str | os.PathLike):
         return load_config(None if source is None else os.fspath(source), over)
@@ -426,11 +479,20 @@ class Result:
     ----------
     file : ResultFile
         The contents of the result file (``docs/estimation.md``).
+    path : Path or None
+        The file it was loaded from or last saved to (None: only in memory).
     """
 
-    def __init__(self, file: ResultFile, *, summary: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        file: ResultFile,
+        *,
+        summary: dict[str, Any] | None = None,
+        path: str | os.PathLike[str] | None = None,
+    ) -> None:
         self.file = file
         self._summary = summary
+        self.path = None if path is None else Path(path)
 
     def __repr__(self) -> str:
         smoothed = " + RTS" if self.smoothed and self.method == "eskf" else ""
@@ -461,6 +523,18 @@ class Result:
     def smoothed(self) -> bool:
         """Whether the result holds the RTS-smoothed solution (``smooth=True``)."""
         return self.file.smoothed is not None
+
+    @property
+    def notes(self) -> list[str]:
+        """What the run noticed about the data, one line each (the static-noise check of
+        an initial rest: measured noise against the configured; ``flexobs estimate``
+        prints them on stderr)."""
+        static = self.summary["counts"].get("static_noise")
+        if not static:
+            return []
+        from flexobs.estimators.static_noise import report_line
+
+        return [report_line(static)]
 
     @property
     def metrics(self) -> dict[str, Any]:
@@ -495,6 +569,8 @@ class Result:
     # --- the parameters
 
     def _layout(self) -> StateLayout:
+        from flexobs.estimators.state import StateLayout
+
         names = list(self.file.state_names)
         states = self.file.attrs.get("config", {}).get("filter", {}).get("states", ())
         layout = StateLayout(states)
@@ -515,6 +591,8 @@ class Result:
         if stored is not None:
             true: FloatArray | None = np.asarray(stored, dtype=float)
         else:
+            from flexobs.estimators import evaluation as ev
+
             true = ev.true_parameters(layout, self.file.attrs.get("truth_parameters") or {})
         truth = np.full(scale.shape, np.nan) if true is None else true / scale
         return [
@@ -630,25 +708,601 @@ class Result:
         if p.is_dir():
             raise FlexobsError(f"{p}: is a folder; give a result file name")
         write_result(p, self.file)
+        self.path = p
 
-    def plot(self) -> Figure:
-        """The result figure of ``flexobs plot``: errors with 3-sigma, beta convergence."""
+    def plot(self, path: str | os.PathLike[str] | None = None, *, dpi: float = 100.0) -> Figure:
+        """The result figure of ``flexobs plot``: errors with 3-sigma, beta convergence.
+
+        Parameters
+        ----------
+        path : path, optional
+            Also write the figure there as PNG (atomically), at ``dpi`` dots per inch.
+        """
         from flexobs.experiments.reports.result_plots import result_figure
 
-        return result_figure(self.file)
+        fig = result_figure(self.file)
+        if path is not None:
+            _write_png(fig, path, dpi)
+        return fig
+
+    def export_csv(self, path: str | os.PathLike[str], *, smoothed: bool = False) -> int:
+        """Write the navigation solution as CSV (atomically), as ``flexobs export`` does.
+
+        Columns: ``t_s``; latitude, longitude deg and altitude m (``"wgs84"``) or north,
+        east, down m (``"flat"``); north-east-down velocity m/s; roll, pitch, yaw deg; and
+        the 1-sigma of the attitude (deg), velocity (m/s) and position (m) errors.
+
+        Parameters
+        ----------
+        path : path
+            The CSV file to write.
+        smoothed : bool
+            The smoothed solution at the filter epochs instead of the filter's at the
+            navigation rate.
+
+        Returns
+        -------
+        int
+            Rows written (one per epoch).
+
+        Raises
+        ------
+        FlexobsError
+            ``smoothed`` for a result that has no smoothed solution.
+        """
+        import csv
+        import io
+
+        from flexobs.atomic import write_text_atomic
+        from flexobs.estimators.state import NAV_ERROR, NAV_ERROR_SIZE
+        from flexobs.models.rotations import dcm_to_euler, quat_to_dcm
+
+        r = self.file
+        if smoothed:
+            if r.smoothed is None:
+                why = "estimate it with --smooth or smooth=True"
+                if not self.ok:  # a run stopped at its first epoch
+                    why += f"; this run failed: {self.reason}"
+                raise DataError(f"has no smoothed solution ({why})", file=self.path)
+            src = r.smoothed
+        else:
+            src = r.nav
+        t, pos, vel, q = src["t"], src["position"], src["velocity_n"], src["q_nb"]
+        sig = src["sigma"][:, :NAV_ERROR_SIZE]
+        rpy = dcm_to_euler(quat_to_dcm(q)) / units.DEG
+        if r.frame == "flat":
+            pos_names, pos_cols = ["north_m", "east_m", "down_m"], pos
+        else:
+            pos_names = ["latitude_deg", "longitude_deg", "altitude_m"]
+            pos_cols = np.column_stack([pos[:, 0] / units.DEG, pos[:, 1] / units.DEG, pos[:, 2]])
+        header = [
+            "t_s",
+            *pos_names,
+            *("vn_m_per_s", "ve_m_per_s", "vd_m_per_s"),
+            *("roll_deg", "pitch_deg", "yaw_deg"),
+            *("sigma_attitude_n_deg", "sigma_attitude_e_deg", "sigma_attitude_d_deg"),
+            *("sigma_vn_m_per_s", "sigma_ve_m_per_s", "sigma_vd_m_per_s"),
+            *("sigma_north_m", "sigma_east_m", "sigma_down_m"),
+        ]
+        table = np.column_stack(
+            [
+                t,
+                pos_cols,
+                vel,
+                rpy,
+                sig[:, NAV_ERROR["attitude"]] / units.DEG,
+                sig[:, NAV_ERROR["velocity"]],
+                sig[:, NAV_ERROR["position"]],
+            ]
+        )
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(header)
+        fmt = ["%.6f"] + (["%.10f", "%.10f", "%.4f"] if r.frame != "flat" else ["%.4f"] * 3)
+        fmt += ["%.5f"] * 3 + ["%.6f"] * 3 + ["%.3e"] * NAV_ERROR_SIZE
+        for row in table:
+            w.writerow([f % v for f, v in zip(fmt, row, strict=True)])
+        write_text_atomic(path, buf.getvalue())
+        return int(t.size)
+
+
+# --- what a result says about observability ------------------------------------------------
+
+
+class Observability:
+    """Which flexure coefficients, and which combinations of them, a run could learn.
+
+    What :func:`observability` returns; ``flexobs observability`` prints the same report
+    (``docs/estimation.md``, "Observability"). The tables are pandas DataFrames to filter
+    and sort; :attr:`report` is the ``--json`` object.
+
+    Attributes
+    ----------
+    report : dict
+        The JSON-ready report: ``coefficients``, ``directions``, ``bias_correlation``,
+        ``segments`` and, where the result keeps its linearisation, ``linear_system``.
+    """
+
+    def __init__(self, report: dict[str, Any], file: ResultFile) -> None:
+        self.report = report
+        self._file = file
+
+    def __repr__(self) -> str:
+        classes = self.coefficients["class"].value_counts().to_dict()
+        said = ", ".join(f"{n} {c}" for c, n in sorted(classes.items()))
+        return f"Observability({len(self.coefficients)} coefficients: {said})"
+
+    def __str__(self) -> str:
+        return self.text()
+
+    @property
+    def coefficients(self) -> pd.DataFrame:
+        """Per ``beta_ij``: ``prior_sigma``, ``posterior_sigma`` (arcsec/g), their ``ratio``
+        and its ``class`` (``observable`` <= 0.3 < ``weak`` <= 0.9 < ``unobservable``)."""
+        import pandas as pd
+
+        frame = pd.DataFrame.from_dict(self.report["coefficients"], orient="index")
+        frame.index.name = "coefficient"
+        return frame
+
+    @property
+    def directions(self) -> pd.DataFrame:
+        """The eigen-directions of the prior-normalised beta covariance, best learned first:
+        ``combination`` (text), ``ratio``, ``class`` and one weight column per ``beta_ij``."""
+        import pandas as pd
+
+        rows = [
+            {"combination": d["combination"], "ratio": d["ratio"], "class": d["class"]}
+            | d["weights"]
+            for d in self.report["directions"]
+        ]
+        frame = pd.DataFrame(rows)
+        frame.index.name = "direction"
+        return frame
+
+    @property
+    def bias_correlation(self) -> pd.DataFrame:
+        """Correlation of each ``beta_ij`` (rows) with the gyro biases (columns), last epoch."""
+        import pandas as pd
+
+        frame = pd.DataFrame.from_dict(self.report["bias_correlation"], orient="index")
+        frame.index.name = "coefficient"
+        return frame
+
+    @property
+    def segments(self) -> pd.DataFrame:
+        """Where the information came from: per flight phase (or equal segment of the run),
+        the fraction of each coefficient's prior variance removed there."""
+        import pandas as pd
+
+        frame = pd.DataFrame(
+            [s["coefficients"] for s in self.report["segments"]],
+            index=pd.Index([s["name"] for s in self.report["segments"]], name="segment"),
+        )
+        return frame
+
+    @property
+    def linear_system(self) -> dict[str, Any] | None:
+        """The noise-free analysis of the filter's linear system (covariance recursion,
+        observability Gramian of beta: rank, condition, per segment), or None."""
+        lin: dict[str, Any] | None = self.report.get("linear_system")
+        return lin
+
+    def text(self) -> str:
+        """The report as ``flexobs observability`` prints it."""
+        from flexobs.experiments.reports import observability as rep
+
+        return rep.text(self.report)
+
+    def figures(self) -> dict[str, Figure]:
+        """``ratio_vs_time`` (sigma ratio per coefficient against time),
+        ``information_per_segment`` and ``directions``, as matplotlib figures."""
+        from flexobs.experiments.reports import observability as rep
+
+        return rep.figures(self._file, self.report)
+
+    def save_figures(self, folder: str | os.PathLike[str]) -> list[Path]:
+        """Write :meth:`figures` as ``FOLDER/NAME.png`` (each atomically); their paths."""
+        from flexobs.experiments.reports import observability as rep
+
+        return rep.write_figures(self._file, self.report, Path(folder))
+
+
+def observability(result: Result | str | os.PathLike[str], *, segments: int = 6) -> Observability:
+    """The observability report of an estimation result (``flexobs observability``).
+
+    Parameters
+    ----------
+    result : Result or path
+        A result of :func:`estimate` (filter or smoother) with the beta states.
+    segments : int
+        Equal segments of the run to credit the information to when the data set has
+        no flight phases.
+
+    Returns
+    -------
+    Observability
+
+    Raises
+    ------
+    FlexobsError
+        A failed run, a result without beta states or without their covariance.
+    """
+    from flexobs.experiments.reports import observability as rep
+
+    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 1:
+        raise FlexobsError(f"segments must be a whole number of at least 1, not {segments!r}")
+    r = result if isinstance(result, Result) else load(result)
+    if not isinstance(r, Result):
+        raise DataError("a data set, not an estimation result", file=r.path, field="/@kind")
+    where = r.path if r.path is not None else Path("result")
+    report = rep.analyse(r.file, where, segment_count=segments)
+    return Observability(report, r.file)
+
+
+# --- scenarios, imported logs, the paper, the demo -----------------------------------------
+
+
+class ScenarioInfo(NamedTuple):
+    """A scenario as :func:`scenario` describes it.
+
+    ``name``; ``description``; ``duration_s`` the mission's length, s; ``toml`` its text
+    (a built-in one with its comments: ``flexobs scenarios --show``).
+    """
+
+    name: str
+    description: str
+    duration_s: float
+    toml: str
+
+
+def scenario(name: str | os.PathLike[str]) -> ScenarioInfo:
+    """A built-in scenario (or a scenario TOML file), validated, with its TOML text.
+
+    Raises
+    ------
+    FlexobsError
+        No such scenario, or a file with a bad key or value (one line naming it).
+    """
+    scn, text = sc.load(os.fspath(name))
+    if os.fspath(name) in sc.builtin_names():
+        text = sc.builtin_text(os.fspath(name))
+    return ScenarioInfo(scn.name, scn.description, float(scn.duration_s), text)
+
+
+def import_options() -> dict[str, dict[str, Any]]:
+    """The options :func:`import_log` takes: ``{name: {"default", and "choices" or "max"
+    with its "unit"}}`` (``docs/import.md`` explains each)."""
+    from dataclasses import fields
+
+    from flexobs.datasets import importer
+    from flexobs.models.sensors import ImuErrorSpec
+
+    choices: dict[str, list[str]] = {
+        "gyro_unit": list(dict.fromkeys(u for t in importer.GYRO_UNITS.values() for u in t)),
+        "accel_unit": list(dict.fromkeys(u for t in importer.ACCEL_UNITS.values() for u in t)),
+        "body_frame": ["frd", "flu"],
+        "gnss_frame": ["ned", "enu"],
+        "imu_grade": list(ImuErrorSpec.PRESETS),
+        "increments_after_gap": ["cover", "step"],
+    }
+    out: dict[str, dict[str, Any]] = {}
+    for f in fields(importer.ImportOptions):
+        item: dict[str, Any] = {"default": getattr(importer.ImportOptions(), f.name)}
+        if f.name in choices:
+            item["choices"] = choices[f.name]
+        if f.name in importer.MODEL_OPTION_LIMITS:
+            high, unit = importer.MODEL_OPTION_LIMITS[f.name]
+            item |= {"max": high, "unit": unit}
+        out[f.name] = item
+    return out
+
+
+_INITIAL_KEYS = (
+    "attitude_deg",
+    "velocity",
+    "position",
+    "attitude_sigma_deg",
+    "velocity_sigma",
+    "position_sigma",
+)
+
+
+def import_log(
+    imu: str | os.PathLike[str],
+    path: str | os.PathLike[str],
+    *,
+    gnss: str | os.PathLike[str] | None = None,
+    initial: Mapping[str, Any] | None = None,
+    **options: Any,
+) -> Dataset:
+    """Import a recorded IMU log (and a GNSS log) from CSV into a data set, as ``flexobs
+    import`` does (``docs/import.md``).
+
+    Parameters
+    ----------
+    imu : path
+        The IMU log: ``t`` and rates (``wx..az``) or increments (``dthx..dvz``).
+    path : path
+        The data set to write (HDF5, atomically).
+    gnss : path, optional
+        The GNSS log.
+    initial : mapping, optional
+        The stated initial state (the estimators start from it instead of aligning):
+        ``attitude_deg`` (roll, pitch, yaw), ``velocity`` (m/s), ``position`` (lat,
+        lon deg, h m, or north, east, down m), ``attitude_sigma_deg``,
+        ``velocity_sigma``, ``position_sigma``; three numbers each.
+    **options
+        The import options of :func:`import_options` (``gyro_unit="deg/s"``,
+        ``gravity=9.80665``, ``imu_grade="tactical"``, ...), as the command's options.
+
+    Returns
+    -------
+    Dataset
+        Its ``warnings`` hold what looked suspicious (units, gaps), one line each.
+
+    Raises
+    ------
+    FlexobsError
+        An unknown option or a bad value, or a log that cannot be read (file, column,
+        line).
+    """
+    from flexobs.datasets import importer
+    from flexobs.datasets.initial_state import InitialStateOptions
+
+    known = import_options()
+    for key in options:
+        if key not in known:
+            raise FlexobsError(f"unknown import option {key!r}; expected one of {', '.join(known)}")
+    given = dict(initial or {})
+    for key in given:
+        if key not in _INITIAL_KEYS:
+            raise FlexobsError(
+                f"initial: unknown key {key!r}; expected one of {', '.join(_INITIAL_KEYS)}"
+            )
+    try:
+        values: dict[str, Any] = {
+            k: tuple(v) if k in ("lever_arm_b", "ignore_columns") else v
+            for k, v in options.items()
+        }
+        opts = importer.ImportOptions(**values)
+        state = (
+            InitialStateOptions(**{k: None if v is None else tuple(v) for k, v in given.items()})
+            if any(v is not None for v in given.values())
+            else None
+        )
+    except ValueError as exc:
+        raise FlexobsError(str(exc)) from None
+    out = Path(path)
+    for source in (imu, gnss):
+        if source is not None and out.resolve() == Path(source).resolve():
+            raise FlexobsError(f"{out}: that is an input file")
+    summary = importer.import_logs(imu, out, gnss, opts, initial_state=state)
+    data = Dataset(out)
+    data.warnings = tuple(summary.warnings)
+    data.import_summary = summary.line()
+    return data
+
+
+class Paper:
+    """The source paper's three flexure results, recomputed (:func:`paper`).
+
+    Each case's drift on its reported axis, deg/hr: the paper's printed figure (where
+    the inputs are the paper's), the closed form and the exact-kinematics simulation
+    (``docs/paper.md``).
+    """
+
+    def __init__(self, rows: list[Any], sim: Any) -> None:
+        self._rows = rows
+        self._sim = sim
+
+    def __repr__(self) -> str:
+        return f"Paper({', '.join(r.case for r in self._rows)})"
+
+    def __str__(self) -> str:
+        return self.text()
+
+    @property
+    def table(self) -> pd.DataFrame:
+        """One row per case: ``axis``, ``paper_deg_per_hr`` (NaN where the inputs differ
+        from the paper's), ``formula_deg_per_hr``, ``simulated_deg_per_hr``, ``flagged``
+        (the paper's figure differs from its formula by more than 5%), ``note``, and the
+        whole drift vectors ``formula_{x,y,z}`` and ``simulated_{x,y,z}`` (body axes)."""
+        import pandas as pd
+
+        rows = []
+        for r in self._rows:
+            row = r.as_json()
+            row["flagged"] = r.flagged
+            for axis, f, s in zip("xyz", r.formula_vector, r.simulated_vector, strict=True):
+                row[f"formula_{axis}"], row[f"simulated_{axis}"] = f, s
+            rows.append(row)
+        return pd.DataFrame(rows).set_index("case")
+
+    def to_json(self) -> list[dict[str, Any]]:
+        """What ``flexobs paper --json`` prints."""
+        return [r.as_json() for r in self._rows]
+
+    def text(self) -> str:
+        """The table as ``flexobs paper`` prints it."""
+        from flexobs.experiments.studies import paper as study
+
+        return study.format_table(self._rows)
+
+    def figures(self, *, points: int = 13) -> dict[str, Figure]:
+        """The figures of the paper report, on the paper's inputs: ``drift_vs_time``,
+        ``drift_vs_phase``, ``drift_vs_frequency`` and ``small_angle_validity`` (the
+        sweeps with ``points`` values each, simulated with this table's settings)."""
+        from flexobs.experiments.reports import paper as rep
+        from flexobs.experiments.studies import paper as study
+
+        s = study.run_paper_study(self._sim, points=points)
+        return {
+            "drift_vs_time": rep.drift_time_figure(s.rows, s.runs),
+            "drift_vs_phase": rep.phase_figure(s.phase),
+            "drift_vs_frequency": rep.frequency_figure(s.frequency),
+            "small_angle_validity": rep.validity_figure(s.validity),
+        }
+
+
+def paper_inputs() -> dict[str, dict[str, Any]]:
+    """The cases of :func:`paper` and the inputs each takes.
+
+    Returns
+    -------
+    dict
+        ``{case: {"description": str, "inputs": {name: {"default", "low", "high",
+        "unit"} or {"default", "choices"}}}}``, plus ``"simulation"``: the defaults of
+        ``samples_per_period`` and ``periods``.
+    """
+    from dataclasses import fields
+
+    from flexobs.experiments.studies import paper as study
+
+    out: dict[str, dict[str, Any]] = {}
+    for cls in study.CASES:
+        default = cls()
+        inputs: dict[str, Any] = {}
+        for f in fields(cls):
+            value = getattr(default, f.name)
+            if isinstance(value, str):
+                inputs[f.name] = {"default": value, "choices": ["x", "y", "z"]}
+            else:
+                b = cls.bounds[f.name]
+                inputs[f.name] = {"default": value, "low": b.low, "high": b.high, "unit": b.unit}
+        out[cls.name] = {"description": (cls.__doc__ or "").split("\n")[0], "inputs": inputs}
+    sim = study.Simulation()
+    out["simulation"] = {
+        "samples_per_period": sim.samples_per_period,
+        "periods": sim.periods,
+    }
+    return out
+
+
+def paper(
+    cases: str | list[str] | None = None,
+    *,
+    inputs: Mapping[str, Mapping[str, Any]] | None = None,
+    samples_per_period: int | None = None,
+    periods: int | None = None,
+) -> Paper:
+    """Recompute the source paper's headline flexure drifts, as ``flexobs paper`` does.
+
+    Parameters
+    ----------
+    cases : str or list of str, optional
+        Case names of :func:`paper_inputs` (default: all three).
+    inputs : mapping, optional
+        ``{case: {input: value}}`` to change (``{"system-level-constant":
+        {"accel_axis": "x"}}``); a changed case shows no paper figure.
+    samples_per_period, periods : int, optional
+        Of the exact simulation (gyro samples per vibration period, a multiple of 4;
+        vibration periods simulated).
+
+    Raises
+    ------
+    FlexobsError
+        An unknown case or input, or a value out of its range (field ``CASE.INPUT``).
+    """
+    from dataclasses import fields
+
+    from flexobs.experiments.studies import paper as study
+
+    wanted = [cases] if isinstance(cases, str) else list(cases or study.CASE_NAMES)
+    changes = {k: dict(v) for k, v in (inputs or {}).items()}
+    for name in [*wanted, *changes]:
+        if name not in study.CASE_NAMES:
+            raise FlexobsError(
+                f"unknown paper case {name!r}; expected one of {', '.join(study.CASE_NAMES)}"
+            )
+    default = study.Simulation()
+    sim = study.Simulation(
+        default.samples_per_period if samples_per_period is None else samples_per_period,
+        default.periods if periods is None else periods,
+    )
+    try:
+        sim.check()
+    except ValueError as exc:
+        raise FlexobsError(str(exc)) from None
+    rows = []
+    for cls in study.CASES:
+        if cls.name not in wanted:
+            continue
+        given = changes.get(cls.name, {})
+        names = {f.name for f in fields(cls)}
+        for key in given:
+            if key not in names:
+                raise DataError(
+                    f"unknown input; expected one of {', '.join(names)}", field=f"{cls.name}.{key}"
+                )
+        case = cls(**given)
+        try:
+            case.validate()
+        except ValueError as exc:
+            key = str(exc).split(" ", 1)[0]
+            raise DataError(
+                str(exc), field=f"{cls.name}.{key}" if key in names else cls.name
+            ) from None
+        rows.append(study.evaluate(case, sim))
+    return Paper(rows, sim)
+
+
+def demo(
+    folder: str | os.PathLike[str] = "out",
+    *,
+    quick: bool = False,
+    duration_s: float | None = None,
+) -> list[Path]:
+    """The reports of ``flexobs demo``: the paper reproduction and the flight study.
+
+    Parameters
+    ----------
+    folder : path
+        ``FOLDER/paper`` and ``FOLDER/flight`` receive each an ``index.html`` and its
+        figures.
+    quick : bool
+        Fewer points in the paper's sweeps.
+    duration_s : float, optional
+        Fly only the first ``duration_s`` seconds of the flight study.
+
+    Returns
+    -------
+    list of Path
+        The two ``index.html`` written.
+    """
+    from flexobs.experiments.reports.flight import write_flight_report
+    from flexobs.experiments.reports.paper import write_paper_report
+
+    if duration_s is not None and not duration_s > 0:
+        raise FlexobsError("duration_s must be positive")
+    out = Path(folder)
+    return [
+        write_paper_report(out / "paper", quick=quick),
+        write_flight_report(out / "flight", duration=duration_s),
+    ]
 
 
 # --- many runs: Monte Carlo campaigns and batch estimation ----------------------------------
 
 
-def _cluster(workers: int | None, scheduler: str | None) -> Any:
+def _cluster(workers: int | None, scheduler: str | None, timeout_s: float | None) -> Any:
     from flexobs.experiments.montecarlo import Cluster
 
     if workers is not None and scheduler is not None:
         raise FlexobsError("give workers or scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise FlexobsError(f"workers must be a whole number of at least 1, not {workers!r}")
-    return Cluster(workers=workers, scheduler=scheduler)
+    if timeout_s is None:
+        return Cluster(workers=workers, scheduler=scheduler)
+    if not timeout_s > 0:
+        raise FlexobsError(f"timeout_s must be positive, not {timeout_s!r}")
+    return Cluster(workers=workers, scheduler=scheduler, timeout_s=timeout_s)
+
+
+def _with_summary(df: pd.DataFrame, summary: dict[str, Any]) -> pd.DataFrame:
+    """The table with ``summary.json`` as ``df.attrs["summary"]``."""
+    df.attrs["summary"] = summary
+    return df
 
 
 @contextlib.contextmanager
@@ -669,6 +1323,7 @@ def montecarlo(
     seed: int | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    timeout_s: float | None = None,
     resume: bool = False,
     progress: bool = False,
     report: bool = True,
@@ -687,6 +1342,8 @@ def montecarlo(
         Local worker processes (default: one per core); or
     scheduler : str, optional
         The address of an existing Dask scheduler.
+    timeout_s : float, optional
+        Seconds to wait for the scheduler before giving up (default: 10).
     resume : bool
         Finish a campaign interrupted in ``folder``: only the missing runs run.
     progress : bool
@@ -698,19 +1355,22 @@ def montecarlo(
     -------
     pandas.DataFrame
         ``runs.csv``: one row per sweep point, run and estimator, with its seed, status,
-        reason and every estimated parameter with its error and sigma.
+        reason and every estimated parameter with its error and sigma;
+        ``.attrs["summary"]`` holds ``summary.json`` (the statistics per estimator, the
+        NEES gate, the counts of completed and failed runs). :func:`campaign` reads a
+        campaign folder back with its figures.
     """
     import pandas as pd
 
     from flexobs.experiments.montecarlo import load_campaign, run_campaign
 
-    cluster = _cluster(workers, scheduler)
-    campaign = load_campaign(os.fspath(spec), runs=runs, seed=seed)
+    cluster = _cluster(workers, scheduler, timeout_s)
+    spec_ = load_campaign(os.fspath(spec), runs=runs, seed=seed)
     with _engine_errors():
-        run_campaign(
-            campaign, Path(folder), cluster, resume=resume, progress=progress, report=report
+        summary = run_campaign(
+            spec_, Path(folder), cluster, resume=resume, progress=progress, report=report
         )
-    return _table(pd.read_csv(Path(folder) / "runs.csv"))
+    return _with_summary(_table(pd.read_csv(Path(folder) / "runs.csv")), summary)
 
 
 def batch(
@@ -723,6 +1383,7 @@ def batch(
     overrides: Mapping[str, Any] | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    timeout_s: float | None = None,
     resume: bool = False,
     progress: bool = False,
 ) -> pd.DataFrame:
@@ -736,7 +1397,7 @@ def batch(
         Where ``results/NAME.h5``, ``batch.csv`` and ``summary.json`` go.
     method, smooth, config, overrides
         As :func:`estimate` (``config`` a TOML file).
-    workers, scheduler, resume, progress
+    workers, scheduler, timeout_s, resume, progress
         As :func:`montecarlo`.
 
     Returns
@@ -745,13 +1406,14 @@ def batch(
         ``batch.csv``: one row per data set in the order of the sorted paths, ``file``,
         ``status`` (``ok`` or ``failed``), ``reason``, every parameter with its sigma and the
         RMS residuals. A data set that cannot be read or whose estimate fails is a
-        ``failed`` row; the others go on.
+        ``failed`` row; the others go on. ``.attrs["summary"]`` holds ``summary.json``
+        (counts, failures with their reasons, run times).
     """
     import pandas as pd
 
     from flexobs.experiments.batch import run_batch
 
-    cluster = _cluster(workers, scheduler)
+    cluster = _cluster(workers, scheduler, timeout_s)
     items = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
     table = {
         "smooth": smooth,
@@ -759,7 +1421,7 @@ def batch(
         "set": dict(overrides or {}),
     }
     with _engine_errors():
-        run_batch(
+        summary = run_batch(
             [Path(p) for p in items],
             Path(folder),
             cluster,
@@ -768,4 +1430,98 @@ def batch(
             resume=resume,
             progress=progress,
         )
-    return _table(pd.read_csv(Path(folder) / "batch.csv"))
+    return _with_summary(_table(pd.read_csv(Path(folder) / "batch.csv")), summary)
+
+
+class Campaign:
+    """A Monte Carlo campaign folder read back (:func:`campaign`): its tables and figures.
+
+    Attributes
+    ----------
+    folder : Path
+    summary : dict
+        ``summary.json``: per estimator the NEES and NIS against their bands, each
+        parameter's RMSE against the Cramér-Rao bound, the residual drift
+        (``docs/montecarlo.md``).
+    """
+
+    def __init__(self, folder: Path) -> None:
+        from flexobs.experiments.reports import montecarlo as rep
+
+        self.folder = folder
+        for name in ("runs.csv", "summary.json"):
+            if not (folder / name).is_file():
+                raise DataError(f"no {name}: not a finished campaign folder", file=folder)
+        self.summary: dict[str, Any] = rep.read_summary(folder / "summary.json")
+        self._rows = rep.read_runs(folder / "runs.csv")
+
+    def __repr__(self) -> str:
+        s = self.summary
+        return (
+            f"Campaign({str(self.folder)!r}, {s['runs']} runs, {s['completed']} completed, "
+            f"{s['failed']} failed)"
+        )
+
+    @property
+    def runs(self) -> pd.DataFrame:
+        """``runs.csv``: one row per sweep point, run and estimator."""
+        import pandas as pd
+
+        return _table(pd.read_csv(self.folder / "runs.csv"))
+
+    @property
+    def estimators(self) -> pd.DataFrame:
+        """One row per estimator (and sweep point): mean NEES, its states, the fraction of
+        epochs in the 95% band and whether the consistency gate passed."""
+        import pandas as pd
+
+        rows = [
+            {
+                "estimator": e["estimator"],
+                "point": e.get("point", 0),
+                "nees_mean": e["nees"]["mean"],
+                "states": e["nees"]["states"],
+                "fraction_in_band": e["nees"]["fraction_in_band"],
+                "consistent": e["consistent"],
+            }
+            for e in self.summary["estimators"]
+        ]
+        return pd.DataFrame(rows)
+
+    def parameters(self, estimator: str) -> pd.DataFrame:
+        """Per parameter of one estimator: its RMSE and Cramér-Rao bound (and the rest of
+        ``summary.json``'s statistics), in the parameters' user units."""
+        import pandas as pd
+
+        for e in self.summary["estimators"]:
+            if e["estimator"] == estimator:
+                frame = pd.DataFrame.from_dict(e["parameters"], orient="index")
+                frame.index.name = "parameter"
+                return frame
+        names = ", ".join(dict.fromkeys(e["estimator"] for e in self.summary["estimators"]))
+        raise FlexobsError(f"no estimator {estimator!r} in this campaign; it has {names}")
+
+    def figures(self) -> dict[str, Figure]:
+        """The figures of ``report.html``: ``beta_errors`` (error over sigma per run),
+        ``nees`` and ``nis`` against their bands, ``rmse_crlb``, ``drift`` (residual
+        attitude drift by estimator)."""
+        from flexobs.experiments.reports import montecarlo as rep
+
+        return {
+            "beta_errors": rep.beta_error_figure(self._rows),
+            "nees": rep.nees_figure(self.summary),
+            "nis": rep.nis_figure(self.summary),
+            "rmse_crlb": rep.rmse_crlb_figure(self.summary),
+            "drift": rep.drift_figure(self._rows),
+        }
+
+
+def campaign(folder: str | os.PathLike[str]) -> Campaign:
+    """Read a finished Monte Carlo campaign folder (of :func:`montecarlo`).
+
+    Raises
+    ------
+    FlexobsError
+        A folder without ``runs.csv`` and ``summary.json``.
+    """
+    return Campaign(Path(folder))

@@ -22,7 +22,7 @@ from collections.abc import Collection, Sequence
 from typing import Final, NamedTuple
 
 import flexobs
-from flexobs.errors import DataError
+from flexobs.errors import FlexobsError
 from flexobs.experiments.commands import PROG, Parser, UsageError
 
 
@@ -137,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{exc.prog}: error: {exc}", file=sys.stderr)
         return 2
-    except DataError as exc:
+    except FlexobsError as exc:  # DataError and the API's other one-line errors
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -33,22 +33,46 @@ _API = {
     "methods": "flexobs.experiments.api",
     "montecarlo": "flexobs.experiments.api",
     "batch": "flexobs.experiments.api",
+    "Observability": "flexobs.experiments.api",
+    "ScenarioInfo": "flexobs.experiments.api",
+    "Paper": "flexobs.experiments.api",
+    "Campaign": "flexobs.experiments.api",
+    "observability": "flexobs.experiments.api",
+    "scenario": "flexobs.experiments.api",
+    "import_log": "flexobs.experiments.api",
+    "import_options": "flexobs.experiments.api",
+    "paper": "flexobs.experiments.api",
+    "paper_inputs": "flexobs.experiments.api",
+    "demo": "flexobs.experiments.api",
+    "campaign": "flexobs.experiments.api",
 }
 
 __all__ = ["__version__", *_API]
 
 if TYPE_CHECKING:
     from flexobs.errors import FlexobsError as FlexobsError
+    from flexobs.experiments.api import Campaign as Campaign
     from flexobs.experiments.api import Dataset as Dataset
     from flexobs.experiments.api import NavErrors as NavErrors
     from flexobs.experiments.api import Navigation as Navigation
+    from flexobs.experiments.api import Observability as Observability
+    from flexobs.experiments.api import Paper as Paper
     from flexobs.experiments.api import Result as Result
+    from flexobs.experiments.api import ScenarioInfo as ScenarioInfo
     from flexobs.experiments.api import batch as batch
+    from flexobs.experiments.api import campaign as campaign
     from flexobs.experiments.api import configuration as configuration
+    from flexobs.experiments.api import demo as demo
     from flexobs.experiments.api import estimate as estimate
+    from flexobs.experiments.api import import_log as import_log
+    from flexobs.experiments.api import import_options as import_options
     from flexobs.experiments.api import load as load
     from flexobs.experiments.api import methods as methods
     from flexobs.experiments.api import montecarlo as montecarlo
+    from flexobs.experiments.api import observability as observability
+    from flexobs.experiments.api import paper as paper
+    from flexobs.experiments.api import paper_inputs as paper_inputs
+    from flexobs.experiments.api import scenario as scenario
     from flexobs.experiments.api import scenarios as scenarios
     from flexobs.experiments.api import simulate as simulate
 

@@ -179,7 +179,10 @@ def test_watchdog_stops_a_diverging_run_with_its_reason(
         ["export", str(result), "--csv", str(tmp_path / "s.csv"), "--smoothed"], capsys
     )
     assert code == 2 and err.count("\n") == 1
-    assert "no smoothed solution (run estimate --smooth; this run failed: diverged" in err
+    assert (
+        "no smoothed solution (estimate it with --smooth or smooth=True; this run failed: diverged"
+        in err
+    )
     code, _, err = _run(["plot", str(result), "-o", str(tmp_path / "r.png")], capsys)
     assert code == 0 and (tmp_path / "r.png").stat().st_size > 0, err
     # read as a data set, it is named for what it is

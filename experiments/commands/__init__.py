@@ -18,6 +18,7 @@ This package itself imports nothing beyond the standard library (and
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any, NoReturn
 
 from flexobs.errors import FlexobsError
@@ -62,3 +63,14 @@ def add_progress_option(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="progress bar (default: when stderr is a terminal)",
     )
+
+
+def finite(x: Any) -> Any:
+    """``x`` with every NaN or infinity written as None (JSON has neither)."""
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [finite(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

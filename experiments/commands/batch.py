@@ -41,34 +41,28 @@ def register(sub: Subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from flexobs.errors import DataError
-    from flexobs.experiments.batch import run_batch
-    from flexobs.experiments.montecarlo import EngineError
+    from flexobs.experiments import api
 
     cluster = cluster_from_args(args)
-    table = {
-        "smooth": args.smooth,
-        "config": None if args.config is None else str(Path(args.config).resolve()),
-        "set": dict(parse_override(item) for item in args.set),
-    }
     show = sys.stderr.isatty() if args.progress is None else args.progress
     try:
-        summary = run_batch(
+        table = api.batch(
             args.data,
             args.output,
-            cluster,
             method=args.method,
-            table=table,
-            resume=args.resume,
+            smooth=args.smooth,
+            config=args.config,
+            overrides=dict(parse_override(item) for item in args.set),
             progress=show,
+            **cluster,
         )
-    except EngineError as exc:
-        raise UsageError(str(exc)) from None
     except DataError as exc:
         if exc.field is None or exc.file is not None:
             raise
         head, _, rest = exc.field.partition(".")
         option = {"method": "--method", "config": "--config", "set": f"--set {rest}"}.get(head)
         raise UsageError(f"{option or exc.field}: {exc.problem}") from None
+    summary = table.attrs["summary"]
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         sys.stdout.write("\n")

@@ -6,8 +6,6 @@ import argparse
 from pathlib import Path
 
 from flexobs.experiments.commands import Subparsers, UsageError
-from flexobs.experiments.reports.flight import write_flight_report
-from flexobs.experiments.reports.paper import write_paper_report
 
 
 def register(sub: Subparsers) -> None:
@@ -35,8 +33,8 @@ def register(sub: Subparsers) -> None:
 def _run_demo(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be positive")
-    path = write_paper_report(args.out / "paper", quick=args.quick)
-    print(f"report written to {path}")
-    path = write_flight_report(args.out / "flight", duration=args.duration)
-    print(f"report written to {path}")
+    from flexobs.experiments import api
+
+    for path in api.demo(args.out, quick=args.quick, duration_s=args.duration):
+        print(f"report written to {path}")
     return 0

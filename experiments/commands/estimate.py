@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ from flexobs.experiments.commands import (
     UsageError,
     add_progress_option,
     add_set_option,
+    finite,
 )
 from flexobs.tomlconfig import parse_override
 
@@ -72,28 +72,14 @@ def _run_estimate(args: argparse.Namespace) -> int:
     result = api.estimate(args.data, args.method, smooth=args.smooth, config=config, progress=show)
     result.save(args.output)
     elapsed = time.perf_counter() - start
-    static = result.summary["counts"].get("static_noise")
-    if static:
-        from flexobs.estimators.static_noise import report_line
-
-        print(f"{PROG}: note: {args.data}: {report_line(static)}", file=sys.stderr)
+    for note in result.notes:
+        print(f"{PROG}: note: {args.data}: {note}", file=sys.stderr)
     if args.json:
-        json.dump(_finite(result.summary), sys.stdout, indent=2)
+        json.dump(finite(result.summary), sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         print(_one_line(args, result.summary, elapsed))
     return 0 if result.ok else 1
-
-
-def _finite(x: Any) -> Any:
-    """JSON has no NaN or infinity: write them as null."""
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_finite(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _one_line(args: argparse.Namespace, s: dict[str, Any], elapsed: float) -> str:

@@ -1,6 +1,6 @@
 """``flexobs import``: turn a recorded IMU log (and a GNSS log) into a data set.
 
-The work is done by :func:`flexobs.datasets.importer.import_logs`; this module is the
+The work is done by ``flexobs.import_log`` of the Python API; this module is the
 command line around it (``docs/import.md``). Warnings go to stderr, one line each,
 and the one-line summary to stdout.
 """
@@ -12,14 +12,10 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from flexobs.datasets import importer
-from flexobs.datasets.initial_state import InitialStateOptions
+from flexobs.experiments import api
 from flexobs.experiments.commands import PROG, Subparsers, UsageError
-from flexobs.models.sensors import ImuErrorSpec
-
-_GYRO_UNITS = list(dict.fromkeys(u for table in importer.GYRO_UNITS.values() for u in table))
-_ACCEL_UNITS = list(dict.fromkeys(u for table in importer.ACCEL_UNITS.values() for u in table))
 
 # the options that only mean something with a GNSS log (argparse dest: option)
 _GNSS_ONLY = {
@@ -93,8 +89,8 @@ _INITIAL_OPTIONS: tuple[tuple[str, tuple[str, str, str], str], ...] = (
 )
 
 
-def initial_state_from_args(args: argparse.Namespace) -> InitialStateOptions | None:
-    """The stated initial state of parsed ``flexobs import`` arguments (None: none given)."""
+def initial_state_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The stated initial state of parsed ``flexobs import`` arguments (what was given)."""
     values = {
         "attitude_deg": args.initial_attitude_deg,
         "velocity": args.initial_velocity,
@@ -103,18 +99,12 @@ def initial_state_from_args(args: argparse.Namespace) -> InitialStateOptions | N
         "velocity_sigma": args.initial_velocity_sigma,
         "position_sigma": args.initial_position_sigma,
     }
-    if all(v is None for v in values.values()):
-        return None
-    try:
-        return InitialStateOptions(
-            **{k: None if v is None else tuple(v) for k, v in values.items()}
-        )
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    return {k: tuple(v) for k, v in values.items() if v is not None}
 
 
 def register(sub: Subparsers) -> None:
     """Add the ``import`` subcommand to the subparsers ``sub``."""
+    known = api.import_options()
     p = sub.add_parser(
         "import",
         help="import a recorded IMU log (and GNSS log) from CSV into a data set",
@@ -133,13 +123,13 @@ def register(sub: Subparsers) -> None:
     imu = p.add_argument_group("IMU log")
     imu.add_argument(
         "--gyro-unit",
-        choices=_GYRO_UNITS,
+        choices=known["gyro_unit"]["choices"],
         help="unit of the gyro columns: rad/s or deg/s for rates, rad or deg for increments "
         "(default: rad/s or rad)",
     )
     imu.add_argument(
         "--accel-unit",
-        choices=_ACCEL_UNITS,
+        choices=known["accel_unit"]["choices"],
         help="unit of the accelerometer columns: m/s2 or g for specific force, m/s or g "
         "(meaning g*s) for increments (default: m/s2 or m/s)",
     )
@@ -209,8 +199,8 @@ def register(sub: Subparsers) -> None:
     )
     model.add_argument(
         "--imu-grade",
-        choices=ImuErrorSpec.PRESETS,
-        default="navigation",
+        choices=known["imu_grade"]["choices"],
+        default=known["imu_grade"]["default"],
         help="preset grade (default: %(default)s)",
     )
     for option, field, metavar, what in (
@@ -219,7 +209,7 @@ def register(sub: Subparsers) -> None:
         ("--accel-vrw", "accel_vrw_micro_g_per_sqrt_hz", "UG_PER_SQRT_HZ", "accel. random walk"),
         ("--accel-bias", "accel_bias_micro_g", "UG", "accelerometer turn-on bias"),
     ):
-        high, unit = importer.MODEL_OPTION_LIMITS[field]
+        high, unit = known[field]["max"], known[field]["unit"]
         model.add_argument(
             option,
             dest=field,
@@ -237,33 +227,32 @@ def register(sub: Subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def options_from_args(args: argparse.Namespace) -> importer.ImportOptions:
-    """The importer options of parsed ``flexobs import`` arguments."""
+def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of ``flexobs.import_log`` from parsed ``flexobs import`` arguments (those
+    given; the others keep their defaults)."""
     if args.gnss is None:
         given = [opt for dest, opt in _GNSS_ONLY.items() if getattr(args, dest) is not None]
         if given:
             raise UsageError(f"{', '.join(given)} need{'s' if len(given) == 1 else ''} --gnss")
-    defaults = importer.ImportOptions()
-    return importer.ImportOptions(
-        gyro_unit=args.gyro_unit,
-        accel_unit=args.accel_unit,
-        body_frame=args.body_frame,
-        rate_hz=args.rate_hz,
-        gnss_frame=args.gnss_frame,
-        gnss_sigma_m=defaults.gnss_sigma_m if args.gnss_sigma_m is None else args.gnss_sigma_m,
-        gnss_vel_sigma=(
-            defaults.gnss_vel_sigma if args.gnss_vel_sigma is None else args.gnss_vel_sigma
-        ),
-        lever_arm_b=defaults.lever_arm_b if args.lever_arm is None else tuple(args.lever_arm),
-        gravity=args.gravity,
-        imu_grade=args.imu_grade,
-        gyro_arw_deg_per_sqrt_hr=args.gyro_arw_deg_per_sqrt_hr,
-        gyro_bias_deg_per_hr=args.gyro_bias_deg_per_hr,
-        accel_vrw_micro_g_per_sqrt_hz=args.accel_vrw_micro_g_per_sqrt_hz,
-        accel_bias_micro_g=args.accel_bias_micro_g,
-        ignore_columns=tuple(args.ignore_column),
-        increments_after_gap=args.increments_after_gap,
-    )
+    values = {
+        "gyro_unit": args.gyro_unit,
+        "accel_unit": args.accel_unit,
+        "body_frame": args.body_frame,
+        "rate_hz": args.rate_hz,
+        "gnss_frame": args.gnss_frame,
+        "gnss_sigma_m": args.gnss_sigma_m,
+        "gnss_vel_sigma": args.gnss_vel_sigma,
+        "lever_arm_b": None if args.lever_arm is None else tuple(args.lever_arm),
+        "gravity": args.gravity,
+        "imu_grade": args.imu_grade,
+        "gyro_arw_deg_per_sqrt_hr": args.gyro_arw_deg_per_sqrt_hr,
+        "gyro_bias_deg_per_hr": args.gyro_bias_deg_per_hr,
+        "accel_vrw_micro_g_per_sqrt_hz": args.accel_vrw_micro_g_per_sqrt_hz,
+        "accel_bias_micro_g": args.accel_bias_micro_g,
+        "ignore_columns": tuple(args.ignore_column),
+        "increments_after_gap": args.increments_after_gap,
+    }
+    return {k: v for k, v in values.items() if v is not None}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -274,8 +263,8 @@ def run(args: argparse.Namespace) -> int:
     for source in (args.imu, args.gnss):
         if source is not None and output.resolve() == source.resolve():
             raise UsageError(f"-o {output}: that is an input file")
-    summary = importer.import_logs(args.imu, output, args.gnss, options, initial_state=initial)
-    for line in summary.warnings:
+    data = api.import_log(args.imu, output, gnss=args.gnss, initial=initial, **options)
+    for line in data.warnings:
         print(f"{PROG}: warning: {line}", file=sys.stderr)
-    print(summary.line())
+    print(data.import_summary)
     return 0

@@ -3,20 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
-from flexobs.experiments.commands import Subparsers, UsageError, add_progress_option
-
-if TYPE_CHECKING:
-    from flexobs.experiments.montecarlo.engine import Cluster
+from flexobs.experiments.commands import Subparsers, UsageError, add_progress_option, finite
 
 
 def add_cluster_options(p: argparse.ArgumentParser) -> None:
     """``--workers K | --scheduler ADDRESS`` and ``--timeout``, shared with ``flexobs batch``."""
-    from flexobs.experiments.montecarlo.engine import CONNECT_TIMEOUT_S
-
     g = p.add_mutually_exclusive_group()
     g.add_argument(
         "--workers",
@@ -33,9 +29,8 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timeout",
         type=float,
-        default=CONNECT_TIMEOUT_S,
         metavar="S",
-        help="seconds to wait for the scheduler before giving up (default: %(default)g)",
+        help="seconds to wait for the scheduler before giving up (default: 10)",
     )
     p.add_argument(
         "--resume",
@@ -44,14 +39,18 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def cluster_from_args(args: argparse.Namespace) -> Cluster:
-    from flexobs.experiments.montecarlo.engine import Cluster
-
+def cluster_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``workers``, ``scheduler``, ``timeout_s`` and ``resume`` of the Python API."""
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: must be at least 1")
-    if args.timeout <= 0:
+    if args.timeout is not None and args.timeout <= 0:
         raise UsageError("--timeout: must be positive")
-    return Cluster(workers=args.workers, scheduler=args.scheduler, timeout_s=args.timeout)
+    return {
+        "workers": args.workers,
+        "scheduler": args.scheduler,
+        "timeout_s": args.timeout,
+        "resume": args.resume,
+    }
 
 
 def register(sub: Subparsers) -> None:
@@ -74,24 +73,20 @@ def register(sub: Subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from flexobs.experiments.montecarlo import EngineError, load_campaign, run_campaign
-    from flexobs.experiments.montecarlo.campaign import summary_text
+    from flexobs.experiments import api
 
-    cluster = cluster_from_args(args)
-    campaign = load_campaign(args.spec, runs=args.runs, seed=args.seed)
     show = sys.stderr.isatty() if args.progress is None else args.progress
-    try:
-        summary = run_campaign(
-            campaign,
-            args.output,
-            cluster,
-            resume=args.resume,
-            progress=show,
-        )
-    except EngineError as exc:
-        raise UsageError(str(exc)) from None
+    runs = api.montecarlo(
+        args.spec,
+        args.output,
+        runs=args.runs,
+        seed=args.seed,
+        progress=show,
+        **cluster_from_args(args),
+    )
+    summary = runs.attrs["summary"]
     if args.json:
-        sys.stdout.write(summary_text(summary))
+        sys.stdout.write(json.dumps(finite(summary), indent=1, allow_nan=False) + "\n")
     else:
         gates = ", ".join(
             f"{e['estimator']}{'' if not e['sweep'] else ' p' + str(e['point'])}: "

@@ -36,15 +36,14 @@ def register(sub: Subparsers) -> None:
 def _run(args: argparse.Namespace) -> int:
     if args.segments < 1:
         raise UsageError("--segments must be at least 1")
-    from flexobs.experiments.reports import observability as rep
-    from flexobs.experiments.results import read_result
+    from flexobs.experiments import api
 
-    r = read_result(args.result)
-    report = rep.analyse(r, args.result, segment_count=args.segments)
+    obs = api.observability(args.result, segments=args.segments)
+    report = dict(obs.report)
     if args.output is not None:
-        report["figures"] = [str(p) for p in rep.write_figures(r, report, args.output)]
+        report["figures"] = [str(p) for p in obs.save_figures(args.output)]
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(rep.text(report))
+        print(obs.text())
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from flexobs.datasets import scenario as sc
+from flexobs.experiments import api
 from flexobs.experiments.commands import Subparsers
 
 
@@ -23,12 +23,12 @@ def register(sub: Subparsers) -> None:
 
 def _run_scenarios(args: argparse.Namespace) -> int:
     if args.show:
-        sys.stdout.write(sc.builtin_text(args.show))
+        sys.stdout.write(api.scenario(args.show).toml)
         return 0
     rows = []
-    for name in sc.builtin_names():
-        scn, _ = sc.load(name)
-        rows.append((name, f"{scn.duration_s / 60:.1f} min", scn.description))
+    for name in api.scenarios():
+        s = api.scenario(name)
+        rows.append((name, f"{s.duration_s / 60:.1f} min", s.description))
     width = max(len(r[0]) for r in rows)
     for name, dur, desc in rows:
         print(f"{name:<{width}}  {dur:>9}  {desc}")

@@ -255,13 +255,12 @@ def text(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[Path]:
-    """Ratio against time, variance removed per segment, directions; PNGs written atomically."""
-    folder.mkdir(parents=True, exist_ok=True)
+def figures(r: ResultFile, report: dict[str, Any]) -> dict[str, Figure]:
+    """Ratio against time, variance removed per segment, directions: ``{file stem: figure}``."""
     names = list(report["coefficients"])
     source, cov = posterior_group(r)
     P0 = r.covariance["prior"]["beta"]
-    out = []
+    out: dict[str, Figure] = {}
 
     fig = Figure(figsize=(9, 5), layout="constrained")
     ax = fig.subplots()
@@ -284,7 +283,7 @@ def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[P
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=8, ncol=3)
     ax.set_title("flexure coefficients: sigma ratio (filter solid, smoother dashed)")
-    out.append(write_bytes_atomic(folder / "ratio_vs_time.png", figure_png(fig)))
+    out["ratio_vs_time"] = fig
 
     fig = Figure(figsize=(9, 5), layout="constrained")
     ax = fig.subplots()
@@ -297,7 +296,7 @@ def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[P
     ax.set_ylabel("variance removed (fraction of the prior)")
     ax.legend(fontsize=8)
     ax.set_title("where the information came from")
-    out.append(write_bytes_atomic(folder / "information_per_segment.png", figure_png(fig)))
+    out["information_per_segment"] = fig
 
     fig = Figure(figsize=(9, 5), layout="constrained")
     ax = fig.subplots()
@@ -310,5 +309,14 @@ def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[P
     )
     fig.colorbar(im, ax=ax, label="weight")
     ax.set_title("directions of the prior-normalised beta covariance")
-    out.append(write_bytes_atomic(folder / "directions.png", figure_png(fig)))
+    out["directions"] = fig
     return out
+
+
+def write_figures(r: ResultFile, report: dict[str, Any], folder: Path) -> list[Path]:
+    """The :func:`figures` as ``FOLDER/NAME.png``, each written atomically."""
+    folder.mkdir(parents=True, exist_ok=True)
+    return [
+        write_bytes_atomic(folder / f"{name}.png", figure_png(fig))
+        for name, fig in figures(r, report).items()
+    ]
