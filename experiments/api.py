@@ -639,19 +639,24 @@ class Result:
         """Names of the state blocks (``attitude``, ..., ``beta``), in state order."""
         return [b.name for b in self._layout().blocks]
 
-    def covariance(self, block: str) -> FloatArray:
-        """The filter's posterior covariance of one state block at its last epoch.
+    def covariance(self, block: str, other: str | None = None) -> FloatArray:
+        """The posterior covariance of one state block at the last epoch, or the
+        cross-covariance of two.
 
         Parameters
         ----------
         block : str
             A name of :attr:`blocks` (``"beta"``, ``"gyro_bias"``, ``"attitude"``, ...).
+        other : str, optional
+            A second block: the cross-covariance ``E[d_block d_other^T]``.
 
         Returns
         -------
-        ndarray, shape (d, d)
-            In the block's user units squared: the ``unit`` column of :attr:`parameters`,
-            and deg, m/s and m for the attitude, velocity and position errors.
+        ndarray, shape (d, d) or (d, e)
+            In the blocks' user units: the ``unit`` column of :attr:`parameters`,
+            and deg, m/s and m for the attitude, velocity and position errors. The
+            filter's at its last epoch (the smoother's at its last keyframe for a
+            smoother result).
 
         Raises
         ------
@@ -661,14 +666,15 @@ class Result:
         layout = self._layout()
         try:
             sl = layout.slice(block)
+            sl2 = sl if other is None else layout.slice(other)
         except KeyError as exc:
             raise FlexobsError(str(exc.args[0])) from None
         cov = self.file.covariance
         P = cov.get("filtered", {}).get("final", cov.get("smoothed", {}).get("final"))
         if P is None:
             raise FlexobsError("this result file holds no covariance (written by an older flexobs)")
-        s = layout.user_scale()[sl]
-        out: FloatArray = P[sl, sl] / np.outer(s, s)
+        s = layout.user_scale()
+        out: FloatArray = P[sl, sl2] / np.outer(s[sl], s[sl2])
         return out
 
     # --- the navigation solution
@@ -1062,8 +1068,7 @@ def import_log(
             )
     try:
         values: dict[str, Any] = {
-            k: tuple(v) if k in ("lever_arm_b", "ignore_columns") else v
-            for k, v in options.items()
+            k: tuple(v) if k in ("lever_arm_b", "ignore_columns") else v for k, v in options.items()
         }
         opts = importer.ImportOptions(**values)
         state = (
@@ -1114,8 +1119,8 @@ class Paper:
         for r in self._rows:
             row = r.as_json()
             row["flagged"] = r.flagged
-            for axis, f, s in zip("xyz", r.formula_vector, r.simulated_vector, strict=True):
-                row[f"formula_{axis}"], row[f"simulated_{axis}"] = f, s
+            row |= {f"formula_{a}": v for a, v in zip("xyz", r.formula_vector, strict=True)}
+            row |= {f"simulated_{a}": v for a, v in zip("xyz", r.simulated_vector, strict=True)}
             rows.append(row)
         return pd.DataFrame(rows).set_index("case")
 
@@ -1233,7 +1238,8 @@ def paper(
         for key in given:
             if key not in names:
                 raise DataError(
-                    f"unknown input; expected one of {', '.join(names)}", field=f"{cls.name}.{key}"
+                    f"unknown input; expected one of {', '.join(sorted(names))}",
+                    field=f"{cls.name}.{key}",
                 )
         case = cls(**given)
         try:

@@ -30,14 +30,10 @@
 # %matplotlib inline
 import os
 
-import numpy as np
-
-from flexobs.experiments.reports import paper as report
-from flexobs.experiments.studies import paper
-from flexobs.models import closed_forms, units
+import flexobs
 
 QUICK = os.environ.get("FLEXOBS_NOTEBOOK_QUICK", "") not in ("", "0")
-sim = paper.Simulation(samples_per_period=48, periods=60) if QUICK else paper.Simulation()
+settings = dict(samples_per_period=48, periods=60) if QUICK else {}
 points = 5 if QUICK else 13
 
 # %% [markdown]
@@ -46,9 +42,9 @@ points = 5 if QUICK else 13
 # figure differs from its own formula by more than 5%.
 
 # %%
-cases = [cls() for cls in paper.CASES]
-rows = [paper.evaluate(c, sim) for c in cases]
-print(paper.format_table(rows))
+reproduction = flexobs.paper(**settings)
+print(reproduction.text())
+reproduction.table[["axis", "paper_deg_per_hr", "formula_deg_per_hr", "simulated_deg_per_hr"]]
 
 # %% [markdown]
 # ## Drift over time
@@ -56,8 +52,8 @@ print(paper.format_table(rows))
 # lies on the closed-form line, with the bounded oscillation too small to see.
 
 # %%
-runs = {c.name: paper.simulate(c, sim) for c in cases}
-report.drift_time_figure(rows, runs)
+figures = reproduction.figures(points=points)
+figures["drift_vs_time"]
 
 # %% [markdown]
 # ## Phase between linear and angular vibration
@@ -65,8 +61,7 @@ report.drift_time_figure(rows, runs)
 # vanishes. The sensor-level drift follows ``cos(tau0)`` for a bend toward x.
 
 # %%
-study = paper.run_paper_study(sim, points=points)
-report.phase_figure(study.phase)
+figures["drift_vs_phase"]
 
 # %% [markdown]
 # ## Vibration frequency
@@ -74,7 +69,7 @@ report.phase_figure(study.phase)
 # product ``f_i w_i`` carries the angular rate ``nu * eps``.
 
 # %%
-report.frequency_figure(study.frequency)
+figures["drift_vs_frequency"]
 
 # %% [markdown]
 # ## Where the small-angle closed forms stop holding
@@ -83,18 +78,21 @@ report.frequency_figure(study.frequency)
 # by ``alpha / 2``; the Bessel form ``J1(alpha)`` holds at any dither amplitude.
 
 # %%
-report.validity_figure(study.validity)
+figures["small_angle_validity"]
 
 # %% [markdown]
 # ## A term eq. (28) misses
 # With the acceleration across the cone axis, eq. (28) predicts no drift on x,
 # but the oscillating attitude error of the tilted triad rectifies against
-# the body rate: only the symmetric part of the flexure matrix drifts.
+# the body rate: only the symmetric part of the flexure matrix drifts. The
+# closed form flexobs uses keeps that non-commutativity term, and the note
+# says how much of it eq. (28) leaves out.
 
 # %%
-across = paper.with_inputs(paper.ConstantAccelerationCase(), accel_axis="x")
-terms = closed_forms.harmonic_flexure_drift(across.beta(), across.motion())
-simulated = paper.simulate(across, sim).drift
-print("eq. (28) gyro-output term [deg/hr]:", np.round(terms.gyro_output / units.DEG_PER_HR, 6))
-print("with non-commutativity    [deg/hr]:", np.round(terms.total / units.DEG_PER_HR, 6))
-print("exact simulation          [deg/hr]:", np.round(simulated / units.DEG_PER_HR, 6))
+across = flexobs.paper(
+    "system-level-constant", inputs={"system-level-constant": {"accel_axis": "x"}}, **settings
+)
+row = across.table.loc["system-level-constant"]
+print("note:", row.note)
+print("closed form      [deg/hr]:", [round(float(row[f"formula_{a}"]), 6) for a in "xyz"])
+print("exact simulation [deg/hr]:", [round(float(row[f"simulated_{a}"]), 6) for a in "xyz"])

@@ -32,29 +32,24 @@
 # %%
 # %matplotlib inline
 import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from flexobs.datasets import scenario as sc
-from flexobs.datasets import simulate as sm
-from flexobs.estimators.config import load_config
-from flexobs.experiments.estimate import estimate
-from flexobs.models import units
+import flexobs
 
 QUICK = os.environ.get("FLEXOBS_NOTEBOOK_QUICK", "") not in ("", "0")
-folder = Path(tempfile.mkdtemp())
-scn, text = sc.load("shaker-sine-dwell", {"imu.rate_hz": 1000.0} if QUICK else {})
-path = folder / "shaker.h5"
-sm.run(sm.prepare(scn, text, duration=200.0 if QUICK else None), path)
+data = flexobs.simulate(
+    "shaker-sine-dwell",
+    duration_s=200.0 if QUICK else None,
+    overrides={"imu.rate_hz": 1000.0} if QUICK else None,
+)
 # the state both carry: navigation, biases and beta (the smoother carries beta of the
 # optional blocks; the filter's default on this grade adds misalignments and more)
-config = load_config(None, {"filter.states": ["beta"]})
-eskf = estimate(path, config, smooth=True)
-gtsam = estimate(path, config, method="gtsam")
-print(eskf.summary["status"], gtsam.summary["status"])
+config = flexobs.configuration(overrides={"filter.states": ["beta"]})
+eskf = flexobs.estimate(data, "eskf", smooth=True, config=config)
+gtsam = flexobs.estimate(data, "gtsam", config=config)
+print(eskf, gtsam)
 
 # %% [markdown]
 # ## beta: estimate and sigma from both
@@ -65,14 +60,12 @@ print(eskf.summary["status"], gtsam.summary["status"])
 # at their prior sigma of 1 arcsec/g.
 
 # %%
-names = [n for n in eskf.summary["parameters"] if n.startswith("beta_")]
+pe, pg = eskf.parameters, gtsam.parameters
+names = [n for n in pe.index if n.startswith("beta_")]
 print(f"{'':8s} {'true':>8s} {'ESKF+RTS':>10s} {'sigma':>7s} {'GTSAM':>10s} {'sigma':>7s}")
 for n in names:
-    e, g = eskf.summary["parameters"][n], gtsam.summary["parameters"][n]
-    print(
-        f"{n:8s} {e['true']:8.4f} {e['value']:10.4f} {e['sigma']:7.4f} "
-        f"{g['value']:10.4f} {g['sigma']:7.4f}"
-    )
+    e, g = pe.loc[n], pg.loc[n]
+    print(f"{n:8s} {e.truth:8.4f} {e.value:10.4f} {e.sigma:7.4f} {g.value:10.4f} {g.sigma:7.4f}")
 
 
 # %%
@@ -82,17 +75,16 @@ def beta_figure() -> Figure:
     ax = fig.subplots()
     x = np.arange(len(names))
     for off, est, label in ((-0.15, eskf, "ESKF + RTS"), (0.15, gtsam, "GTSAM batch")):
-        p = est.summary["parameters"]
+        p = est.parameters.loc[names]
         ax.errorbar(
             x + off,
-            [p[n]["value"] for n in names],
-            yerr=[3 * p[n]["sigma"] for n in names],
+            p.value,
+            yerr=3 * p.sigma,
             fmt="o",
             capsize=3,
             label=label,
         )
-    truth = [eskf.summary["parameters"][n]["true"] for n in names]
-    ax.plot(x, truth, "k_", ms=14, label="true")
+    ax.plot(x, pe.loc[names, "truth"], "k_", ms=14, label="true")
     ax.set_xticks(x, names)
     ax.set_ylabel("beta (arcsec/g), 3 sigma bars")
     ax.set_title("beta from the filter and the smoother")
@@ -115,8 +107,9 @@ def attitude_figure() -> Figure:
     fig = Figure(figsize=(7, 3.5))
     ax = fig.subplots()
     for est, label in ((eskf, "ESKF + RTS"), (gtsam, "GTSAM batch")):
-        err = est.file.errors["smoothed"]
-        ax.plot(err["t"], np.linalg.norm(err["attitude"], axis=1) / units.ARCSEC, label=label)
+        err = est.errors(smoothed=True)
+        assert err is not None  # simulated: the data set has truth
+        ax.plot(err.t, np.degrees(np.linalg.norm(err.attitude, axis=1)) * 3600.0, label=label)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("attitude error (arcsec)")
     ax.set_title("smoothed attitude error")
@@ -133,21 +126,18 @@ attitude_figure()
 # is observable, so beta and the gyro biases are correlated; the dwells
 # switched on and off separate them. The correlation of each estimated beta
 # with the three gyro biases at the last epoch, from the full covariance in
-# each result file (`/epochs/covariance_last`).
+# each result (`Result.covariance` of a block, or of two blocks for their
+# cross-covariance).
+
 
 # %%
-state = eskf.summary["states"]
-ib = [state.index(n) for n in names]
-ig = [state.index(f"gyro_bias_{a}") for a in "xyz"]
+def correlation(result: flexobs.Result) -> np.ndarray:
+    sb = np.sqrt(np.diag(result.covariance("beta")))
+    sg = np.sqrt(np.diag(result.covariance("gyro_bias")))
+    return result.covariance("beta", "gyro_bias") / np.outer(sb, sg)
 
 
-def correlation(P: np.ndarray) -> np.ndarray:
-    s = np.sqrt(np.diag(P))
-    return (P / np.outer(s, s))[np.ix_(ib, ig)]
-
-
-C_e = correlation(eskf.file.epochs["covariance_last"])
-C_g = correlation(gtsam.file.epochs["covariance_last"])
+C_e, C_g = correlation(eskf), correlation(gtsam)
 print("largest difference of the correlations:", float(np.abs(C_e - C_g).max()))
 
 

@@ -14,10 +14,10 @@
 # %% [markdown]
 # # A Monte Carlo campaign: how well is beta estimated, and is the filter honest about it?
 #
-# A campaign (``flexobs montecarlo SPEC.toml -o DIR``) runs many seeded
-# simulate-and-estimate runs and writes ``runs.csv`` (one row per run and
-# estimator) and ``summary.json`` (the statistics per estimator). This notebook
-# reads those two files and shows the beta errors against their sigma, the NEES
+# A campaign (``flexobs montecarlo SPEC.toml -o DIR``, or ``flexobs.montecarlo``)
+# runs many seeded simulate-and-estimate runs and writes ``runs.csv`` (one row
+# per run and estimator) and ``summary.json`` (the statistics per estimator).
+# This notebook reads that folder back (``flexobs.campaign``) and shows the beta errors against their sigma, the NEES
 # and NIS against their chi-square bands, the beta RMSE against the Cramér-Rao
 # bound, and the attitude drift left over a free-inertial window by each
 # estimator.
@@ -34,8 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
-from flexobs.experiments.reports import montecarlo as mc
+import flexobs
 
 QUICK = os.environ.get("FLEXOBS_NOTEBOOK_QUICK", "") not in ("", "0")
 
@@ -86,12 +85,11 @@ else:
     work = Path(tempfile.mkdtemp(prefix="flexobs-mc-"))
     (work / "campaign.toml").write_text(SPEC.format(**settings), encoding="utf-8")
     folder = work / "campaign"
-    run_campaign(
-        load_campaign(work / "campaign.toml"), folder, Cluster(workers=1 if QUICK else None)
-    )
-rows = mc.read_runs(folder / "runs.csv")
-summary = mc.read_summary(folder / "summary.json")
-print(f"{summary['runs']} runs, {summary['completed']} completed, {summary['failed']} failed")
+    flexobs.montecarlo(work / "campaign.toml", folder, workers=1 if QUICK else None, report=False)
+campaign = flexobs.campaign(folder)
+figures = campaign.figures()
+print(campaign)
+campaign.runs.head()
 
 # %% [markdown]
 # ## Beta errors against their sigma
@@ -99,7 +97,7 @@ print(f"{summary['runs']} runs, {summary['completed']} completed, {summary['fail
 # within the dashed 3-sigma lines in all but about 0.3% of the runs.
 
 # %%
-mc.beta_error_figure(rows)
+figures["beta_errors"]
 
 # %% [markdown]
 # ## NEES and NIS against their bands
@@ -108,17 +106,16 @@ mc.beta_error_figure(rows)
 # its mean.
 
 # %%
-for e in summary["estimators"]:
-    n = e["nees"]
+for e in campaign.estimators.itertuples():
     print(
-        f"{e['estimator']:>8}: mean NEES {n['mean']:.1f} for {n['states']} states, "
-        f"{100 * n['fraction_in_band']:.0f}% of epochs in band; gate "
-        f"{'passed' if e['consistent'] else 'not passed'}"
+        f"{e.estimator:>8}: mean NEES {e.nees_mean:.1f} for {e.states} states, "
+        f"{100 * e.fraction_in_band:.0f}% of epochs in band; gate "
+        f"{'passed' if e.consistent else 'not passed'}"
     )
-mc.nees_figure(summary)
+figures["nees"]
 
 # %%
-mc.nis_figure(summary)
+figures["nis"]
 
 # %% [markdown]
 # ## RMSE against the Cramér-Rao bound
@@ -126,12 +123,12 @@ mc.nis_figure(summary)
 # linearized model); an efficient, consistent estimator's RMSE sits on it.
 
 # %%
-flex = next(e for e in summary["estimators"] if e["estimator"] == "flexure")
-for name, p in flex["parameters"].items():
-    if name.startswith("beta_"):
-        ratio = p["rmse"] / p["crlb"] if p["crlb"] else np.nan
-        print(f"{name}: RMSE {p['rmse']:.3f}, CRLB {p['crlb']:.3f} arcsec/g, ratio {ratio:.2f}")
-mc.rmse_crlb_figure(summary)
+flex = campaign.parameters("flexure")
+beta = flex[flex.index.str.startswith("beta_")]
+for name, p in beta.iterrows():
+    ratio = p.rmse / p.crlb if p.crlb else np.nan
+    print(f"{name}: RMSE {p.rmse:.3f}, CRLB {p.crlb:.3f} arcsec/g, ratio {ratio:.2f}")
+figures["rmse_crlb"]
 
 # %% [markdown]
 # ## Residual drift by estimator
@@ -139,4 +136,4 @@ mc.rmse_crlb_figure(summary)
 # estimated beta corrects the flexure drift; the plain one carries it.
 
 # %%
-mc.drift_figure(rows)
+figures["drift"]

@@ -78,7 +78,8 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     for ln in text.splitlines():
         if "[deg/hr]:" in ln:
             name, values = ln.split("[deg/hr]:")
-            vectors[name.strip()] = [float(v) for v in values.strip(" []").split()]
-    assert vectors["eq. (28) gyro-output term"][0] == 0.0
+            vectors[name.strip()] = [float(v) for v in values.strip(" []").split(",")]
+    note = next(ln for ln in text.splitlines() if ln.startswith("note: "))
+    assert "eq. (28) alone gives 0, non-commutativity adds 0.00121" in note
     assert vectors["exact simulation"][0] == pytest.approx(0.001212, rel=0.01)
-    assert vectors["with non-commutativity"][0] == pytest.approx(0.001212, rel=0.01)
+    assert vectors["closed form"][0] == pytest.approx(0.001212, rel=0.01)
