@@ -73,7 +73,7 @@ print(result)
 obs = flexobs.observability(result)
 print(obs)
 table = obs.coefficients
-table
+table.round(3)
 
 # %%
 observable = table[table["class"] == "observable"].index.tolist()

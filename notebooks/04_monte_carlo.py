@@ -17,8 +17,9 @@
 # A campaign (``flexobs montecarlo SPEC.toml -o DIR``, or ``flexobs.montecarlo``)
 # runs many seeded simulate-and-estimate runs and writes ``runs.csv`` (one row
 # per run and estimator) and ``summary.json`` (the statistics per estimator).
-# This notebook reads that folder back (``flexobs.campaign``) and shows the beta errors against their sigma, the NEES
-# and NIS against their chi-square bands, the beta RMSE against the Cramér-Rao
+# This notebook reads that folder back (``flexobs.campaign``) and shows the
+# beta errors against their sigma, the NEES and NIS against their chi-square
+# bands, the beta RMSE against the Cramér-Rao
 # bound, and the attitude drift left over a free-inertial window by each
 # estimator.
 #
