@@ -1118,6 +1118,8 @@ class Paper:
         rows = []
         for r in self._rows:
             row = r.as_json()
+            if row["paper_deg_per_hr"] is None:
+                row["paper_deg_per_hr"] = np.nan
             row["flagged"] = r.flagged
             row |= {f"formula_{a}": v for a, v in zip("xyz", r.formula_vector, strict=True)}
             row |= {f"simulated_{a}": v for a, v in zip("xyz", r.simulated_vector, strict=True)}

@@ -371,6 +371,21 @@ def test_montecarlo_is_the_campaign_of_the_command(tmp_path: Path) -> None:
     assert len(runs) == 2 and list(runs["run"]) == [0, 1]
     assert (runs["status"] == "ok").all() and (runs["reason"] == "").all()
     assert runs["seed"].nunique() == 2  # each run its own spawned seed
+    assert runs.attrs["summary"]["completed"] == 2 and runs.attrs["summary"]["failed"] == 0
+    c = flexobs.campaign(tmp_path / "api")
+    assert c.runs.equals(runs)
+    assert c.summary == json.loads((tmp_path / "api" / "summary.json").read_text())
+    assert list(c.estimators.estimator) == ["eskf"]
+    assert bool(c.estimators.consistent[0]) == c.summary["estimators"][0]["consistent"]
+    beta = c.parameters("eskf").loc["beta_xy"]
+    errors = runs["beta_xy_error"] if "beta_xy_error" in runs else None
+    if errors is not None:  # the RMSE is that of the errors in runs.csv
+        assert beta["rmse"] == pytest.approx(float(np.sqrt(np.mean(errors**2))), rel=1e-9)
+    assert list(c.figures()) == ["beta_errors", "nees", "nis", "rmse_crlb", "drift"]
+    with pytest.raises(flexobs.FlexobsError, match="no estimator 'plain'"):
+        c.parameters("plain")
+    with pytest.raises(flexobs.FlexobsError, match="not a finished campaign folder"):
+        flexobs.campaign(tmp_path)
     for mistake, message in (
         (lambda: flexobs.montecarlo(tmp_path / "none.toml", tmp_path / "x"), "none.toml"),
         (lambda: flexobs.montecarlo(spec, tmp_path / "x", workers=0), "workers must be"),
@@ -393,6 +408,8 @@ def test_batch_records_a_failure_and_estimates_the_rest(tmp_path: Path) -> None:
     assert [Path(f).name for f in table["file"]] == ["good.h5", "truncated.h5"]
     assert list(table["status"]) == ["ok", "failed"]
     assert table["reason"][0] == "" and "truncated.h5" in table["reason"][1]
+    summary = table.attrs["summary"]
+    assert (summary["files"], summary["ok"], summary["failed"]) == (2, 1, 1)
     # the batch engine's estimate is the one of flexobs.estimate on the same file
     one = flexobs.estimate(good).parameters
     for name in ("beta_xy", "gyro_bias_x", "accel_bias_z"):
@@ -400,3 +417,203 @@ def test_batch_records_a_failure_and_estimates_the_rest(tmp_path: Path) -> None:
         assert table[f"{name}_sigma"][0] == pytest.approx(one.loc[name, "sigma"], rel=1e-9)
     with pytest.raises(flexobs.FlexobsError, match="no such file or folder"):
         flexobs.batch([tmp_path / "nothing"], tmp_path / "out2", workers=1)
+
+
+# --- observability, files, scenarios, imported logs, the paper ------------------------------
+
+
+def test_observability_tables_are_the_command_report(
+    result: flexobs.Result, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    obs = flexobs.observability(result)
+    c = obs.coefficients
+    assert list(c.index) == list(SHAKER_BETA)
+    assert list(c.columns) == ["prior_sigma", "posterior_sigma", "ratio", "class", "unit"]
+    # by hand from the posterior covariance of the result and the 1 arcsec/g prior
+    P = result.covariance("beta")
+    np.testing.assert_allclose(c.posterior_sigma, np.sqrt(np.diag(P)), rtol=1e-9)
+    np.testing.assert_allclose(c.prior_sigma, 1.0, rtol=1e-12)
+    np.testing.assert_allclose(c.ratio, c.posterior_sigma / c.prior_sigma, rtol=1e-12)
+    expected = np.where(
+        c.ratio <= 0.3, "observable", np.where(c.ratio <= 0.9, "weak", "unobservable")
+    )
+    assert list(c["class"]) == list(expected)
+    # 60 s of rest, then 10 s of the x dwell in phase: the x coefficients begin to be learned
+    assert c.loc["beta_xy", "ratio"] < 0.9 and c.loc["beta_yx", "ratio"] > 0.99
+    # the correlation with the gyro biases, from the cross-covariance of the two blocks
+    sb = np.sqrt(np.diag(P))
+    sg = np.sqrt(np.diag(result.covariance("gyro_bias")))
+    corr = result.covariance("beta", "gyro_bias") / np.outer(sb, sg)
+    np.testing.assert_allclose(obs.bias_correlation.to_numpy(), corr, atol=1e-9)
+    d = obs.directions
+    W = d[list(SHAKER_BETA)].to_numpy()
+    np.testing.assert_allclose(np.linalg.norm(W, axis=1), 1.0, atol=0.02)  # weights rounded
+    assert list(d.ratio) == sorted(d.ratio)
+    assert list(obs.segments.index) == list(result.file.attrs["dataset"]["phases"])
+    assert 0.0 <= obs.segments.to_numpy().min() and obs.segments.to_numpy().max() <= 1.0
+    # the same report as the command's
+    result.save(tmp_path / "r.h5")
+    assert main(["observability", str(tmp_path / "r.h5"), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    again = flexobs.observability(tmp_path / "r.h5")
+    assert json.dumps(again.report, sort_keys=True) == json.dumps(printed, sort_keys=True)
+    assert str(again).startswith(f"{tmp_path / 'r.h5'}: observability")
+    figures = obs.figures()
+    assert list(figures) == ["ratio_vs_time", "information_per_segment", "directions"]
+    written = obs.save_figures(tmp_path / "fig")
+    assert [p.name for p in written] == [f"{n}.png" for n in figures]
+    assert all(p.stat().st_size > 0 for p in written)
+    with pytest.raises(flexobs.FlexobsError, match="segments must be"):
+        flexobs.observability(result, segments=0)
+
+
+def test_observability_refuses_a_data_set(data: flexobs.Dataset) -> None:
+    with pytest.raises(flexobs.FlexobsError, match="not an estimation result"):
+        flexobs.observability(data.path)
+
+
+def test_export_csv_is_the_file_of_the_command(result: flexobs.Result, tmp_path: Path) -> None:
+    rows = result.export_csv(tmp_path / "api.csv")
+    result.save(tmp_path / "r.h5")
+    assert main(["export", str(tmp_path / "r.h5"), "--csv", str(tmp_path / "cli.csv")]) == 0
+    text = (tmp_path / "api.csv").read_text()
+    assert text == (tmp_path / "cli.csv").read_text()
+    lines = text.splitlines()
+    assert rows == len(lines) - 1 == result.navigation().t.size
+    header = lines[0].split(",")
+    assert header[:4] == ["t_s", "latitude_deg", "longitude_deg", "altitude_m"]
+    first = np.array(lines[1].split(","), dtype=float)
+    nav = result.navigation()
+    assert first[0] == pytest.approx(nav.t[0], abs=1e-6)
+    assert first[1] == pytest.approx(np.degrees(nav.position[0, 0]), abs=1e-10)
+    with pytest.raises(flexobs.FlexobsError, match="no smoothed solution"):
+        result.export_csv(tmp_path / "s.csv", smoothed=True)
+
+
+def test_dataset_summary_is_what_info_prints(
+    data: flexobs.Dataset, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["info", str(data.path), "--json"]) == 0
+    assert data.summary() == json.loads(capsys.readouterr().out)
+    assert main(["info", str(data.path)]) == 0
+    assert data.describe() == capsys.readouterr().out.rstrip("\n")
+    s = data.summary()
+    assert s["imu"]["samples"] == 70_000 and s["flexure_arcsec_per_g"] == pytest.approx(
+        SHAKER_BETA, rel=1e-12
+    )
+
+
+def test_plots_write_png(data: flexobs.Dataset, result: flexobs.Result, tmp_path: Path) -> None:
+    for item, name in ((data, "d.png"), (result, "r.png")):
+        fig = item.plot(tmp_path / name, dpi=30)
+        head = (tmp_path / name).read_bytes()[:8]
+        assert head == b"\x89PNG\r\n\x1a\n"
+        w, _ = fig.get_size_inches()
+        png = (tmp_path / name).read_bytes()
+        width = int.from_bytes(png[16:20], "big")
+        assert width == pytest.approx(w * 30, abs=2)  # at the dpi asked
+
+
+def test_scenario_is_what_the_command_shows(capsys: pytest.CaptureFixture[str]) -> None:
+    s = flexobs.scenario("shaker-sine-dwell")
+    assert main(["scenarios", "--show", "shaker-sine-dwell"]) == 0
+    assert s.toml == capsys.readouterr().out
+    assert s.name == "shaker-sine-dwell" and s.description == flexobs.scenarios()[s.name]
+    # the mission's segments, summed from the TOML independently of the loader
+    import tomllib
+
+    segments = tomllib.loads(s.toml)["mission"]["segment"]
+    assert s.duration_s == pytest.approx(sum(seg["duration_s"] for seg in segments))
+    with pytest.raises(flexobs.FlexobsError, match="no built-in scenario 'nope'"):
+        flexobs.scenario("nope")
+
+
+def _static_imu_csv(path: Path, rate: float, seconds: float, accel_scale: float) -> Path:
+    """An IMU at rest, level, rates and specific force (``accel_scale`` per m/s^2)."""
+    n = int(rate * seconds)
+    t = np.arange(1, n + 1) / rate
+    g = 9.80665
+    rows = [f"{tk:.6f},0,0,7.29e-5,0,0,{-g * accel_scale:.8f}" for tk in t]
+    path.write_text("t,wx,wy,wz,ax,ay,az\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    return path
+
+
+def test_import_log_is_the_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    imu = _static_imu_csv(tmp_path / "imu.csv", 100.0, 10.0, 1.0)
+    data = flexobs.import_log(imu, tmp_path / "api.h5", gravity=9.80665, imu_grade="tactical")
+    assert isinstance(data, flexobs.Dataset) and data.imu_count == 1000
+    assert data.warnings == ()
+    assert data.info.frame == "flat" and data.info.sensor_model.grade == "tactical"
+    assert main(["import", str(imu), "-o", str(tmp_path / "cli.h5"), "--gravity", "9.80665",
+                 "--imu-grade", "tactical"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert out == data.import_summary.replace("api.h5", "cli.h5") + "\n"
+    assert "1000 IMU samples (rates), 10.0 s at 100.0 Hz" in out
+    with data.open() as a, flexobs.load(tmp_path / "cli.h5").open() as b:  # type: ignore[union-attr]
+        np.testing.assert_array_equal(a.read_imu().dtheta, b.read_imu().dtheta)
+    # specific force in g given as m/s^2: imported, with the warning the command prints
+    in_g = _static_imu_csv(tmp_path / "g.csv", 100.0, 10.0, 1.0 / 9.80665)
+    warned = flexobs.import_log(in_g, tmp_path / "g.h5", gravity=9.80665)
+    assert len(warned.warnings) == 1 and "looks like g" in warned.warnings[0]
+    for kwargs, message in (
+        ({"gyro_units": "deg/s"}, "unknown import option 'gyro_units'"),
+        ({"body_frame": "xyz"}, "body_frame must be"),
+        ({"initial": {"heading": (0, 0, 0)}}, "initial: unknown key 'heading'"),
+    ):
+        with pytest.raises(flexobs.FlexobsError, match=message):
+            flexobs.import_log(imu, tmp_path / "x.h5", **kwargs)
+    assert not (tmp_path / "x.h5").exists()
+    assert set(flexobs.import_options()) >= {"gyro_unit", "gravity", "imu_grade", "lever_arm_b"}
+
+
+def test_paper_is_the_table_of_the_command(capsys: pytest.CaptureFixture[str]) -> None:
+    from _paper_figures import DOCUMENTED
+
+    fast = {"samples_per_period": 48, "periods": 60}
+    p = flexobs.paper(**fast)
+    t = p.table
+    assert list(t.index) == list(DOCUMENTED)
+    for case, (axis, printed, formula) in DOCUMENTED.items():
+        assert t.loc[case, "axis"] == axis and t.loc[case, "paper_deg_per_hr"] == printed
+        assert t.loc[case, "formula_deg_per_hr"] == pytest.approx(formula, rel=1e-4)
+        assert t.loc[case, "simulated_deg_per_hr"] == pytest.approx(formula, rel=0.01)
+        assert t.loc[case, f"formula_{axis}"] == t.loc[case, "formula_deg_per_hr"]
+    assert main(["paper", "--json", "--samples-per-period", "48", "--periods", "60"]) == 0
+    assert json.loads(capsys.readouterr().out) == p.to_json()
+    # a changed input: no paper figure; eq. (28) is linear in the flexure angle gamma = beta a
+    # (twice the angle, twice the drift), whatever acceleration gives it
+    for change, factor in (({"gamma_arcsec": 100.0}, 2.0), ({"accel_g": 20.0}, 1.0)):
+        row = flexobs.paper(
+            "system-level-constant", inputs={"system-level-constant": change}, **fast
+        ).table.loc["system-level-constant"]
+        assert np.isnan(row.paper_deg_per_hr)
+        assert row.formula_deg_per_hr == pytest.approx(factor * 0.0012120, rel=1e-4)
+        assert row.simulated_deg_per_hr == pytest.approx(factor * 0.0012120, rel=0.01)
+    for kwargs, message in (
+        ({"cases": "nope"}, "unknown paper case 'nope'"),
+        ({"inputs": {"system-level-constant": {"accel_g": -1.0}}}, "system-level-constant.accel_g"),
+        ({"inputs": {"sensor-level": {"bogus": 1.0}}}, "sensor-level.bogus: unknown input"),
+        ({"samples_per_period": 50}, "multiple of 4"),
+    ):
+        with pytest.raises(flexobs.FlexobsError, match=message):
+            flexobs.paper(**kwargs)  # type: ignore[arg-type]
+    known = flexobs.paper_inputs()
+    assert known["system-level-constant"]["inputs"]["accel_axis"]["choices"] == ["x", "y", "z"]
+    assert known["simulation"] == {"samples_per_period": 80, "periods": 200}
+
+
+def test_paper_figures_are_those_of_the_report() -> None:
+    figs = flexobs.paper(samples_per_period=48, periods=60).figures(points=4)
+    assert list(figs) == [
+        "drift_vs_time",
+        "drift_vs_phase",
+        "drift_vs_frequency",
+        "small_angle_validity",
+    ]
+
+
+def test_demo_refuses_a_bad_duration(tmp_path: Path) -> None:
+    # the reports themselves: tests/test_report.py runs `flexobs demo`, written on flexobs.demo
+    with pytest.raises(flexobs.FlexobsError, match="duration_s must be positive"):
+        flexobs.demo(tmp_path, duration_s=0.0)
+    assert not any(tmp_path.iterdir())
