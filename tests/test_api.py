@@ -307,6 +307,18 @@ def test_the_examples_of_docs_api_run(tmp_path: Path, monkeypatch: pytest.Monkey
     for k, block in enumerate(blocks):
         exec(compile(block, f"{DOCS.name}[python block {k}]", "exec"), namespace)
     assert (tmp_path / "lab-result.h5").is_file() and (tmp_path / "lab-result.png").is_file()
+    assert {p.name for p in (tmp_path / "observability").iterdir()} == {
+        "ratio_vs_time.png",
+        "information_per_segment.png",
+        "directions.png",
+    }
+    # the script of the last example: three seeds, both estimators, beta errors over sigma
+    z = namespace["z"]
+    assert list(z.index) == [(m, s) for s in (11, 12, 13) for m in ("eskf", "gtsam")]
+    assert list(z.columns) == list(SHAKER_BETA)
+    # no y or z dwell in 70 s: beta_yx and beta_yz keep their prior (mean 0, sigma 1 arcsec/g)
+    for name in ("beta_yx", "beta_yz"):
+        np.testing.assert_allclose(z[name], -SHAKER_BETA[name], atol=0.02)
 
 
 def test_progress_callable_counts_every_sample() -> None:
