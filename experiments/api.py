@@ -22,20 +22,20 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from flexobs.datasets import scenario as sc
-from flexobs.datasets.data import DatasetInfo
-from flexobs.datasets.h5io import DatasetReader, open_dataset
 from flexobs.errors import DataError, FlexobsError
-from flexobs.experiments.results import ResultFile, is_result, read_result, write_result
 from flexobs.models import units
-from flexobs.tomlconfig import validate
 
+# The modules behind the API are imported where they are used, so that ``flexobs.load`` or
+# ``flexobs scenarios`` costs only what it needs (``benchmarks/bench_startup.py``).
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
+    from flexobs.datasets.data import DatasetInfo
+    from flexobs.datasets.h5io import DatasetReader
     from flexobs.estimators.config import EskfConfig
     from flexobs.estimators.state import StateLayout
+    from flexobs.experiments.results import ResultFile
 
 __all__ = [
     "Campaign",
@@ -73,7 +73,7 @@ METHODS = ("eskf", "gtsam")
 
 def _table(df: Any) -> Any:
     """A run table with its ``reason`` column as text ("" for a run that has none)."""
-    df["reason"] = df["reason"].fillna("").astype(str)
+    df["reason"] = df["reason"].astype(object).fillna("").astype(str)
     return df
 
 
@@ -130,6 +130,8 @@ def scenarios() -> dict[str, str]:
     Any of the names serves :func:`simulate` (and ``flexobs simulate``);
     ``flexobs scenarios --show NAME`` prints one as TOML to copy and edit.
     """
+    from flexobs.datasets import scenario as sc
+
     return {name: sc.load(name)[0].description for name in sc.builtin_names()}
 
 
@@ -159,6 +161,8 @@ class Dataset:
     import_summary: str = ""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
+        from flexobs.datasets.h5io import open_dataset
+
         self.path = Path(path)
         with open_dataset(self.path) as reader:
             self.info: DatasetInfo = reader.info
@@ -208,6 +212,8 @@ class Dataset:
 
     def open(self) -> DatasetReader:
         """The validated file open for reading (a context manager): streams, truth, IMU chunks."""
+        from flexobs.datasets.h5io import open_dataset
+
         return open_dataset(self.path)
 
     def save(self, path: str | os.PathLike[str]) -> Dataset:
@@ -285,6 +291,7 @@ def simulate(
     FlexobsError
         A bad scenario, key, value, seed or duration (one line naming it).
     """
+    from flexobs.datasets import scenario as sc
     from flexobs.datasets import simulate as sm
 
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
@@ -325,6 +332,8 @@ def load(path: str | os.PathLike[str]) -> Dataset | Result:
     FlexobsError
         No such file, or a file neither kind of reader accepts (one line naming it).
     """
+    from flexobs.experiments.results import is_result, read_result
+
     if is_result(path):
         return Result(read_result(path), path=path)
     return Dataset(path)
@@ -353,6 +362,7 @@ def configuration(
         An unknown key or a value out of range (one line naming the key).
     """
     from flexobs.estimators.config import EskfConfig, load_config
+    from flexobs.tomlconfig import validate
 
     over = dict(overrides or {})
     if source is None or isinstance(source, str | os.PathLike):
@@ -713,6 +723,8 @@ class Result:
         p = Path(path)
         if p.is_dir():
             raise FlexobsError(f"{p}: is a folder; give a result file name")
+        from flexobs.experiments.results import write_result
+
         write_result(p, self.file)
         self.path = p
 
@@ -970,6 +982,8 @@ def scenario(name: str | os.PathLike[str]) -> ScenarioInfo:
     FlexobsError
         No such scenario, or a file with a bad key or value (one line naming it).
     """
+    from flexobs.datasets import scenario as sc
+
     scn, text = sc.load(os.fspath(name))
     if os.fspath(name) in sc.builtin_names():
         text = sc.builtin_text(os.fspath(name))
