@@ -61,6 +61,15 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("FLEXOBS_NOTEBOOK_QUICK", "1")
     figures, text = _run(path)
     assert figures
+    if path.stem == "03_observability":
+        # the quick case flies the rest and the x dwells only: a known answer
+        lines = text.splitlines()
+        assert "observable:   beta_xy, beta_xz" in lines
+        assert "unobservable: beta_yx, beta_yz, beta_zx, beta_zy" in lines
+        assert "classes agree with the filter's: True" in lines
+        titles = [ax["title"] for fig in figures for ax in fig["axes"]]
+        assert any("sigma ratio" in t for t in titles), titles
+        return
     if path.stem != "01_paper_reproduction":
         return
     drift, phase, frequency, validity = figures

@@ -13,7 +13,7 @@ from flexobs.experiments.commands import (
     add_progress_option,
     add_set_option,
 )
-from flexobs.experiments.commands.montecarlo import add_cluster_options, cluster_from_args
+from flexobs.experiments.commands.montecarlo import add_cluster_options, engine_options_from_args
 from flexobs.tomlconfig import parse_override
 
 
@@ -43,7 +43,7 @@ def _run(args: argparse.Namespace) -> int:
     from flexobs.errors import DataError
     from flexobs.experiments import api
 
-    cluster = cluster_from_args(args)
+    engine = engine_options_from_args(args)
     show = sys.stderr.isatty() if args.progress is None else args.progress
     try:
         table = api.batch(
@@ -54,7 +54,7 @@ def _run(args: argparse.Namespace) -> int:
             config=args.config,
             overrides=dict(parse_override(item) for item in args.set),
             progress=show,
-            **cluster,
+            **engine,
         )
     except DataError as exc:
         if exc.field is None or exc.file is not None:

@@ -39,7 +39,7 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def cluster_from_args(args: argparse.Namespace) -> dict[str, Any]:
+def engine_options_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """The ``workers``, ``scheduler``, ``timeout_s`` and ``resume`` of the Python API."""
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: must be at least 1")
@@ -82,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         runs=args.runs,
         seed=args.seed,
         progress=show,
-        **cluster_from_args(args),
+        **engine_options_from_args(args),
     )
     summary = runs.attrs["summary"]
     if args.json:
