@@ -1,7 +1,8 @@
 """Start-up: what a command costs before and besides its work.
 
 ``flexobs --version`` and ``--help`` import only the command line's parser
-(``experiments/cli.py``); the baseline is the interpreter alone
+(``experiments/cli.py``), and ``import flexobs`` only its lazy table of the
+Python API; the baseline is the interpreter alone
 (``python -c pass``) and, for comparison, the parser with every command module
 imported, which is what each start-up cost before the commands were loaded
 lazily. Each figure is the median of repeated runs in fresh processes.
@@ -69,6 +70,8 @@ def run() -> list[Figure]:
     version = _median_wall(_command("--version"))
     helptext = _median_wall(_command("--help"))
     scenarios = _median_wall(_command("scenarios"), repeats=5)
+    api = _median_wall([sys.executable, "-c", "import flexobs"])
+    first = _median_wall([sys.executable, "-c", "import flexobs; flexobs.simulate"])
     figures = [
         Figure(
             "flexobs --version",
@@ -92,6 +95,22 @@ def run() -> list[Figure]:
             scenarios,
             "s",
             note=f"imports: {_import_breakdown(['scenarios'])}",
+        ),
+        Figure(
+            "import flexobs (the Python API)",
+            api,
+            "s",
+            "python -c pass",
+            api / bare,
+            "its names are imported on first use",
+        ),
+        Figure(
+            "  and the first use of a name (flexobs.simulate)",
+            first,
+            "s",
+            "import flexobs",
+            first / api,
+            "the API module: numpy and the units; the rest where each function uses it",
         ),
     ]
     with tempfile.TemporaryDirectory() as tmp:
