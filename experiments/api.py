@@ -952,7 +952,7 @@ def observability(result: Result | str | os.PathLike[str], *, segments: int = 6)
         raise FlexobsError(f"segments must be a whole number of at least 1, not {segments!r}")
     r = result if isinstance(result, Result) else load(result)
     if not isinstance(r, Result):
-        raise DataError("a data set, not an estimation result", file=r.path, field="/@kind")
+        raise DataError("a data set, not a flexobs estimation result", file=r.path, field="/@kind")
     where = r.path if r.path is not None else Path("result")
     report = rep.analyse(r.file, where, segment_count=segments)
     return Observability(report, r.file)

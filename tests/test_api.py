@@ -480,7 +480,7 @@ def test_observability_tables_are_the_command_report(
 
 
 def test_observability_refuses_a_data_set(data: flexobs.Dataset) -> None:
-    with pytest.raises(flexobs.FlexobsError, match="not an estimation result"):
+    with pytest.raises(flexobs.FlexobsError, match="not a flexobs estimation result"):
         flexobs.observability(data.path)
 
 
