@@ -145,8 +145,11 @@ def estimate(
     covariance: dict[str, dict[str, Any]] = {}
     marginals = covariance_blocks(names, result.P_post) if result.P_post.shape[0] else {}
     if marginals:
-        # a filter's epochs are causal ("filtered"); a smoother's keyframe marginals are not
-        key = "filtered" if result.method == "eskf" else "smoothed"
+        # a filter's epochs are causal ("filtered"), and so are those of a smoother run online
+        # (its marginals of the reported solution then come as smoothed["P"]); a batch
+        # smoother's keyframe marginals are not
+        online = result.smoothed is not None and "P" in result.smoothed
+        key = "filtered" if result.method == "eskf" or online else "smoothed"
         covariance[key] = {"t": result.epoch_t, **marginals, "final": result.P_post[-1]}
         if result.P0 is not None:
             covariance["prior"] = {"full": result.P0, **covariance_blocks(names, result.P0)}

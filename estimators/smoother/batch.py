@@ -2,22 +2,28 @@ r"""The GTSAM smoother run: graph, Levenberg-Marquardt with QR, marginals, the s
 
 :func:`run_smoother` builds the graph of :mod:`flexobs.estimators.smoother.graph`
 over a prepared :class:`~flexobs.estimators.smoother.inputs.SmootherInput`,
-solves it in batch (Levenberg-Marquardt, multifrontal QR), checks the
+with every sensor state of the filter's layout
+(:mod:`flexobs.estimators.smoother.sensors`: biases and their Gauss-Markov
+parts, beta, scale factors, misalignments, g-sensitivity), solves it in batch
+(Levenberg-Marquardt, multifrontal QR) or incrementally, checks the
 convergence (iterations, final error against the initial one), and returns
 the same :class:`~flexobs.estimators.eskf.EskfResult` as the filter with
 ``method = "gtsam"``:
 
-- ``epoch_*`` at the keyframes: the smoothed sensor estimates (the physical
-  biases ``B - G beta``) and the marginal 1-sigma of every state in the
+- ``epoch_*`` at the keyframes: the sensor estimates of the reported solution
+  (the moving bias parts ``B - G S``) and the 1-sigma of every state in the
   filter's error convention, from :mod:`flexobs.estimators.smoother.marginals`;
-  ``P_post`` holds the full marginal covariance of each keyframe's state
-  (beta's joint covariance and its cross-covariance with the gyro biases at
-  the last one);
+  ``P_post`` holds the full covariance of each keyframe's state. In batch
+  mode these are the smoothed marginals (all data); in the incremental and
+  fixed-lag modes they are causal, what an online user had at that keyframe
+  (the data up to it, as a filter's epochs), and the marginals of the
+  reported solution go to ``smoothed["sigma"]`` and ``smoothed["P"]``;
+- ``P0``: the prior covariance of the whole state (the filter's);
 - ``nav_*`` at the navigation rate: each keyframe's smoothed state carried
   over its interval by the mechanization with the smoothed sensor estimates
   (an interval's last step is the next keyframe's own solution only to within
-  the process noise between them); the navigation 1-sigma is interpolated
-  linearly between keyframes;
+  the process noise between them); the navigation 1-sigma (of the reported
+  solution) is interpolated linearly between keyframes;
 - the residuals of every aiding factor at the solution as ``innovations``
   (``sigma`` the measurement's own, ``nis`` its whitened squared norm).
 """
@@ -53,15 +59,16 @@ from flexobs.estimators.smoother.graph import (
 )
 from flexobs.estimators.smoother.incremental import LaggedEstimates, run_fixed_lag, run_isam2
 from flexobs.estimators.smoother.inputs import SmootherInput, prepare
-from flexobs.estimators.smoother.marginals import backward_covariances
-from flexobs.estimators.state import StateLayout
+from flexobs.estimators.smoother.marginals import backward_covariances, causal_covariances
+from flexobs.estimators.smoother.sensors import SensorMap
+from flexobs.estimators.state import OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.rotations import dcm_to_quat, dcm_to_rotvec, quat_to_dcm, rotvec_to_dcm
 
 FloatArray = NDArray[np.float64]
 
-SUPPORTED_BLOCKS = ("beta",)
-"""Optional state blocks the smoother carries; the others are refused by name."""
+SUPPORTED_BLOCKS = OPTIONAL
+"""Optional state blocks the smoother carries (every block of the filter); others are refused."""
 
 POSE_FREE_SIGMA = 1e5
 """1-sigma (m) of the position part of an attitude-only pose prior: no information."""
@@ -93,8 +100,9 @@ def smoother_states(config: EskfConfig, stated: SensorModel) -> tuple[EskfConfig
 
     With ``filter.states`` left out, the filter carries every block the grade
     makes matter (:func:`~flexobs.estimators.config.default_states`); the
-    smoother carries those of :data:`SUPPORTED_BLOCKS` and reports the others
-    (returned second) in the result's counts, ``grade_blocks_not_carried``.
+    smoother carries those of :data:`SUPPORTED_BLOCKS` (today all of them) and
+    reports any other (returned second) in the result's counts,
+    ``grade_blocks_not_carried``.
     """
     blocks = resolve_model(config, stated).layout.optional
     kept = tuple(b for b in blocks if b in SUPPORTED_BLOCKS)
@@ -118,7 +126,8 @@ class _Builder:
         self.inp, self.config = inp, config
         self.layout = L = inp.model.layout
         _check_layout(L)
-        self.has_beta = L.has("beta")
+        self.sensors = SensorMap(inp.model, inp.sensors.vector(L))
+        self.has_static = self.sensors.p > 0
         self.chart: Chart = make_chart(inp)
         self.earth = earth_model(inp.frame, inp.gravity)
         m = inp.model
@@ -138,12 +147,7 @@ class _Builder:
         self.stage_graphs = [gtsam.NonlinearFactorGraph() for _ in range(self.K)]
         self.stage_values = [gtsam.Values() for _ in range(self.K)]
         self.aiding: list[_Factor] = []
-        sl_g, sl_a = L.slice("gyro_bias"), L.slice("accel_bias")
-        self.sig_g = m.prior_sigma[sl_g.start - 9 : sl_g.stop - 9]
-        self.sig_a = m.prior_sigma[sl_a.start - 9 : sl_a.stop - 9]
-        self.q_g = m.random_walk[sl_g.start - 9 : sl_g.stop - 9]
-        self.q_a = m.random_walk[sl_a.start - 9 : sl_a.stop - 9]
-        self.sig_beta = m.prior_sigma[L.slice("beta").start - 9 :][:6] if self.has_beta else None
+        self.gains: list[FloatArray] = []
         prob = config.gating.probability
         self.huber = (
             {d: math.sqrt(float(chi2.ppf(prob, d))) for d in (3,)}
@@ -160,16 +164,22 @@ class _Builder:
         self.stage_values[stage].insert(key, value)
 
     def G(self, e: int) -> FloatArray:
-        """``[0; g_e]``: effective bias (GTSAM order) per beta, (6, 6)."""
-        out = np.zeros((6, 6))
-        out[3:6] = self.intervals[e].g
-        return out
+        """Effective bias (GTSAM order) of interval ``e`` per unit of ``S``, (6, p)."""
+        return self.gains[e]
 
     def build(self, progress: Callable[[int], None] | None = None) -> None:
         inp = self.inp
         K = self.K
         for e in range(K - 1):
-            self.intervals.append(self.pre.interval(e))
+            iv = self.pre.interval(e)
+            self.intervals.append(iv)
+            k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
+            start = gtsam.NavState(gtsam.Rot3(self.chart.C[e]), self.chart.p[e], self.chart.v[e])
+            self.gains.append(
+                self.sensors.gain(
+                    inp.phi[k0:k1], inp.dv_b[k0:k1], inp.regressor[k0:k1], iv.pim, start, iv.g
+                )
+            )
             if progress is not None:
                 progress(int(inp.keyframes[e + 1] - inp.keyframes[e]) * round(inp.T / inp.h))
         self._initial_values()
@@ -187,21 +197,18 @@ class _Builder:
         return self.inp.nominal_params[k] - self.inp.sensors.vector(self.layout)
 
     def _initial_values(self) -> None:
-        inp, ch, L = self.inp, self.chart, self.layout
+        inp, ch = self.inp, self.chart
         zero = gtsam.Values()
-        beta0 = np.zeros(6)
-        if self.has_beta:
-            beta0 = self._residual_params(inp.steps)[L.slice("beta").start - 9 :][:6]
-            self._insert(0, F, beta0)
-            zero.insert(F, np.zeros(6))
+        S0 = self.sensors.split(self._residual_params(inp.steps))[1]
+        if self.has_static:
+            self._insert(0, F, S0)
+            zero.insert(F, np.zeros(self.sensors.p))
         for e in range(self.K):
             self._insert(e, X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
             self._insert(e, V(e), ch.v[e])
             if e < self.K - 1:
-                r = self._residual_params(int(inp.keyframes[e]))
-                bg = r[L.slice("gyro_bias").start - 9 : L.slice("gyro_bias").stop - 9]
-                ba = r[L.slice("accel_bias").start - 9 : L.slice("accel_bias").stop - 9]
-                eff = np.concatenate([ba, bg]) + self.G(e) @ beta0
+                x = self.sensors.split(self._residual_params(int(inp.keyframes[e])))[0]
+                eff = x + self.G(e) @ S0
                 self._insert(e + 1, B(e), gtsam.imuBias.ConstantBias(eff[0:3], eff[3:6]))
                 zero.insert(B(e), gtsam.imuBias.ConstantBias())
         self.zero = zero
@@ -223,18 +230,24 @@ class _Builder:
             X(0), W @ J_X, V(0), W @ J_V, np.zeros(9), gtsam.noiseModel.Unit.Create(9)
         )
         self._add(0, gtsam.LinearContainerFactor(jf, start))
-        if self.has_beta:
-            assert self.sig_beta is not None
+        if self.has_static:
+            sig = self.sensors.sigma_static
             self._add(
                 0,
                 gtsam.PriorFactorVector(
-                    F, np.zeros(6), gtsam.noiseModel.Diagonal.Sigmas(self.sig_beta)
+                    F, np.zeros(sig.size), gtsam.noiseModel.Diagonal.Sigmas(sig)
                 ),
             )
 
-    def _linear(self, stage: int, keys: list[tuple[int, FloatArray]], sigma: FloatArray) -> None:
-        """A linear factor ``sum A_k x_k ~ N(0, diag sigma^2)`` about the zero point."""
-        b = np.zeros(6)
+    def _linear(
+        self,
+        stage: int,
+        keys: list[tuple[int, FloatArray]],
+        sigma: FloatArray,
+        b: FloatArray | None = None,
+    ) -> None:
+        """A linear factor ``sum A_k x_k - b ~ N(0, diag sigma^2)`` about the zero point."""
+        b = np.zeros(sigma.size) if b is None else b
         model = gtsam.noiseModel.Diagonal.Sigmas(sigma)
         if len(keys) == 1:
             jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], b, model)
@@ -246,24 +259,23 @@ class _Builder:
         self._add(stage, gtsam.LinearContainerFactor(jf, self.zero))
 
     def _bias_factors(self) -> None:
+        """The prior of the biases' moving part and its transitions (``sensors`` module)."""
         I6 = np.eye(6)
-        sig0 = np.concatenate([self.sig_a, self.sig_g])
-        q = np.concatenate([self.q_a, self.q_g])
-        # constant parts get a random walk far below their prior instead of none
-        floor = 1e-6 * sig0
+        sm = self.sensors
         E = len(self.intervals)
-        if self.has_beta:
-            self._linear(1, [(B(0), I6), (F, -self.G(0))], sig0)
+        if self.has_static:
+            self._linear(1, [(B(0), I6), (F, -self.G(0))], sm.sigma_moving)
         else:
-            self._linear(1, [(B(0), I6)], sig0)
+            self._linear(1, [(B(0), I6)], sm.sigma_moving)
         for e in range(E - 1):
             dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
-            sig = np.maximum(np.sqrt(q * dt), floor)
-            if self.has_beta:
-                dG = self.G(e + 1) - self.G(e)
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6), (F, -dG)], sig)
+            a, sig, c = sm.transition(dt)
+            A = np.diag(a)
+            if self.has_static:
+                dG = self.G(e + 1) - A @ self.G(e)
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -A), (F, -dG)], sig, c)
             else:
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6)], sig)
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -A)], sig, c)
 
     # --- aiding ----------------------------------------------------------------------------
     def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -340,21 +352,19 @@ def _optimize(
     return result, info, reason
 
 
-def _error_jacobian(b: _Builder, e: int, C: FloatArray) -> FloatArray:
-    """Tangent of ``(X, V, B, F)`` at keyframe ``e`` to the error state, (n, 21 or 15)."""
+def _error_jacobian(b: _Builder, interval: int, C: FloatArray) -> FloatArray:
+    """Tangent of ``(X, V, B(interval), F)`` at a keyframe to the error state, (n, 15 + p).
+
+    ``C`` is the keyframe's attitude, ``interval`` the keyframe interval whose
+    effective bias the keyframe's sensor states are read from.
+    """
     L = b.layout
     n = L.size
-    d = 15 + (6 if b.has_beta else 0)
-    J = np.zeros((n, d))
+    J = np.zeros((n, 15 + b.sensors.p))
     J[L.slice("attitude"), 0:3] = C
     J[L.slice("position"), 3:6] = C
     J[L.slice("velocity"), 6:9] = np.eye(3)
-    J[L.slice("accel_bias"), 9:12] = np.eye(3)
-    J[L.slice("gyro_bias"), 12:15] = np.eye(3)
-    if b.has_beta:
-        ei = min(e, len(b.intervals) - 1)
-        J[L.slice("gyro_bias"), 15:21] = -b.intervals[ei].g
-        J[L.slice("beta"), 15:21] = np.eye(6)
+    J[L.sensors, 9:] = b.sensors.sensor_jacobian(b.G(interval))
     return J
 
 
@@ -417,7 +427,7 @@ def run_smoother(
                     f"intervals ({longest:g} s each at most); raise it",
                     field="smoother.lag_s",
                 )
-            lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_beta)
+            lagged, info = run_fixed_lag(stages, t, config.smoother.lag_s, b.has_static)
             sol = lagged.values
             # keyframes reported at different updates do not form one solution of the whole
             # graph, so only the last window's own error is checked
@@ -436,7 +446,7 @@ def run_smoother(
         reason = f"GTSAM {mode} failed: {first}"
     info["mode"] = mode
     status = "failed" if reason else "ok"
-    result = _result(b, sol, info, status, reason, lagged)
+    result = _result(b, sol, info, status, reason, lagged, online=mode != "batch")
     if left_out:
         result.counts["grade_blocks_not_carried"] = list(left_out)
     return result
@@ -465,6 +475,7 @@ def _result(
     status: str,
     reason: str,
     lagged: LaggedEstimates | None = None,
+    online: bool = False,
 ) -> eskf.EskfResult:
     inp, ch, L = b.inp, b.chart, b.layout
     K, n = b.K, L.size
@@ -476,23 +487,23 @@ def _result(
         C[e] = pose.rotation().matrix()
         pos[e] = ch.geodetic(e, np.asarray(pose.translation()), b.earth)
         vel[e] = sol.atVector(V(e))
-    beta_end = sol.atVector(F) if b.has_beta else np.zeros(6)
+    sm = b.sensors
+    S_end = sol.atVector(F) if b.has_static else np.zeros(0)
     fixed = inp.sensors.vector(L)
     params = np.empty((K, n - 9))
     for e in range(K):
-        # a fixed-lag run reports each keyframe with the beta it had then
-        beta = lagged.beta[e] if lagged is not None and b.has_beta else beta_end
+        # a fixed-lag run reports each keyframe with the static vector it had then
+        S = lagged.beta[e] if lagged is not None and b.has_static else S_end
         bias = sol.atConstantBias(B(min(e, K - 2)))
         eff = np.concatenate([bias.accelerometer(), bias.gyroscope()])
-        phys = eff - b.G(min(e, K - 2)) @ beta
-        r = np.zeros(n)
-        r[L.slice("accel_bias")] = phys[0:3]
-        r[L.slice("gyro_bias")] = phys[3:6]
-        if b.has_beta:
-            r[L.slice("beta")] = beta
-        params[e] = fixed + r[9:]
+        params[e] = fixed + sm.join(eff - b.G(min(e, K - 2)) @ S, S)
     # --- marginals ---------------------------------------------------------------------------
+    # the prior: the filter's initial covariance (the graph's priors are the same)
+    P0 = np.zeros((n, n))
+    P0[L.navigation, L.navigation] = inp.initial.covariance()
+    P0[L.sensors, L.sensors] = np.diag(np.square(np.asarray(inp.model.prior_sigma, dtype=float)))
     P = np.full((K, n, n), np.nan)
+    P_causal = np.full((K, n, n), np.nan) if online else P
     sigma = np.full((K, n), np.nan)
     if status == "ok":
         try:
@@ -500,13 +511,17 @@ def _result(
                 _marginals(b, sol, C, P)
             else:
                 for e in range(K):
-                    J = _error_jacobian(b, e, C[e])
+                    J = _error_jacobian(b, min(e, K - 2), C[e])
                     P[e] = J @ lagged.covariance[e] @ J.T
+            if online:
+                P_causal[0] = P0  # keyframe 0 has no aiding: its prior
+                _causal_marginals(b, sol, C, P_causal)
             sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
-            if not np.all(np.isfinite(sigma)):
+            if not np.all(np.isfinite(sigma)) or not np.all(np.isfinite(P_causal)):
                 raise np.linalg.LinAlgError("non-finite marginal covariance")
-        except (RuntimeError, np.linalg.LinAlgError) as exc:
+        except (RuntimeError, np.linalg.LinAlgError, KeyError) as exc:
             status, reason = "failed", f"marginal covariances failed: {exc}"
+    sigma_causal = np.sqrt(np.maximum(np.diagonal(P_causal, axis1=1, axis2=2), 0.0))
     # --- navigation rate ---------------------------------------------------------------------
     nav_pos, nav_v, nav_q = _carry(b, C, pos, vel, sol)
     steps = inp.steps
@@ -559,8 +574,8 @@ def _result(
         epoch_index=inp.keyframes.copy(),
         epoch_dx=dx,
         epoch_params=params,
-        epoch_sigma=sigma,
-        P_post=P,
+        epoch_sigma=sigma_causal,
+        P_post=P_causal,
         P_prior=np.zeros((0, n, n)),
         Phi=np.zeros((0, n, n)),
         innovations=innovations,
@@ -576,14 +591,22 @@ def _result(
             "params": params,
             "dx": dx,
             "sigma": sigma,
+            **({"P": P} if online else {}),
         },
         method="gtsam",
+        P0=P0,
     )
+
+
+def _keyframe_keys(b: _Builder, e: int, interval: int) -> list[int]:
+    """Keys whose joint covariance gives keyframe ``e``'s state (``_error_jacobian``)."""
+    return [X(e), V(e), B(interval)] + ([F] if b.has_static else [])
 
 
 def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> None:
     K = b.K
     lin = b.graph.linearize(sol)
+    p = b.sensors.p
     order: list[int] = []
     dims: dict[int, int] = {}
     groups: list[list[int]] = []
@@ -594,21 +617,39 @@ def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> 
             keys.append(B(e))
             dims[B(e)] = 6
         order += keys
-        g = [X(e), V(e), B(min(e, K - 2))]
-        if b.has_beta:
-            g.append(F)
-        groups.append(g)
-    if b.has_beta:
+        groups.append(_keyframe_keys(b, e, min(e, K - 2)))
+    if b.has_static:
         order.append(F)
-        dims[F] = 6
+        dims[F] = p
 
     def joint(e: int, cov: FloatArray) -> None:
         # GTSAM's Pose3 tangent is (rotation, translation) in body axes
-        J = _error_jacobian(b, e, C[e])
+        J = _error_jacobian(b, min(e, K - 2), C[e])
         P[e] = J @ cov @ J.T
         P[e] = 0.5 * (P[e] + P[e].T)
 
     backward_covariances(lin, order, dims, groups, joint)
+
+
+def _causal_marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> None:
+    """Each keyframe's covariance given the data up to it, at the solution ``sol``."""
+    dims = {int(k): 6 for k in (X(e) for e in range(b.K))}
+    dims.update({int(V(e)): 3 for e in range(b.K)})
+    dims.update({int(B(e)): 6 for e in range(b.K - 1)})
+    if b.has_static:
+        dims[int(F)] = b.sensors.p
+
+    def frontier(e: int) -> list[int]:
+        return (
+            _keyframe_keys(b, e, e - 1) if e > 0 else [X(0), V(0)] + ([F] if b.has_static else [])
+        )
+
+    def joint(e: int, cov: FloatArray) -> None:
+        J = _error_jacobian(b, e - 1, C[e])
+        P[e] = J @ cov @ J.T
+        P[e] = 0.5 * (P[e] + P[e].T)
+
+    causal_covariances(b.stage_graphs, sol, dims, frontier, joint)
 
 
 def _carry(

@@ -123,3 +123,60 @@ def backward_covariances(
                 pos += dims[k]
             active = keep
     del net
+
+
+def causal_covariances(
+    stages: Sequence[gtsam.NonlinearFactorGraph],
+    values: gtsam.Values,
+    dims: dict[int, int],
+    frontier: Callable[[int], Sequence[int]],
+    on_joint: Callable[[int, FloatArray], None],
+    start: int = 1,
+) -> None:
+    """Joint covariance of each stage's frontier given the stages up to it (a filter's).
+
+    A square-root information filter over the graph linearized at ``values``:
+    stage ``e``'s factors join what is left of the earlier ones, every key not
+    in ``frontier(e)`` is eliminated with QR (none of them appears in a later
+    stage), and the joint covariance of the frontier follows from the QR
+    factor of what remains (:func:`backward_covariances`), never from the
+    information matrix, whose dynamic range at navigation grade is far too wide
+    to invert. Linear in the number of stages.
+
+    Parameters
+    ----------
+    stages : sequence of gtsam.NonlinearFactorGraph
+        What each keyframe adds, in time order.
+    values : gtsam.Values
+        The linearization point (every key of every stage).
+    dims : dict
+        Tangent dimension of each key.
+    frontier : callable
+        ``frontier(e)``: the keys whose joint covariance is wanted after stage
+        ``e``, which are also the only ones that later stages may share.
+    on_joint : callable
+        ``on_joint(e, cov)`` with the covariance in the order of ``frontier(e)``.
+    start : int
+        First stage whose covariance is reported (earlier ones are only filtered).
+    """
+    carry = gtsam.GaussianFactorGraph()
+    for e, stage in enumerate(stages):
+        carry.push_back(stage.linearize(values))
+        keep = [int(k) for k in frontier(e)]
+        kept = set(keep)
+        old = sorted({int(k) for k in carry.keyVector()} - kept)
+        if old:
+            order = gtsam.Ordering()
+            for k in old:
+                order.push_back(k)
+            _, carry = carry.eliminatePartialSequential(order, gtsam.EliminateQR)
+        if e < start:
+            continue
+        present = {int(k) for k in carry.keyVector()}
+        if not kept <= present:
+            raise RuntimeError(f"stage {e} leaves no information on some frontier keys")
+
+        def report(_g: int, cov: FloatArray, e: int = e) -> None:
+            on_joint(e, cov)
+
+        backward_covariances(carry, keep, dims, [keep], report)
