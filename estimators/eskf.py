@@ -138,6 +138,9 @@ class EskfResult:
     P0: FloatArray | None = None
     Q: FloatArray | None = None
     information: FloatArray | None = None
+    P_causal: FloatArray | None = None
+    """A smoother's covariance at each epoch given the data up to it (K, n, n), when its
+    ``P_post`` holds its smoothed marginals; None for the filter, whose ``P_post`` is causal."""
 
     @property
     def ok(self) -> bool:

@@ -145,15 +145,21 @@ def estimate(
     covariance: dict[str, dict[str, Any]] = {}
     marginals = covariance_blocks(names, result.P_post) if result.P_post.shape[0] else {}
     if marginals:
-        # a filter's epochs are causal ("filtered"), and so are those of a smoother run online
-        # (its marginals of the reported solution then come as smoothed["P"]); a batch
-        # smoother's keyframe marginals are not
-        online = result.smoothed is not None and "P" in result.smoothed
-        key = "filtered" if result.method == "eskf" or online else "smoothed"
-        covariance[key] = {"t": result.epoch_t, **marginals, "final": result.P_post[-1]}
+        # a filter's epochs are causal ("filtered"); a smoother's keyframe marginals are not,
+        # and its causal covariances (what an online user had) are filtered
+        if result.method == "eskf":
+            covariance["filtered"] = {"t": result.epoch_t, **marginals, "final": result.P_post[-1]}
+        else:
+            covariance["smoothed"] = {"t": result.epoch_t, **marginals, "final": result.P_post[-1]}
+            if result.P_causal is not None:
+                covariance["filtered"] = {
+                    "t": result.epoch_t,
+                    **covariance_blocks(names, result.P_causal),
+                    "final": result.P_causal[-1],
+                }
         if result.P0 is not None:
             covariance["prior"] = {"full": result.P0, **covariance_blocks(names, result.P0)}
-        if key == "filtered" and result.smoothed is not None and "P" in result.smoothed:
+        if result.method == "eskf" and result.smoothed is not None and "P" in result.smoothed:
             covariance["smoothed"] = {
                 "t": result.smoothed["t"],
                 **covariance_blocks(names, result.smoothed["P"]),

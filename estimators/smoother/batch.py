@@ -13,12 +13,13 @@ the same :class:`~flexobs.estimators.eskf.EskfResult` as the filter with
 - ``epoch_*`` at the keyframes: the sensor estimates of the reported solution
   (the moving bias parts ``B - G S``) and the 1-sigma of every state in the
   filter's error convention, from :mod:`flexobs.estimators.smoother.marginals`;
-  ``P_post`` holds the full covariance of each keyframe's state. In batch
-  mode these are the smoothed marginals (all data); in the incremental and
-  fixed-lag modes they are causal, what an online user had at that keyframe
-  (the data up to it, as a filter's epochs), and the marginals of the
-  reported solution go to ``smoothed["sigma"]`` and ``smoothed["P"]``;
-- ``P0``: the prior covariance of the whole state (the filter's);
+  ``P_post`` holds the full covariance of each keyframe's state: the
+  smoothed marginals (all data) in batch and incremental mode, in fixed-lag
+  mode each keyframe's as it left the window;
+- ``P_causal``: each keyframe's covariance given the data up to it, what an
+  online user had then (a filter's epochs), from a square-root information
+  pass over the graph linearized at the solution; ``P0`` the prior
+  covariance of the whole state (the filter's);
 - ``nav_*`` at the navigation rate: each keyframe's smoothed state carried
   over its interval by the mechanization with the smoothed sensor estimates
   (an interval's last step is the next keyframe's own solution only to within
@@ -446,7 +447,7 @@ def run_smoother(
         reason = f"GTSAM {mode} failed: {first}"
     info["mode"] = mode
     status = "failed" if reason else "ok"
-    result = _result(b, sol, info, status, reason, lagged, online=mode != "batch")
+    result = _result(b, sol, info, status, reason, lagged)
     if left_out:
         result.counts["grade_blocks_not_carried"] = list(left_out)
     return result
@@ -475,7 +476,6 @@ def _result(
     status: str,
     reason: str,
     lagged: LaggedEstimates | None = None,
-    online: bool = False,
 ) -> eskf.EskfResult:
     inp, ch, L = b.inp, b.chart, b.layout
     K, n = b.K, L.size
@@ -503,7 +503,7 @@ def _result(
     P0[L.navigation, L.navigation] = inp.initial.covariance()
     P0[L.sensors, L.sensors] = np.diag(np.square(np.asarray(inp.model.prior_sigma, dtype=float)))
     P = np.full((K, n, n), np.nan)
-    P_causal = np.full((K, n, n), np.nan) if online else P
+    P_causal = np.full((K, n, n), np.nan)
     sigma = np.full((K, n), np.nan)
     if status == "ok":
         try:
@@ -513,15 +513,13 @@ def _result(
                 for e in range(K):
                     J = _error_jacobian(b, min(e, K - 2), C[e])
                     P[e] = J @ lagged.covariance[e] @ J.T
-            if online:
-                P_causal[0] = P0  # keyframe 0 has no aiding: its prior
-                _causal_marginals(b, sol, C, P_causal)
+            P_causal[0] = P0  # keyframe 0 has no aiding: its prior
+            _causal_marginals(b, sol, C, P_causal)
             sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
             if not np.all(np.isfinite(sigma)) or not np.all(np.isfinite(P_causal)):
                 raise np.linalg.LinAlgError("non-finite marginal covariance")
         except (RuntimeError, np.linalg.LinAlgError, KeyError) as exc:
             status, reason = "failed", f"marginal covariances failed: {exc}"
-    sigma_causal = np.sqrt(np.maximum(np.diagonal(P_causal, axis1=1, axis2=2), 0.0))
     # --- navigation rate ---------------------------------------------------------------------
     nav_pos, nav_v, nav_q = _carry(b, C, pos, vel, sol)
     steps = inp.steps
@@ -574,8 +572,8 @@ def _result(
         epoch_index=inp.keyframes.copy(),
         epoch_dx=dx,
         epoch_params=params,
-        epoch_sigma=sigma_causal,
-        P_post=P_causal,
+        epoch_sigma=sigma,
+        P_post=P,
         P_prior=np.zeros((0, n, n)),
         Phi=np.zeros((0, n, n)),
         innovations=innovations,
@@ -591,10 +589,10 @@ def _result(
             "params": params,
             "dx": dx,
             "sigma": sigma,
-            **({"P": P} if online else {}),
         },
         method="gtsam",
         P0=P0,
+        P_causal=P_causal,
     )
 
 
@@ -633,11 +631,6 @@ def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> 
 
 def _causal_marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> None:
     """Each keyframe's covariance given the data up to it, at the solution ``sol``."""
-    dims = {int(k): 6 for k in (X(e) for e in range(b.K))}
-    dims.update({int(V(e)): 3 for e in range(b.K)})
-    dims.update({int(B(e)): 6 for e in range(b.K - 1)})
-    if b.has_static:
-        dims[int(F)] = b.sensors.p
 
     def frontier(e: int) -> list[int]:
         return (
@@ -649,7 +642,7 @@ def _causal_marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArr
         P[e] = J @ cov @ J.T
         P[e] = 0.5 * (P[e] + P[e].T)
 
-    causal_covariances(b.stage_graphs, sol, dims, frontier, joint)
+    causal_covariances(b.stage_graphs, sol, frontier, joint)
 
 
 def _carry(

@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 FloatArray = NDArray[np.float64]
 
@@ -128,7 +129,6 @@ def backward_covariances(
 def causal_covariances(
     stages: Sequence[gtsam.NonlinearFactorGraph],
     values: gtsam.Values,
-    dims: dict[int, int],
     frontier: Callable[[int], Sequence[int]],
     on_joint: Callable[[int, FloatArray], None],
     start: int = 1,
@@ -139,9 +139,9 @@ def causal_covariances(
     stage ``e``'s factors join what is left of the earlier ones, every key not
     in ``frontier(e)`` is eliminated with QR (none of them appears in a later
     stage), and the joint covariance of the frontier follows from the QR
-    factor of what remains (:func:`backward_covariances`), never from the
-    information matrix, whose dynamic range at navigation grade is far too wide
-    to invert. Linear in the number of stages.
+    factor of what remains, never from the information matrix, whose dynamic
+    range at navigation grade is far too wide to invert. Linear in the number
+    of stages.
 
     Parameters
     ----------
@@ -149,8 +149,6 @@ def causal_covariances(
         What each keyframe adds, in time order.
     values : gtsam.Values
         The linearization point (every key of every stage).
-    dims : dict
-        Tangent dimension of each key.
     frontier : callable
         ``frontier(e)``: the keys whose joint covariance is wanted after stage
         ``e``, which are also the only ones that later stages may share.
@@ -172,11 +170,14 @@ def causal_covariances(
             _, carry = carry.eliminatePartialSequential(order, gtsam.EliminateQR)
         if e < start:
             continue
-        present = {int(k) for k in carry.keyVector()}
-        if not kept <= present:
+        if not kept <= {int(k) for k in carry.keyVector()}:
             raise RuntimeError(f"stage {e} leaves no information on some frontier keys")
-
-        def report(_g: int, cov: FloatArray, e: int = e) -> None:
-            on_joint(e, cov)
-
-        backward_covariances(carry, keep, dims, [keep], report)
+        order = gtsam.Ordering()
+        for k in keep:
+            order.push_back(k)
+        A, _ = carry.jacobian(order)  # whitened, columns in the frontier's order
+        R = np.linalg.qr(A, mode="r")
+        Rinv, info = lapack.dtrtri(R)  # triangular inverse (scipy's solve_triangular is slower)
+        if info != 0 or R.shape[0] < R.shape[1]:
+            raise np.linalg.LinAlgError(f"stage {e}: the frontier's QR factor is singular")
+        on_joint(e, Rinv @ Rinv.T)
