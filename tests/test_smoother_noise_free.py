@@ -57,7 +57,7 @@ def test_noise_free_flight_stays_at_the_floor(tmp_path: Path) -> None:
             "noise.accel_bias_micro_g": 25.0,
             "noise.gyro_bias_instability_deg_per_hr": 0.0,
             "noise.accel_bias_instability_micro_g": 0.0,
-            "filter.states": ["beta"],  # the smoother carries the optional block beta only
+            "filter.states": ["beta"],  # the noise-free floor: the base states and beta
         },
     )
     with open_dataset(path) as src:

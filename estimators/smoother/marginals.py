@@ -176,7 +176,7 @@ def causal_covariances(
         for k in keep:
             order.push_back(k)
         A, _ = carry.jacobian(order)  # whitened, columns in the frontier's order
-        R = np.linalg.qr(A, mode="r")
+        R: FloatArray = np.asarray(np.linalg.qr(A, mode="r"))
         Rinv, info = lapack.dtrtri(R)  # triangular inverse (scipy's solve_triangular is slower)
         if info != 0 or R.shape[0] < R.shape[1]:
             raise np.linalg.LinAlgError(f"stage {e}: the frontier's QR factor is singular")
