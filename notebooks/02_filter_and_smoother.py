@@ -44,8 +44,8 @@ data = flexobs.simulate(
     duration_s=200.0 if QUICK else None,
     overrides={"imu.rate_hz": 1000.0} if QUICK else None,
 )
-# the state both carry: navigation, biases and beta (the smoother carries beta of the
-# optional blocks; the filter's default on this grade adds misalignments and more)
+# the state both carry: navigation, biases and beta, to keep the walk-through short (with
+# filter.states left out both carry the grade's default, 45 states on this grade)
 config = flexobs.configuration(overrides={"filter.states": ["beta"]})
 eskf = flexobs.estimate(data, "eskf", smooth=True, config=config)
 gtsam = flexobs.estimate(data, "gtsam", config=config)
