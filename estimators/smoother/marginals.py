@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 FloatArray = NDArray[np.float64]
 
@@ -123,3 +124,60 @@ def backward_covariances(
                 pos += dims[k]
             active = keep
     del net
+
+
+def causal_covariances(
+    stages: Sequence[gtsam.NonlinearFactorGraph],
+    values: gtsam.Values,
+    frontier: Callable[[int], Sequence[int]],
+    on_joint: Callable[[int, FloatArray], None],
+    start: int = 1,
+) -> None:
+    """Joint covariance of each stage's frontier given the stages up to it (a filter's).
+
+    A square-root information filter over the graph linearized at ``values``:
+    stage ``e``'s factors join what is left of the earlier ones, every key not
+    in ``frontier(e)`` is eliminated with QR (none of them appears in a later
+    stage), and the joint covariance of the frontier follows from the QR
+    factor of what remains, never from the information matrix, whose dynamic
+    range at navigation grade is far too wide to invert. Linear in the number
+    of stages.
+
+    Parameters
+    ----------
+    stages : sequence of gtsam.NonlinearFactorGraph
+        What each keyframe adds, in time order.
+    values : gtsam.Values
+        The linearization point (every key of every stage).
+    frontier : callable
+        ``frontier(e)``: the keys whose joint covariance is wanted after stage
+        ``e``, which are also the only ones that later stages may share.
+    on_joint : callable
+        ``on_joint(e, cov)`` with the covariance in the order of ``frontier(e)``.
+    start : int
+        First stage whose covariance is reported (earlier ones are only filtered).
+    """
+    carry = gtsam.GaussianFactorGraph()
+    for e, stage in enumerate(stages):
+        carry.push_back(stage.linearize(values))
+        keep = [int(k) for k in frontier(e)]
+        kept = set(keep)
+        old = sorted({int(k) for k in carry.keyVector()} - kept)
+        if old:
+            order = gtsam.Ordering()
+            for k in old:
+                order.push_back(k)
+            _, carry = carry.eliminatePartialSequential(order, gtsam.EliminateQR)
+        if e < start:
+            continue
+        if not kept <= {int(k) for k in carry.keyVector()}:
+            raise RuntimeError(f"stage {e} leaves no information on some frontier keys")
+        order = gtsam.Ordering()
+        for k in keep:
+            order.push_back(k)
+        A, _ = carry.jacobian(order)  # whitened, columns in the frontier's order
+        R: FloatArray = np.asarray(np.linalg.qr(A, mode="r"))
+        Rinv, info = lapack.dtrtri(R)  # triangular inverse (scipy's solve_triangular is slower)
+        if info != 0 or R.shape[0] < R.shape[1]:
+            raise np.linalg.LinAlgError(f"stage {e}: the frontier's QR factor is singular")
+        on_joint(e, Rinv @ Rinv.T)
