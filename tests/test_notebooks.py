@@ -61,6 +61,15 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("FLEXOBS_NOTEBOOK_QUICK", "1")
     figures, text = _run(path)
     assert figures
+    if path.stem == "03_observability":
+        # the quick case flies the rest and the x dwells only: a known answer
+        lines = text.splitlines()
+        assert "observable:   beta_xy, beta_xz" in lines
+        assert "unobservable: beta_yx, beta_yz, beta_zx, beta_zy" in lines
+        assert "classes agree with the filter's: True" in lines
+        titles = [ax["title"] for fig in figures for ax in fig["axes"]]
+        assert any("sigma ratio" in t for t in titles), titles
+        return
     if path.stem != "01_paper_reproduction":
         return
     drift, phase, frequency, validity = figures
@@ -78,7 +87,8 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     for ln in text.splitlines():
         if "[deg/hr]:" in ln:
             name, values = ln.split("[deg/hr]:")
-            vectors[name.strip()] = [float(v) for v in values.strip(" []").split()]
-    assert vectors["eq. (28) gyro-output term"][0] == 0.0
+            vectors[name.strip()] = [float(v) for v in values.strip(" []").split(",")]
+    note = next(ln for ln in text.splitlines() if ln.startswith("note: "))
+    assert "eq. (28) alone gives 0, non-commutativity adds 0.00121" in note
     assert vectors["exact simulation"][0] == pytest.approx(0.001212, rel=0.01)
-    assert vectors["with non-commutativity"][0] == pytest.approx(0.001212, rel=0.01)
+    assert vectors["closed form"][0] == pytest.approx(0.001212, rel=0.01)
