@@ -40,9 +40,9 @@ CASES = {
 WORKERS = 2
 
 
-def _band(b: list[float] | None) -> str:
+def _band(b: list[float] | None, digits: int = 2) -> str:
     lo, hi = b or [float("nan")] * 2
-    return f"[{lo:.2f}, {hi:.2f}]"
+    return f"[{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
 def _outside(e: dict[str, Any]) -> str:
@@ -67,7 +67,7 @@ def figures_of(name: str, summary: dict[str, Any], timing: str) -> list[Figure]:
         if e["method"] == "eskf":
             pairs = e["beta_within_3sigma"]
             nis = ", ".join(
-                f"{k} {v['mean']:.3f} in {_band(v['band'])}{'' if v['inside'] else ' (outside)'}"
+                f"{k} {v['mean']:.4f} in {_band(v['band'], 4)}{'' if v['inside'] else ' (outside)'}"
                 for k, v in e["nis"].items()
             )
             figures += [
