@@ -175,10 +175,38 @@ for d in lin["whole_run_with_priors"]["directions"]:
     print(f"  {d['ratio']:5.2f} {d['class']:<12} {d['combination']}")
 
 # %% [markdown]
-# ## What to fly for the others
+# ## Designing the excitation before flying
 #
-# The y and z coefficients need the dwells of their own axes: the whole
-# scenario (without `FLEXOBS_NOTEBOOK_QUICK`) drives each axis in turn and
-# makes all six observable, and the same report on a flight data set (for
-# example `flight-vibration`) shows how little an aircraft's own vibration
-# separates them.
+# The y and z coefficients need excitation of their own axes, which this
+# short run does not have. `flexobs.design` asks the same question of
+# profiles that have not been flown: the filter's covariance recursion along
+# each profile, with the vibration entering through its mean rectified
+# products, no kHz data and no noise realisation (`docs/design.md`). Here
+# the flight with single-axis dwells (and, without `FLEXOBS_NOTEBOOK_QUICK`,
+# the phase between linear and angular vibration and the dominant vibration
+# axis): each profile's sigma ratio per coefficient, and the findings the
+# tool draws from them.
+
+# %%
+sweep = flexobs.design(["dwell"] if QUICK else ["dwell", "phase", "dominant-axis"])
+coefficients = sweep[sweep["kind"] == "coefficient"]
+ratios = coefficients.pivot_table(index="profile", columns="name", values="ratio", sort=False)
+print(ratios.round(2).to_string())
+for finding in sweep.attrs["findings"]:
+    print("-", finding)
+
+
+# %%
+def design_figure() -> Figure:
+    # a figure outside pyplot: shown once, as the cell's value
+    fig = Figure(figsize=(8, 0.4 * len(ratios) + 1.5), layout="constrained")
+    ax = fig.subplots()
+    im = ax.imshow(ratios.to_numpy(), vmin=0, vmax=1, cmap="viridis_r", aspect="auto")
+    ax.set_xticks(range(ratios.shape[1]), ratios.columns)
+    ax.set_yticks(range(ratios.shape[0]), ratios.index)
+    fig.colorbar(im, ax=ax, label="posterior / prior sigma")
+    ax.set_title("excitation design: sigma ratio per profile")
+    return fig
+
+
+design_figure()

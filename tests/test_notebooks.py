@@ -67,6 +67,7 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         assert "observable:   beta_xy, beta_xz" in lines
         assert "unobservable: beta_yx, beta_yz, beta_zx, beta_zy" in lines
         assert "classes agree with the filter's: True" in lines
+        assert any(ln.startswith("- Single-axis dwells") for ln in lines)  # the design's finding
         titles = [ax["title"] for fig in figures for ax in fig["axes"]]
         assert any("sigma ratio" in t for t in titles), titles
         return
