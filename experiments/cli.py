@@ -51,6 +51,10 @@ COMMANDS: Final[dict[str, Command]] = {
         "observability",
         "report which flexure coefficients and combinations a result could learn",
     ),
+    "drift": Command(
+        "drift",
+        "measure the residual attitude drift after flexure correction in free-inertial windows",
+    ),
     "montecarlo": Command(
         "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
     ),

@@ -1,0 +1,82 @@
+"""``flexobs drift``: the attitude drift flexure leaves in free-inertial windows."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from flexobs.experiments.commands import PROG, Subparsers, UsageError, add_set_option
+
+
+def register(sub: Subparsers) -> None:
+    """Add the ``drift`` subcommand to the subparsers ``sub``."""
+    p = sub.add_parser(
+        "drift",
+        help="measure the residual attitude drift after flexure correction in free-inertial "
+        "windows",
+        description="On one data set, run the plain filter (no flexure states), the flexure "
+        "filter (beta estimated) and, where the data set has truth, an oracle with the true "
+        "beta fixed; for each free-inertial window report each one's attitude drift rate per "
+        "axis (deg/hr), the flexure part of it from the sensed regressors, and the residual "
+        "the flexure filter predicts from its beta covariance (docs/drift.md).",
+    )
+    p.add_argument("data", type=Path, help="flexobs HDF5 data set")
+    p.add_argument(
+        "--outages",
+        metavar="START:END,...",
+        help="free-inertial windows in s (default: the data set's GNSS outages); every "
+        "aiding stream is withheld in them",
+    )
+    p.add_argument("--config", metavar="FILE.toml", help="filter configuration")
+    add_set_option(p, "configuration")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        metavar="DIR",
+        help="write drift.json, drift.png and the three result files here",
+    )
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from flexobs.experiments import api
+    from flexobs.experiments.drift import analyse_drift, drift_json, drift_text, parse_windows
+    from flexobs.tomlconfig import parse_override
+
+    windows = None
+    if args.outages is not None:
+        try:
+            windows = parse_windows(args.outages)
+        except ValueError as exc:
+            raise UsageError(f"--outages: {exc}") from None
+    if args.output is not None and args.output.exists() and not args.output.is_dir():
+        raise UsageError(f"{args.output}: is a file; give a folder")
+    overrides = dict(parse_override(item) for item in args.set)
+    config = api.configuration(args.config, overrides)
+    study = analyse_drift(args.data, config, outages=windows, runs=_runs(args.data))
+    if args.output is not None:
+        from flexobs.experiments.reports.drift import write_drift_outputs
+
+        write_drift_outputs(study, args.output)
+    if args.json:
+        print(json.dumps(drift_json(study), indent=2))
+    else:
+        print(drift_text(study))
+    failed = [f"{n}: {e.result.reason}" for n, e in study.runs.items() if not e.result.ok]
+    for line in failed:
+        print(f"{PROG}: warning: {args.data}: the {line}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _runs(path: Path) -> tuple[str, ...]:
+    """The three filters, without the oracle where the data set states no true beta."""
+    from flexobs.datasets.h5io import open_dataset
+    from flexobs.experiments.drift import RUNS, true_beta
+
+    with open_dataset(path) as src:
+        has_truth = true_beta(src.info.truth_parameters) is not None
+    return RUNS if has_truth else tuple(r for r in RUNS if r != "oracle")

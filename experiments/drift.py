@@ -1,0 +1,771 @@
+r"""Residual attitude drift: what flexure leaves of the free-inertial drift after correction.
+
+``flexobs drift`` and :func:`flexobs.drift` (``docs/drift.md``). On one data set three
+filters run: the *plain* filter (no flexure states, no flexure compensation), the
+*flexure* filter (the six ``beta_ij`` estimated) and, where the data set has truth, the
+*oracle* (no flexure states, the gyro samples compensated with the true ``beta``). In each
+free-inertial window (every aiding stream withheld) the report gives, per navigation axis:
+
+- the attitude drift rate of each filter: the change of its attitude error (truth minus
+  estimate, north, east, down) over the window divided by the window's length;
+- the flexure part of it, from the sensed regressors. Over a navigation interval the
+  flexure error of gyro ``j`` is ``sum_i beta_ij Phi_i`` with ``Phi_i = integral of
+  f_i w_i dt`` (``docs/physics.md``, eqs. 25-26); a filter that compensates with
+  ``beta_hat`` leaves ``(beta_true - beta_hat) Phi``, which turns its attitude error at
+  ``-C_nb (beta_true - beta_hat) Phi`` per interval. Averaged over the window this is
+  linear in the coefficients, ``J (beta_true - beta_hat)`` with ``J`` (3, 6) the window's
+  *drift regressor* (:func:`drift_regressor`); ``J beta_true`` is what flexure does with
+  no correction at all;
+- the residual the estimator predicts from its own beta covariance at the start of the
+  window, ``J P_beta J^T`` (3, 3): the spread of ``J (beta_true - beta_hat)`` over
+  realisations, when the filter is consistent.
+
+All functions work in SI units (drift rates in rad/s); the report converts to deg/hr.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexobs.datasets import scenario as sc
+from flexobs.datasets.data import SensorModel
+from flexobs.datasets.h5io import open_dataset
+from flexobs.errors import DataError
+from flexobs.estimators.alignment import initial_state
+from flexobs.estimators.compensation import SensorEstimates
+from flexobs.estimators.config import EskfConfig, load_config, resolve_model
+from flexobs.estimators.problem import DataSource, nav_timing, prepare
+from flexobs.experiments.estimate import Estimate, estimate
+from flexobs.models import units
+from flexobs.models.flexure import BETA_NAMES
+from flexobs.models.rotations import quat_to_dcm
+
+FloatArray = NDArray[np.float64]
+
+RUNS: Final = ("plain", "flexure", "oracle")
+"""The filters compared: no flexure states, the six beta estimated, the true beta fixed."""
+
+_ROWS: Final = np.array([int("xyz".index(n[5])) for n in BETA_NAMES])
+_COLS: Final = np.array([int("xyz".index(n[6])) for n in BETA_NAMES])
+"""``beta_ij``: acceleration axis ``i`` (row of ``B``), sensing axis ``j`` (column)."""
+
+GAP_FACTOR: Final = 3.0
+"""A GNSS gap longer than this many nominal intervals is taken as an outage."""
+
+
+# --- the physics, no I/O ------------------------------------------------------------------
+
+
+def gyro_regressor(phi: FloatArray) -> FloatArray:
+    """The gyro error of each interval per unit of each coefficient, body axes.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (K, 3)
+        Flexure regressors ``Phi_i = integral of f_i w_i dt`` of ``K`` intervals,
+        (m/s^2) rad.
+
+    Returns
+    -------
+    ndarray, shape (K, 3, 6)
+        ``R[k, j, c] = Phi_k[i]`` for coefficient ``c = beta_ij`` (``BETA_NAMES`` order),
+        zero elsewhere: the angle error of gyro ``j`` over interval ``k`` is
+        ``R[k] @ beta`` (rad, ``beta`` in rad/(m/s^2)).
+    """
+    phi = np.asarray(phi, dtype=float).reshape(-1, 3)
+    R = np.zeros((phi.shape[0], 3, len(BETA_NAMES)))
+    R[:, _COLS, np.arange(len(BETA_NAMES))] = phi[:, _ROWS]
+    return R
+
+
+def drift_regressor(phi: FloatArray, C_nb: FloatArray, duration: float) -> FloatArray:
+    """The attitude-error rate of a window per unit of each coefficient error, (3, 6).
+
+    Parameters
+    ----------
+    phi : ndarray, shape (K, 3)
+        The flexure regressors of the window's navigation intervals, (m/s^2) rad.
+    C_nb : ndarray, shape (K, 3, 3)
+        Body-to-navigation rotation at the start of each interval.
+    duration : float
+        The window's length, s.
+
+    Returns
+    -------
+    ndarray, shape (3, 6)
+        ``J`` with the window's mean attitude-error rate (truth minus estimate, north,
+        east, down, rad/s) from a coefficient error ``d = beta_true - beta_hat``
+        (rad/(m/s^2)) equal to ``J @ d``: ``J = -(1/T) sum_k C_nb,k R_k``.
+    """
+    if duration <= 0.0:
+        raise ValueError("a window needs a positive duration")
+    R = gyro_regressor(phi)
+    return np.asarray(-np.einsum("kij,kjc->ic", C_nb, R) / duration, dtype=np.float64)
+
+
+def predicted_covariance(J: FloatArray, P_beta: FloatArray) -> FloatArray:
+    """Covariance of the residual flexure drift rate, ``J P_beta J^T`` (3, 3), rad^2/s^2."""
+    S = J @ np.asarray(P_beta, dtype=float) @ J.T
+    return np.asarray(0.5 * (S + S.T), dtype=np.float64)
+
+
+# --- one data set --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WindowDrift:
+    """What each filter's attitude did over one free-inertial window (SI).
+
+    Attributes
+    ----------
+    start, end : float
+        The window, s.
+    rate : dict of ndarray (3,)
+        Per filter: attitude-error drift rate, north, east, down, rad/s.
+    beta_hat : dict of ndarray (6,)
+        Per filter: the beta it compensated with in the window, rad/(m/s^2) (zero for
+        the plain filter, the truth for the oracle).
+    flexure : dict of ndarray (3,)
+        Per filter: the flexure part of its drift rate, ``J (beta_true - beta_hat)``,
+        rad/s (only where the data set has the true beta).
+    uncorrected : ndarray (3,) or None
+        ``J beta_true``: the flexure drift rate with no correction, rad/s.
+    predicted : dict of ndarray (3, 3)
+        Per filter that estimates beta: ``J P_beta J^T`` at the window's start, rad^2/s^2.
+    regressor : ndarray (3, 6)
+        ``J`` (:func:`drift_regressor`).
+    """
+
+    start: float
+    end: float
+    rate: dict[str, FloatArray]
+    beta_hat: dict[str, FloatArray]
+    flexure: dict[str, FloatArray]
+    uncorrected: FloatArray | None
+    predicted: dict[str, FloatArray]
+    regressor: FloatArray
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+
+@dataclass
+class DriftStudy:
+    """The drift analysis of one data set (:func:`analyse_drift`)."""
+
+    data: Path
+    windows: list[WindowDrift]
+    runs: dict[str, Estimate]
+    beta_true: FloatArray | None
+    """True beta (6,) in rad/(m/s^2), ``BETA_NAMES`` order, or None."""
+    window_source: str
+    """Where the windows came from: ``given``, ``scenario`` or ``gnss gaps``."""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def true_beta(truth_parameters: Mapping[str, Any]) -> FloatArray | None:
+    """The data set's true beta (6,) in rad/(m/s^2), or None when it does not state it."""
+    keys = [f"flexure_{n}" for n in BETA_NAMES]
+    if not any(k in truth_parameters for k in keys):
+        return None
+    return np.array([float(truth_parameters.get(k, 0.0)) for k in keys])
+
+
+def dataset_windows(src: DataSource) -> tuple[list[tuple[float, float]], str]:
+    """The data set's free-inertial windows: its scenario's GNSS outages, else GNSS gaps.
+
+    A simulated data set keeps its scenario, whose ``gnss.outages_s`` are the windows;
+    otherwise every gap of the GNSS stream longer than :data:`GAP_FACTOR` times its median
+    interval is one, from the last fix before to the first after.
+    """
+    info = src.info
+    if info.scenario_text:
+        try:
+            scn = sc.parse(info.scenario_text, info.scenario_name or "scenario")
+        except (DataError, ValueError):
+            scn = None
+        if scn is not None and scn.gnss is not None and scn.gnss.outages_s:
+            return [(float(a), float(b)) for a, b in scn.gnss.outages_s], "scenario"
+    g = src.gnss
+    if g is None or g.t.size < 3:
+        return [], "gnss gaps"
+    dt = np.diff(g.t)
+    step = float(np.median(dt))
+    idx = np.flatnonzero(dt > GAP_FACTOR * step)
+    return [(float(g.t[i]), float(g.t[i + 1])) for i in idx], "gnss gaps"
+
+
+def parse_windows(text: str) -> list[tuple[float, float]]:
+    """``START:END,START:END`` (s) as windows; ValueError naming the bad one."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            a_text, b_text = part.split(":")
+            a, b = float(a_text), float(b_text)
+        except ValueError:
+            raise ValueError(f"window {part!r} is not START:END in seconds") from None
+        if not (math.isfinite(a) and math.isfinite(b)) or a < 0.0 or b <= a:
+            raise ValueError(f"window {part!r} must have 0 <= START < END")
+        out.append((a, b))
+    if not out:
+        raise ValueError("no window given")
+    return out
+
+
+def _with(config: EskfConfig, states: list[str], outages: list[tuple[float, float]]) -> EskfConfig:
+    data = config.model_dump(mode="python")
+    data["filter"]["states"] = list(states)
+    known = [tuple(w) for w in data["aiding"]["outages_s"]]
+    data["aiding"]["outages_s"] = sorted({*known, *outages})
+    return EskfConfig.model_validate(data)
+
+
+def run_states(config: EskfConfig, stated: SensorModel) -> tuple[list[str], list[str]]:
+    """The state blocks of the flexure filter and of the plain filter (and oracle).
+
+    The configured ``filter.states`` (or the grade's default,
+    :func:`flexobs.estimators.config.default_states`) with ``beta`` for the flexure filter
+    and without it for the other two, so that the three differ only in how they treat
+    flexure.
+    """
+    states = config.filter.states
+    if states is None:
+        states = resolve_model(config, stated).layout.optional
+    plain = [s for s in states if s != "beta"]
+    return ["beta", *plain], plain
+
+
+def _regressors(src: DataSource, config: EskfConfig) -> tuple[FloatArray, FloatArray]:
+    """End times (K,) and flexure regressors (K, 3) of every navigation interval.
+
+    From the front end's kHz stage (:class:`~flexobs.estimators.problem.KhzStage`) with
+    the samples uncompensated: the regressors are products of the sensed increments, and
+    the sensor errors change them only at second order.
+    """
+    problem = prepare(src, config)
+    t = problem.nav_times()
+    phi = np.concatenate([iv.regressor for iv in problem.intervals(SensorEstimates())])
+    return t, phi
+
+
+def _at(t: FloatArray, x: FloatArray, time: float) -> FloatArray:
+    """``x`` at the last ``t <= time`` (the first if none)."""
+    k = max(int(np.searchsorted(t, time, side="right")) - 1, 0)
+    return np.asarray(x[k], dtype=np.float64)
+
+
+def _beta_columns(est: Estimate) -> list[int] | None:
+    names = list(est.file.state_names)
+    if not all(n in names for n in BETA_NAMES):
+        return None
+    first = est.result.layout.sensors.start
+    return [names.index(n) - first for n in BETA_NAMES]
+
+
+def run_beta(est: Estimate, time: float) -> tuple[FloatArray, FloatArray] | None:
+    """A run's beta estimate (6,) and covariance (6, 6) in force at ``time``, SI, or None.
+
+    A filter's estimate at its last epoch at or before ``time`` (in a free-inertial window
+    it does not change); a smoother's (one estimate for the whole run) at its last keyframe.
+    """
+    cols = _beta_columns(est)
+    if cols is None:
+        return None
+    f = est.file
+    cov = f.covariance.get("filtered") or f.covariance.get("smoothed") or {}
+    if "beta" not in cov:
+        return None
+    if est.result.method == "eskf":
+        beta = _at(f.epochs["t"], f.epochs["params"][:, cols], time)
+        P = _at(cov["t"], cov["beta"], time)
+    else:
+        beta = np.asarray(f.epochs["params"][-1, cols], dtype=np.float64)
+        P = np.asarray(cov["beta"][-1], dtype=np.float64)
+    return beta, P
+
+
+def attitude_rate(est: Estimate, start: float, end: float) -> FloatArray | None:
+    """Change of a run's attitude error (N, E, D) over a window per second, rad/s."""
+    e = est.file.errors.get("nav")
+    if e is None or e["t"].size < 2 or start < e["t"][0] or end > e["t"][-1]:
+        return None
+    i, j = np.searchsorted(e["t"], [start, end])
+    j = min(int(j), e["t"].size - 1)
+    dt = float(e["t"][j] - e["t"][int(i)])
+    if dt <= 0.0:
+        return None
+    return np.asarray((e["attitude"][j] - e["attitude"][int(i)]) / dt, dtype=np.float64)
+
+
+def window_drift(
+    start: float,
+    end: float,
+    runs: Mapping[str, Estimate],
+    t_nav: FloatArray,
+    phi: FloatArray,
+    beta: FloatArray | None,
+) -> WindowDrift:
+    """The drift of every run over one window (:class:`WindowDrift`).
+
+    ``t_nav`` (K,) are the end times of the navigation intervals, ``phi`` (K, 3) their
+    regressors; the rotation of each interval is the first run's navigation solution
+    (its error, arcsec, is far below what matters here).
+    """
+    T = t_nav[1] - t_nav[0] if t_nav.size > 1 else 0.0
+    sel = (t_nav > start) & (t_nav <= end)
+    ref = next(iter(runs.values()))
+    nav_t, q = ref.result.nav_t, ref.result.nav_q
+    k = np.clip(np.searchsorted(nav_t, t_nav[sel] - T, side="left"), 0, nav_t.size - 1)
+    J = drift_regressor(phi[sel], quat_to_dcm(q[k]), float(np.count_nonzero(sel) * T) or 1.0)
+    rate, beta_hat, flexure, predicted = {}, {}, {}, {}
+    for name, est in runs.items():
+        r = attitude_rate(est, start, end)
+        if r is not None:
+            rate[name] = r
+        got = run_beta(est, start)
+        if got is not None:
+            beta_hat[name] = got[0]
+            predicted[name] = predicted_covariance(J, got[1])
+        elif name == "oracle" and beta is not None:
+            beta_hat[name] = beta
+        else:
+            beta_hat[name] = np.zeros(len(BETA_NAMES))
+        if beta is not None:
+            flexure[name] = J @ (beta - beta_hat[name])
+    return WindowDrift(
+        start,
+        end,
+        rate,
+        beta_hat,
+        flexure,
+        None if beta is None else J @ beta,
+        predicted,
+        J,
+    )
+
+
+def analyse_drift(
+    data: str | os.PathLike[str],
+    config: EskfConfig | None = None,
+    *,
+    outages: Sequence[tuple[float, float]] | None = None,
+    runs: Sequence[str] = RUNS,
+    smooth: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> DriftStudy:
+    """Run the filters on a data set and measure their drift in its free-inertial windows.
+
+    Parameters
+    ----------
+    data : path
+        A flexobs data set.
+    config : EskfConfig, optional
+        The configuration every run starts from (the defaults when None); each run sets
+        its own ``filter.states`` and withholds every aiding stream in the windows.
+    outages : sequence of (start, end), optional
+        The windows, s; default: the data set's (:func:`dataset_windows`).
+    runs : sequence of str
+        Which of :data:`RUNS` to run (the oracle needs the data set's true beta).
+    smooth : bool
+        Also RTS-smooth each filter (the drift is the filter's, which is causal).
+    log : callable, optional
+        Called with one line before each run.
+
+    Returns
+    -------
+    DriftStudy
+
+    Raises
+    ------
+    DataError
+        A data set that cannot be read, no window in the data set's span, an unknown
+        run, or an oracle on a data set without truth.
+    """
+    path = Path(os.fspath(data))
+    base = config if config is not None else load_config(None)
+    unknown = [r for r in runs if r not in RUNS]
+    if unknown:
+        raise DataError(f"unknown run {unknown[0]!r}; expected some of {', '.join(RUNS)}")
+    with open_dataset(path) as src:
+        info = src.info
+        beta = true_beta(info.truth_parameters)
+        if outages is None:
+            windows, source = dataset_windows(src)
+        else:
+            windows, source = [(float(a), float(b)) for a, b in outages], "given"
+        windows = sorted(set(windows))
+        if not windows:
+            raise DataError(
+                "no free-inertial window: the data set has no GNSS outage; give --outages",
+                file=path,
+            )
+        if "oracle" in runs and beta is None:
+            raise DataError(
+                "states no true beta, so there is no oracle; leave it out",
+                file=path,
+                field="/truth_parameters",
+            )
+        t_nav, phi = _regressors(src, _with(base, [], windows))
+        h = 1.0 / info.imu_rate_hz
+        oracle_initial = None
+        if "oracle" in runs:
+            assert beta is not None
+            cfg = _with(base, [], windows)
+            nav_timing(info, cfg)  # the rates fit
+            init = initial_state(src, cfg, h)
+            B = np.zeros((3, 3))
+            B[_ROWS, _COLS] = beta
+            oracle_initial = dataclasses.replace(init, sensors=SensorEstimates(beta=B))
+    span = (float(t_nav[0]), float(t_nav[-1])) if t_nav.size else (0.0, 0.0)
+    inside = [(a, b) for a, b in windows if a >= span[0] - 1e-9 and b <= span[1] + 1e-9]
+    if not inside:
+        raise DataError(
+            f"no window inside the navigated span {span[0]:.1f}-{span[1]:.1f} s", file=path
+        )
+    flexure_states, plain_states = run_states(base, info.sensor_model)
+    estimates: dict[str, Estimate] = {}
+    for name in runs:
+        if log is not None:
+            log(f"drift: running the {name} filter")
+        states = flexure_states if name == "flexure" else plain_states
+        cfg = _with(base, states, inside)
+        estimates[name] = estimate(
+            path, cfg, smooth=smooth, initial=oracle_initial if name == "oracle" else None
+        )
+    out = [window_drift(a, b, estimates, t_nav, phi, beta) for a, b in inside]
+    return DriftStudy(path, out, estimates, beta, source)
+
+
+# --- tables ----------------------------------------------------------------------------------
+
+AXES: Final = ("N", "E", "D")
+
+
+def drift_rows(study: DriftStudy) -> list[dict[str, Any]]:
+    """One row per window, run and navigation axis; drift rates in deg/hr.
+
+    Columns: ``window`` (index), ``start_s``, ``end_s``, ``run``, ``axis`` (N, E, D),
+    ``drift_deg_per_hr`` (the run's attitude-error rate), ``flexure_deg_per_hr``
+    (``J (beta_true - beta_hat)``), ``uncorrected_deg_per_hr`` (``J beta_true``),
+    ``predicted_sigma_deg_per_hr`` (``sqrt diag J P_beta J^T``; NaN for a run without
+    beta states).
+    """
+    rows = []
+    nan = float("nan")
+    for w_index, w in enumerate(study.windows):
+        for run in study.runs:
+            for k, axis in enumerate(AXES):
+                rate = w.rate.get(run)
+                flex = w.flexure.get(run)
+                P = w.predicted.get(run)
+                rows.append(
+                    {
+                        "window": w_index,
+                        "start_s": w.start,
+                        "end_s": w.end,
+                        "run": run,
+                        "axis": axis,
+                        "drift_deg_per_hr": nan if rate is None else rate[k] / units.DEG_PER_HR,
+                        "flexure_deg_per_hr": nan if flex is None else flex[k] / units.DEG_PER_HR,
+                        "uncorrected_deg_per_hr": nan
+                        if w.uncorrected is None
+                        else w.uncorrected[k] / units.DEG_PER_HR,
+                        "predicted_sigma_deg_per_hr": nan
+                        if P is None
+                        else math.sqrt(max(P[k, k], 0.0)) / units.DEG_PER_HR,
+                    }
+                )
+    return rows
+
+
+def _vec(x: FloatArray | None) -> list[float] | None:
+    return None if x is None else [float(v) / units.DEG_PER_HR for v in x]
+
+
+def drift_json(study: DriftStudy) -> dict[str, Any]:
+    """The study as one JSON-ready object (``flexobs drift --json``), rates in deg/hr."""
+    return {
+        "data": str(study.data),
+        "windows_from": study.window_source,
+        "runs": list(study.runs),
+        "status": {n: e.result.status for n, e in study.runs.items()},
+        "beta_true_arcsec_per_g": None
+        if study.beta_true is None
+        else dict(zip(BETA_NAMES, (study.beta_true / units.ARCSEC_PER_G).tolist(), strict=True)),
+        "windows": [
+            {
+                "start_s": w.start,
+                "end_s": w.end,
+                "unit": "deg/hr",
+                "axes": list(AXES),
+                "drift": {n: _vec(v) for n, v in w.rate.items()},
+                "flexure": {n: _vec(v) for n, v in w.flexure.items()},
+                "uncorrected": _vec(w.uncorrected),
+                "predicted_sigma": {
+                    n: _vec(np.sqrt(np.maximum(np.diag(P), 0.0))) for n, P in w.predicted.items()
+                },
+                "beta_hat_arcsec_per_g": {
+                    n: dict(zip(BETA_NAMES, (b / units.ARCSEC_PER_G).tolist(), strict=True))
+                    for n, b in w.beta_hat.items()
+                },
+            }
+            for w in study.windows
+        ],
+    }
+
+
+def drift_text(study: DriftStudy) -> str:
+    """The study as plain text for the terminal."""
+    lines = [
+        f"{study.data}: attitude drift in {len(study.windows)} free-inertial window(s) "
+        f"(from {study.window_source}), deg/hr, north/east/down"
+    ]
+
+    def fmt(v: FloatArray | None) -> str:
+        if v is None:
+            return "-"
+        return " ".join(f"{x / units.DEG_PER_HR:+9.5f}" for x in v)
+
+    for w in study.windows:
+        lines.append(f"window {w.start:.1f}-{w.end:.1f} s ({w.duration:.0f} s)")
+        lines.append(f"  {'':24s} {'N':>9s} {'E':>9s} {'D':>9s}")
+        if w.uncorrected is not None:
+            lines.append(f"  {'flexure, uncorrected':24s} {fmt(w.uncorrected)}")
+        for n in study.runs:
+            lines.append(f"  {n + ' drift':24s} {fmt(w.rate.get(n))}")
+            if n in w.flexure and n != "oracle":
+                lines.append(f"  {n + ' flexure left':24s} {fmt(w.flexure[n])}")
+            if n in w.predicted:
+                sig = np.sqrt(np.maximum(np.diag(w.predicted[n]), 0.0))
+                lines.append(f"  {n + ' predicted sigma':24s} {fmt(sig)}")
+    return "\n".join(lines)
+
+
+# --- many seeds: does the predicted residual match the observed spread? ---------------------
+
+CONSISTENCY_LEVEL: Final = 0.99
+"""Two-sided probability of each band of :func:`residual_consistency`."""
+
+
+@dataclass(frozen=True)
+class DriftJob:
+    """One seed of :func:`drift_montecarlo` (small and picklable: what a worker needs)."""
+
+    key: str
+    run: int
+    seed: int
+    scenario_text: str
+    scenario_source: str
+    outages: tuple[tuple[float, float], ...] | None
+    duration_s: float | None
+    beta_sigma_arcsec_per_g: float
+    overrides: dict[str, Any]
+
+
+def drift_run(job: DriftJob) -> dict[str, Any]:
+    """Simulate one seed with beta drawn from the prior, run the flexure filter, measure.
+
+    The true beta of the run is drawn from ``N(0, sigma^2)`` per coefficient (the
+    filter's prior, so that its covariance states the spread of its error over runs);
+    its seed and the data set's seed come from the campaign seed (``SeedSequence``,
+    :func:`flexobs.experiments.montecarlo.run.run_sequence`). Returns the engine's record:
+    per window the residual flexure drift rate ``J (beta_true - beta_hat)`` (rad/s) and
+    its predicted covariance ``J P_beta J^T`` (rad^2/s^2). Failures are recorded, not
+    raised.
+    """
+    import tempfile
+
+    from flexobs.datasets import simulate as sm
+    from flexobs.experiments.montecarlo.run import draw_values, one_line, simulation_seed
+    from flexobs.experiments.montecarlo.spec import Draw
+
+    record: dict[str, Any] = {"status": "ok", "reason": "", "windows": []}
+    try:
+        record["seed"] = sim_seed = simulation_seed(job.seed, 0, job.run)
+        draw = Draw(
+            keys=["imu.flexure_arcsec_per_g"],
+            distribution="normal",
+            sigma=job.beta_sigma_arcsec_per_g,
+        )
+        drawn = draw_values(job.seed, 0, job.run, (draw,))
+        record["drawn"] = drawn
+        scn = sc.parse(job.scenario_text, job.scenario_source, drawn)
+        sim = sm.prepare(scn, job.scenario_text, seed=sim_seed, duration=job.duration_s)
+        config = load_config(None, job.overrides)
+        with tempfile.TemporaryDirectory(prefix="flexobs-drift-") as tmp:
+            data = Path(tmp) / f"{job.key}.h5"
+            sm.run(sim, data)
+            study = analyse_drift(data, config, outages=job.outages, runs=("flexure",))
+    except Exception as exc:  # a seed that fails is recorded with its reason
+        record.update(status="failed", reason=one_line(exc))
+        return record
+    est = study.runs["flexure"]
+    if est.result.status != "ok":
+        record.update(status="failed", reason=f"flexure filter: {est.result.reason}")
+    for w in study.windows:
+        record["windows"].append(
+            {
+                "start_s": w.start,
+                "end_s": w.end,
+                "residual": w.flexure["flexure"].tolist(),
+                "predicted": w.predicted["flexure"].tolist(),
+            }
+        )
+    return record
+
+
+@dataclass
+class DriftCampaign:
+    """The seeds of :func:`drift_montecarlo` and their consistency summary."""
+
+    folder: Path
+    records: dict[str, dict[str, Any]]
+    consistency: list[dict[str, Any]]
+
+
+def drift_montecarlo(
+    scenario: str,
+    folder: str | os.PathLike[str],
+    *,
+    runs: int,
+    seed: int,
+    outages: Sequence[tuple[float, float]] | None = None,
+    duration: float | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+) -> DriftCampaign:
+    """Residual drift over many seeds on the Monte Carlo engine, and its consistency.
+
+    Parameters
+    ----------
+    scenario : str
+        Built-in scenario name or TOML file.
+    folder : path
+        Where the engine commits each seed (``runs/KEY.json``, ``manifest.json``).
+    runs : int
+        Number of seeds.
+    seed : int
+        Campaign seed; every run's streams derive from it.
+    outages : sequence of (start, end), optional
+        The free-inertial windows, s (default: the scenario's GNSS outages).
+    duration : float, optional
+        Simulate only the first ``duration`` s.
+    overrides : mapping, optional
+        Filter configuration keys (``--set``); ``noise.beta_arcsec_per_g`` is also the
+        sigma the true beta is drawn with.
+    workers : int, optional
+        Local worker processes (default: one per core).
+
+    Returns
+    -------
+    DriftCampaign
+        With :func:`residual_consistency` of the finished seeds.
+    """
+    import hashlib
+    import json
+
+    from flexobs.experiments.montecarlo.engine import Cluster, Store, Task, execute
+
+    if runs < 2:
+        raise DataError("a drift campaign needs at least 2 runs", field="runs")
+    _, text = sc.load(scenario)
+    config = load_config(None, dict(overrides or {}))
+    sigma = config.noise.beta_arcsec_per_g
+    windows = None if outages is None else tuple((float(a), float(b)) for a, b in outages)
+    over = dict(overrides or {})
+    spec = {
+        "scenario": text,
+        "seed": seed,
+        "outages": windows,
+        "duration_s": duration,
+        "overrides": over,
+    }
+    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+    store = Store(Path(folder), "flexobs-drift-campaign", digest)
+    store.check(resume=True)
+    tasks = [
+        Task(
+            f"run{k:04d}",
+            DriftJob(f"run{k:04d}", k, seed, text, scenario, windows, duration, sigma, over),
+            {"run": k},
+        )
+        for k in range(runs)
+    ]
+    done = execute(tasks, drift_run, store, Cluster(workers=workers), progress=progress)
+    return DriftCampaign(Path(folder), done.records, residual_consistency(done.records))
+
+
+def residual_consistency(
+    records: Mapping[str, Mapping[str, Any]], level: float = CONSISTENCY_LEVEL
+) -> list[dict[str, Any]]:
+    """Observed spread of the residual flexure drift against the predicted, per window.
+
+    For ``N`` runs of a consistent filter with beta drawn from its prior, the residual
+    ``r = J (beta_true - beta_hat)`` of a window is normal with covariance ``S = J P_beta
+    J^T``. Per axis, the mean of ``r_k^2 / S_kk`` over the runs (the observed variance
+    over the predicted) is ``chi2(N) / N``; the mean of ``r^T S^+ r`` is ``chi2(N d) / N``
+    with ``d`` the rank of ``S``. Each lies in its two-sided ``level`` band
+    (:func:`flexobs.experiments.montecarlo.stats.band`) unless the prediction is wrong.
+
+    Returns
+    -------
+    list of dict
+        Per window: ``start_s``, ``end_s``, ``runs``, ``ratio`` (3,) per axis with
+        ``ratio_band``, ``mahalanobis`` with ``dof`` and ``mahalanobis_band``, and
+        ``observed_sigma`` / ``predicted_sigma`` (3,) in deg/hr (RMS over the runs).
+    """
+    from flexobs.experiments.montecarlo.stats import band
+
+    by_window: dict[tuple[float, float], list[tuple[FloatArray, FloatArray]]] = {}
+    for rec in records.values():
+        if rec.get("status") != "ok":
+            continue
+        for w in rec.get("windows", []):
+            key = (float(w["start_s"]), float(w["end_s"]))
+            by_window.setdefault(key, []).append(
+                (np.asarray(w["residual"], dtype=float), np.asarray(w["predicted"], dtype=float))
+            )
+    out = []
+    for (a, b), items in sorted(by_window.items()):
+        n = len(items)
+        r = np.array([x for x, _ in items])
+        S = np.array([p for _, p in items])
+        var = np.diagonal(S, axis1=1, axis2=2)
+        ratio = np.mean(r**2 / var, axis=0)
+        ranks, maha = [], []
+        for x, P in items:
+            w_, V = np.linalg.eigh(P)
+            keep = w_ > 1e-9 * max(float(w_[-1]), 1e-300)
+            y = V[:, keep].T @ x
+            maha.append(float(np.sum(y**2 / w_[keep])))
+            ranks.append(int(np.count_nonzero(keep)))
+        dof = round(float(np.mean(ranks)))
+        out.append(
+            {
+                "start_s": a,
+                "end_s": b,
+                "runs": n,
+                "ratio": ratio.tolist(),
+                "ratio_band": list(band(n, 1, level)),
+                "mahalanobis": float(np.mean(maha)),
+                "dof": dof,
+                "mahalanobis_band": list(band(n, dof, level)),
+                "observed_sigma": (np.sqrt(np.mean(r**2, axis=0)) / units.DEG_PER_HR).tolist(),
+                "predicted_sigma": (np.sqrt(np.mean(var, axis=0)) / units.DEG_PER_HR).tolist(),
+            }
+        )
+    return out
