@@ -44,6 +44,7 @@ __all__ = [
     "Result",
     "batch",
     "configuration",
+    "drift",
     "estimate",
     "load",
     "methods",
@@ -769,3 +770,63 @@ def batch(
             progress=progress,
         )
     return _table(pd.read_csv(Path(folder) / "batch.csv"))
+
+
+# --- residual attitude drift -------------------------------------------------------------
+
+
+def drift(
+    data: Dataset | str | os.PathLike[str],
+    *,
+    outages: list[tuple[float, float]] | None = None,
+    config: str | os.PathLike[str] | Mapping[str, Any] | EskfConfig | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    folder: str | os.PathLike[str] | None = None,
+) -> pd.DataFrame:
+    """The residual attitude drift after flexure correction, as ``flexobs drift`` reports it.
+
+    Runs the plain filter (no flexure states), the flexure filter and, where the data set
+    has truth, the oracle (true beta fixed), and measures each free-inertial window
+    (``docs/drift.md``).
+
+    Parameters
+    ----------
+    data : Dataset or path
+        A data set (simulated or imported).
+    outages : list of (start, end), optional
+        The free-inertial windows, s; default: the data set's GNSS outages.
+    config, overrides
+        The filter configuration every run starts from, as :func:`estimate` takes it.
+    folder : path, optional
+        Also write ``drift.json``, ``drift.png`` and the three result files there.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per window, filter and navigation axis (N, E, D): ``window``,
+        ``start_s``, ``end_s``, ``run`` (plain, flexure, oracle), ``axis``,
+        ``drift_deg_per_hr`` (its attitude-error rate), ``flexure_deg_per_hr``
+        (``(beta_true - beta_hat) Phi``), ``uncorrected_deg_per_hr`` (``beta_true Phi``)
+        and ``predicted_sigma_deg_per_hr`` (``sqrt diag Phi P_beta Phi^T``, NaN for a
+        filter without beta states).
+
+    Raises
+    ------
+    FlexobsError
+        A data set that cannot be read, a bad configuration, or no window.
+    """
+    import pandas as pd
+
+    from flexobs.experiments.drift import RUNS, analyse_drift, drift_rows, true_beta
+
+    cfg = configuration(config, overrides)
+    path = _data_path(data)
+    with open_dataset(path) as src:
+        has_truth = true_beta(src.info.truth_parameters) is not None
+    runs = RUNS if has_truth else tuple(r for r in RUNS if r != "oracle")
+    study = analyse_drift(path, cfg, outages=outages, runs=runs)
+    if folder is not None:
+        from flexobs.experiments.reports.drift import write_drift_outputs
+
+        write_drift_outputs(study, Path(folder))
+    return pd.DataFrame(drift_rows(study))

@@ -139,6 +139,9 @@ class WindowDrift:
         rad/s (only where the data set has the true beta).
     uncorrected : ndarray (3,) or None
         ``J beta_true``: the flexure drift rate with no correction, rad/s.
+    bias : dict of ndarray (3,)
+        Per filter: the part of its drift rate from its gyro-bias error, ``-mean(C_nb)
+        (b_true - b_hat)``, rad/s (where the data set states the true turn-on bias).
     predicted : dict of ndarray (3, 3)
         Per filter that estimates beta: ``J P_beta J^T`` at the window's start, rad^2/s^2.
     regressor : ndarray (3, 6)
@@ -153,6 +156,7 @@ class WindowDrift:
     uncorrected: FloatArray | None
     predicted: dict[str, FloatArray]
     regressor: FloatArray
+    bias: dict[str, FloatArray] = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
@@ -179,6 +183,15 @@ def true_beta(truth_parameters: Mapping[str, Any]) -> FloatArray | None:
     if not any(k in truth_parameters for k in keys):
         return None
     return np.array([float(truth_parameters.get(k, 0.0)) for k in keys])
+
+
+def true_gyro_bias(truth_parameters: Mapping[str, Any]) -> FloatArray | None:
+    """The data set's true turn-on gyro bias (3,) in rad/s, or None."""
+    b = truth_parameters.get("gyro_bias")
+    if b is None:
+        return None
+    a = np.asarray(b, dtype=float).reshape(-1)
+    return a if a.shape == (3,) else None
 
 
 def dataset_windows(src: DataSource) -> tuple[list[tuple[float, float]], str]:
@@ -275,6 +288,17 @@ def _beta_columns(est: Estimate) -> list[int] | None:
     return [names.index(n) - first for n in BETA_NAMES]
 
 
+def run_gyro_bias(est: Estimate, time: float) -> FloatArray | None:
+    """A filter's turn-on gyro-bias estimate (3,) in force at ``time``, rad/s, or None."""
+    names = list(est.file.state_names)
+    keys = [f"gyro_bias_{a}" for a in "xyz"]
+    if est.result.method != "eskf" or not all(k in names for k in keys):
+        return None
+    first = est.result.layout.sensors.start
+    cols = [names.index(k) - first for k in keys]
+    return _at(est.file.epochs["t"], est.file.epochs["params"][:, cols], time)
+
+
 def run_beta(est: Estimate, time: float) -> tuple[FloatArray, FloatArray] | None:
     """A run's beta estimate (6,) and covariance (6, 6) in force at ``time``, SI, or None.
 
@@ -317,6 +341,7 @@ def window_drift(
     t_nav: FloatArray,
     phi: FloatArray,
     beta: FloatArray | None,
+    gyro_bias: FloatArray | None = None,
 ) -> WindowDrift:
     """The drift of every run over one window (:class:`WindowDrift`).
 
@@ -329,8 +354,10 @@ def window_drift(
     ref = next(iter(runs.values()))
     nav_t, q = ref.result.nav_t, ref.result.nav_q
     k = np.clip(np.searchsorted(nav_t, t_nav[sel] - T, side="left"), 0, nav_t.size - 1)
-    J = drift_regressor(phi[sel], quat_to_dcm(q[k]), float(np.count_nonzero(sel) * T) or 1.0)
-    rate, beta_hat, flexure, predicted = {}, {}, {}, {}
+    C = quat_to_dcm(q[k])
+    J = drift_regressor(phi[sel], C, float(np.count_nonzero(sel) * T) or 1.0)
+    C_mean = C.mean(axis=0) if C.shape[0] else np.eye(3)
+    rate, beta_hat, flexure, predicted, bias = {}, {}, {}, {}, {}
     for name, est in runs.items():
         r = attitude_rate(est, start, end)
         if r is not None:
@@ -345,6 +372,9 @@ def window_drift(
             beta_hat[name] = np.zeros(len(BETA_NAMES))
         if beta is not None:
             flexure[name] = J @ (beta - beta_hat[name])
+        b_hat = run_gyro_bias(est, start)
+        if gyro_bias is not None and b_hat is not None:
+            bias[name] = -C_mean @ (gyro_bias - b_hat)
     return WindowDrift(
         start,
         end,
@@ -354,6 +384,7 @@ def window_drift(
         None if beta is None else J @ beta,
         predicted,
         J,
+        bias,
     )
 
 
@@ -402,6 +433,7 @@ def analyse_drift(
     with open_dataset(path) as src:
         info = src.info
         beta = true_beta(info.truth_parameters)
+        b_true = true_gyro_bias(info.truth_parameters)
         if outages is None:
             windows, source = dataset_windows(src)
         else:
@@ -445,7 +477,7 @@ def analyse_drift(
         estimates[name] = estimate(
             path, cfg, smooth=smooth, initial=oracle_initial if name == "oracle" else None
         )
-    out = [window_drift(a, b, estimates, t_nav, phi, beta) for a, b in inside]
+    out = [window_drift(a, b, estimates, t_nav, phi, beta, b_true) for a, b in inside]
     return DriftStudy(path, out, estimates, beta, source)
 
 
@@ -514,6 +546,7 @@ def drift_json(study: DriftStudy) -> dict[str, Any]:
                 "drift": {n: _vec(v) for n, v in w.rate.items()},
                 "flexure": {n: _vec(v) for n, v in w.flexure.items()},
                 "uncorrected": _vec(w.uncorrected),
+                "gyro_bias": {n: _vec(v) for n, v in w.bias.items()},
                 "predicted_sigma": {
                     n: _vec(np.sqrt(np.maximum(np.diag(P), 0.0))) for n, P in w.predicted.items()
                 },
@@ -548,6 +581,8 @@ def drift_text(study: DriftStudy) -> str:
             lines.append(f"  {n + ' drift':24s} {fmt(w.rate.get(n))}")
             if n in w.flexure and n != "oracle":
                 lines.append(f"  {n + ' flexure left':24s} {fmt(w.flexure[n])}")
+            if n in w.bias:
+                lines.append(f"  {n + ' gyro-bias part':24s} {fmt(w.bias[n])}")
             if n in w.predicted:
                 sig = np.sqrt(np.maximum(np.diag(w.predicted[n]), 0.0))
                 lines.append(f"  {n + ' predicted sigma':24s} {fmt(sig)}")

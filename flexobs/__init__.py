@@ -33,6 +33,7 @@ _API = {
     "methods": "flexobs.experiments.api",
     "montecarlo": "flexobs.experiments.api",
     "batch": "flexobs.experiments.api",
+    "drift": "flexobs.experiments.api",
 }
 
 __all__ = ["__version__", *_API]
@@ -45,6 +46,7 @@ if TYPE_CHECKING:
     from flexobs.experiments.api import Result as Result
     from flexobs.experiments.api import batch as batch
     from flexobs.experiments.api import configuration as configuration
+    from flexobs.experiments.api import drift as drift
     from flexobs.experiments.api import estimate as estimate
     from flexobs.experiments.api import load as load
     from flexobs.experiments.api import methods as methods
