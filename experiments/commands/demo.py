@@ -17,7 +17,9 @@ def register(sub: Subparsers) -> None:
         help="run the main job on the built-in default and write the report",
         description="Reproduce the paper's flexure results, then simulate a flight with "
         "flight-phase vibration and GNSS outages, estimate the flexure coefficients with the "
-        "ESKF and RTS smoother (with and without the flexure states), and write HTML reports.",
+        "ESKF and RTS smoother (plain, flexure and oracle filters) and the GTSAM batch "
+        "smoother, report which coefficients the flight makes observable and the drift left "
+        "over the outages, and write HTML reports.",
     )
     p.add_argument(
         "--out", type=Path, default=Path("out"), help="output folder (default: %(default)s)"
