@@ -261,17 +261,26 @@ def run_states(config: EskfConfig, stated: SensorModel) -> tuple[list[str], list
     return ["beta", *plain], plain
 
 
-def _regressors(src: DataSource, config: EskfConfig) -> tuple[FloatArray, FloatArray]:
-    """End times (K,) and flexure regressors (K, 3) of every navigation interval.
+def _regressors(
+    src: DataSource, config: EskfConfig, until: float
+) -> tuple[FloatArray, FloatArray, float]:
+    """End times (K,) and flexure regressors (K, 3) of the navigation intervals to ``until``.
 
     From the front end's kHz stage (:class:`~flexobs.estimators.problem.KhzStage`) with
     the samples uncompensated: the regressors are products of the sensed increments, and
-    the sensor errors change them only at second order.
+    the sensor errors change them only at second order. The pass stops at the first
+    interval ending after ``until`` (s); also returns the end of the navigated span.
     """
     problem = prepare(src, config)
     t = problem.nav_times()
-    phi = np.concatenate([iv.regressor for iv in problem.intervals(SensorEstimates())])
-    return t, phi
+    parts = []
+    for iv in problem.intervals(SensorEstimates()):
+        parts.append(iv.regressor)
+        if t[iv.first - 1 + iv.count - 1] > until:
+            break
+    phi = np.concatenate(parts) if parts else np.zeros((0, 3))
+    end = float(t[-1]) if t.size else 0.0
+    return t[: phi.shape[0]], phi, end
 
 
 def _at(t: FloatArray, x: FloatArray, time: float) -> FloatArray:
@@ -450,7 +459,7 @@ def analyse_drift(
                 file=path,
                 field="/truth_parameters",
             )
-        t_nav, phi = _regressors(src, _with(base, [], windows))
+        t_nav, phi, t_end = _regressors(src, _with(base, [], windows), max(b for _, b in windows))
         h = 1.0 / info.imu_rate_hz
         oracle_initial = None
         if "oracle" in runs:
@@ -461,7 +470,7 @@ def analyse_drift(
             B = np.zeros((3, 3))
             B[_ROWS, _COLS] = beta
             oracle_initial = dataclasses.replace(init, sensors=SensorEstimates(beta=B))
-    span = (float(t_nav[0]), float(t_nav[-1])) if t_nav.size else (0.0, 0.0)
+    span = (float(t_nav[0]) - (t_nav[1] - t_nav[0]) if t_nav.size > 1 else 0.0, t_end)
     inside = [(a, b) for a, b in windows if a >= span[0] - 1e-9 and b <= span[1] + 1e-9]
     if not inside:
         raise DataError(

@@ -302,7 +302,13 @@ def findings(study: FlightStudy) -> list[str]:
             )
             + "."
         )
-    s = drift_summary(study)["rms"]
+    quiet = [n for n, v in learned.items() if v[1] < 0.05]
+    if quiet:
+        lines.append(
+            f"No flight phase removed as much as 0.05 of the prior variance of {', '.join(quiet)}."
+        )
+    summary = drift_summary(study)
+    s = summary["rms"]
     if "uncorrected" in s and "flexure_flexure" in s:
         frac = s["flexure_flexure"] / s["uncorrected"] if s["uncorrected"] > 0 else math.nan
         text = (
@@ -313,6 +319,19 @@ def findings(study: FlightStudy) -> list[str]:
         if f"{SMOOTHER}_flexure" in s:
             text += f"; {s[f'{SMOOTHER}_flexure']:.5f} deg/hr with the smoother's calibration"
         lines.append(text + "; none with the true beta (the oracle).")
+    worse = [
+        f"{o['start_s']:.0f}-{o['end_s']:.0f} s {axis}"
+        for o in summary["outages"]
+        if "flexure_flexure" in o
+        for axis, left, u in zip("NED", o["flexure_flexure"], o["uncorrected"], strict=True)
+        if abs(left) > abs(u)
+    ]
+    if worse:
+        lines.append(
+            "Where a weakly known beta meets a regressor along its weak direction, the "
+            f"correction leaves more flexure drift than none: {', '.join(worse)} (still within "
+            "the predicted sigma)."
+        )
     if all(f"{n}_drift" in s for n in FILTERS):
         lines.append(
             "Measured attitude drift rate over the outages (RMS): "
