@@ -214,6 +214,13 @@ def test_the_answer_in_words_holds_the_observability_numbers(
     assert coefficients["beta_zx"]["class"] == coefficients["beta_zy"]["class"] == "unobservable"
     best, worst = again["directions"][0], again["directions"][-1]
     assert any(best["combination"] in w and worst["combination"] in w for w in words)
+    # and why: <f_x w_x> / <f_y w_y> near -1 in every phase (the isolator's mount)
+    products = summary["rectified_products_by_phase"]
+    assert set(products) == phases
+    ratios = [p[0] / p[1] for p in products.values()]
+    assert all(-1.5 < r < -0.7 for r in ratios), ratios
+    why = next(w for w in words if w.startswith("Why:"))
+    assert f"between {min(ratios):+.2f} and {max(ratios):+.2f}" in why
     for w in words:
         assert html.escape(w) in page
 

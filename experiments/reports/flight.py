@@ -116,6 +116,7 @@ def report_flight_study(study: FlightStudy, folder: Path) -> Path:
         },
         "metrics": metrics,
         "flexure_drift_deg_per_hr_by_phase": study.phase_drift,
+        "rectified_products_by_phase": study.phase_products,
         "seconds": {"total": study.seconds, **study.seconds_by_step},
     }
     write_text_atomic(folder / "summary.json", json.dumps(summary, indent=2) + "\n")

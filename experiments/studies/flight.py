@@ -74,23 +74,42 @@ class FlightStudy:
     observability: dict[str, Any] = field(default_factory=dict)
     """The observability report of the flexure filter's result."""
     seconds_by_step: dict[str, float] = field(default_factory=dict)
+    phase_products: dict[str, list[float]] = field(default_factory=dict)
+    """Per flight phase: the mean rectified products ``<f_i w_i>``, m/s^2 rad/s."""
 
 
-def phase_flexure_drift(path: Path) -> dict[str, list[float]]:
+def phase_flexure_drift(
+    path: Path, products: dict[str, list[float]] | None = None
+) -> dict[str, list[float]]:
     """The drift the true flexure causes in each flight phase, from the data set's samples.
 
-    Per phase, the mean rectified products ``<f_i w_i>`` (each sample's ``dv_i dtheta_i / h``,
-    the measured form of ``Phi``) times the true ``B``: ``drift_j = sum_i beta_ij <f_i w_i>``
-    (eqs. 25-26), deg/hr.
+    Per phase, the mean rectified products ``<f_i w_i>`` (:func:`phase_products`) times the
+    true ``B``: ``drift_j = sum_i beta_ij <f_i w_i>`` (eqs. 25-26), deg/hr. ``products``
+    saves the pass over the samples where they are known.
     """
     from flexobs.datasets.h5io import open_dataset
     from flexobs.models.flexure import FlexureCoefficients
 
     with open_dataset(path) as src:
+        tp = src.info.truth_parameters
+    B = FlexureCoefficients(**{n: float(tp.get(f"flexure_{n}", 0.0)) for n in BETA_NAMES})
+    M = B.matrix()
+    return {
+        name: list(np.asarray(p) @ M / units.DEG_PER_HR)
+        for name, p in (products if products is not None else phase_products(path)).items()
+    }
+
+
+def phase_products(path: Path) -> dict[str, list[float]]:
+    """Per flight phase, the mean rectified products ``<f_i w_i>`` (m/s^2 rad/s, x, y, z).
+
+    Each sample's ``dv_i dtheta_i / h^2``, the measured form of ``Phi`` per unit time.
+    """
+    from flexobs.datasets.h5io import open_dataset
+
+    with open_dataset(path) as src:
         info = src.info
         h = 1.0 / info.imu_rate_hz
-        tp = info.truth_parameters
-        B = FlexureCoefficients(**{n: float(tp.get(f"flexure_{n}", 0.0)) for n in BETA_NAMES})
         windows = [(name, float(a), float(b)) for name, w in info.phases.items() for a, b in w]
         sums = {name: np.zeros(3) for name in info.phases}
         spans = {name: 0.0 for name in info.phases}
@@ -101,12 +120,7 @@ def phase_flexure_drift(path: Path) -> dict[str, list[float]]:
                 if sel.any():
                     sums[name] += prod[sel].sum(axis=0)
                     spans[name] += h * np.count_nonzero(sel)
-    M = B.matrix()
-    return {
-        name: list((sums[name] / spans[name]) @ M / units.DEG_PER_HR)
-        for name in info.phases
-        if spans[name] > 0
-    }
+    return {name: list(sums[name] / spans[name]) for name in info.phases if spans[name] > 0}
 
 
 def _outages(text: str) -> list[tuple[float, float]]:
@@ -184,7 +198,8 @@ def run_flight_study(
     path = folder / "result-flexure.h5"
     observability = rep.analyse(read_result(path), path)
     steps["observability"] = time.perf_counter() - t
-    phase = phase_flexure_drift(data)
+    products = phase_products(data)
+    phase = phase_flexure_drift(data, products)
     return FlightStudy(
         data,
         runs,
@@ -195,6 +210,7 @@ def run_flight_study(
         gtsam_run,
         observability,
         steps,
+        products,
     )
 
 
@@ -306,6 +322,16 @@ def findings(study: FlightStudy) -> list[str]:
     if quiet:
         lines.append(
             f"No flight phase removed as much as 0.05 of the prior variance of {', '.join(quiet)}."
+        )
+    ratios = [p[0] / p[1] for p in study.phase_products.values() if abs(p[1]) > 1e-12]
+    if ratios:
+        lines.append(
+            "Why: the rectified products <f_x w_x> / <f_y w_y> stay between "
+            f"{min(ratios):+.2f} and {max(ratios):+.2f} in every flight phase (the isolator's "
+            "mount), so the z gyro's error beta_xz <f_x w_x> + beta_yz <f_y w_y> shows only "
+            "beta_xz - beta_yz and never their sum; beta_zx and beta_zy enter the x and y "
+            "gyros through <f_z w_z>, which stays small but in turns (gravity times the yaw "
+            "rate)."
         )
     summary = drift_summary(study)
     s = summary["rms"]
