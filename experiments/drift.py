@@ -775,7 +775,7 @@ def residual_consistency(
     from flexobs.experiments.montecarlo.stats import band
 
     by_window: dict[tuple[float, float], list[tuple[FloatArray, FloatArray]]] = {}
-    for rec in records.values():
+    for _, rec in sorted(records.items()):  # in key order: the same sums from any worker order
         if rec.get("status") != "ok":
             continue
         for w in rec.get("windows", []):

@@ -243,9 +243,11 @@ def test_predicted_residual_matches_the_observed_spread(tmp_path: Path) -> None:
     Per window, axis by axis, the mean of ``r^2 / (J P J^T)_kk`` (observed variance of the
     residual flexure drift over the predicted) is ``chi2(20) / 20`` for a consistent
     filter, and the mean Mahalanobis ``r^T (J P J^T)^+ r`` is ``chi2(20 d) / 20``; each
-    must lie in its two-sided 99% band (``residual_consistency``). A filter whose beta
-    sigma were wrong by a factor 1.5 either way would leave the per-axis band with
-    probability above 0.9 (variance ratio 2.25 or 0.44 against the band 0.36-2.0).
+    must lie in its two-sided 99% band (``residual_consistency``): 0.37-2.0 per axis and
+    1.78-4.6 for the Mahalanobis mean (d = 3). A filter whose beta sigma were wrong by a
+    factor 1.5 either way would leave the Mahalanobis band of a window with probability
+    0.97 (too small) or 0.96 (too large). This campaign gives per-axis ratios 0.5-1.5 and
+    Mahalanobis means 2.6 and 2.8.
     """
     scenario = tmp_path / "lab.toml"
     scenario.write_text(LAB)
