@@ -543,6 +543,7 @@ def drift_json(study: DriftStudy) -> dict[str, Any]:
         "windows_from": study.window_source,
         "runs": list(study.runs),
         "status": {n: e.result.status for n, e in study.runs.items()},
+        "reason": {n: e.result.reason for n, e in study.runs.items()},
         "beta_true_arcsec_per_g": None
         if study.beta_true is None
         else dict(zip(BETA_NAMES, (study.beta_true / units.ARCSEC_PER_G).tolist(), strict=True)),

@@ -44,7 +44,7 @@ def register(sub: Subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from flexobs.experiments import api
-    from flexobs.experiments.drift import analyse_drift, drift_json, drift_text, parse_windows
+    from flexobs.experiments.drift import parse_windows
     from flexobs.tomlconfig import parse_override
 
     windows = None
@@ -56,27 +56,16 @@ def _run(args: argparse.Namespace) -> int:
     if args.output is not None and args.output.exists() and not args.output.is_dir():
         raise UsageError(f"{args.output}: is a file; give a folder")
     overrides = dict(parse_override(item) for item in args.set)
-    config = api.configuration(args.config, overrides)
-    study = analyse_drift(args.data, config, outages=windows, runs=_runs(args.data))
-    if args.output is not None:
-        from flexobs.experiments.reports.drift import write_drift_outputs
-
-        write_drift_outputs(study, args.output)
+    table = api.drift(
+        args.data, outages=windows, config=args.config, overrides=overrides, folder=args.output
+    )
+    report = table.attrs["report"]
     if args.json:
-        print(json.dumps(drift_json(study), indent=2))
+        print(json.dumps(report, indent=2))
     else:
-        print(drift_text(study))
-    failed = [f"{n}: {e.result.reason}" for n, e in study.runs.items() if not e.result.ok]
-    for line in failed:
-        print(f"{PROG}: warning: {args.data}: the {line}", file=sys.stderr)
+        print(table.attrs["text"])
+    failed = [n for n, status in report["status"].items() if status != "ok"]
+    for name in failed:
+        reason = report["reason"][name]
+        print(f"{PROG}: warning: {args.data}: the {name} filter: {reason}", file=sys.stderr)
     return 1 if failed else 0
-
-
-def _runs(path: Path) -> tuple[str, ...]:
-    """The three filters, without the oracle where the data set states no true beta."""
-    from flexobs.datasets.h5io import open_dataset
-    from flexobs.experiments.drift import RUNS, true_beta
-
-    with open_dataset(path) as src:
-        has_truth = true_beta(src.info.truth_parameters) is not None
-    return RUNS if has_truth else tuple(r for r in RUNS if r != "oracle")
