@@ -250,6 +250,17 @@ def test_the_drift_left_over_the_outages(flight: tuple[Path, FlightStudy, Path])
             left = np.array(o[f"{name}_flexure"])
             sigma = np.array(o[f"{name}_predicted_sigma"])
             assert np.all(np.abs(left) <= 3.0 * sigma), (name, left, sigma)
+    # the words name every outage and axis where the correction left more than none
+    worse = [
+        f"{o['start_s']:.0f}-{o['end_s']:.0f} s {axis}"
+        for o in drift["outages"]
+        for axis, left, u in zip("NED", o["flexure_flexure"], o["uncorrected"], strict=True)
+        if abs(left) > abs(u)
+    ]
+    line = [w for w in summary["findings"] if "leaves more flexure drift than none" in w]
+    assert line == ([] if not worse else [line[0]])
+    if worse:
+        assert f"than none: {', '.join(worse)} (at most" in line[0]
     # the words quote the RMS numbers of the table
     rms = drift["rms"]
     text = next(w for w in summary["findings"] if w.startswith("Flexure drift over the outages"))

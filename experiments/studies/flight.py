@@ -345,18 +345,20 @@ def findings(study: FlightStudy) -> list[str]:
         if f"{SMOOTHER}_flexure" in s:
             text += f"; {s[f'{SMOOTHER}_flexure']:.5f} deg/hr with the smoother's calibration"
         lines.append(text + "; none with the true beta (the oracle).")
-    worse = [
-        f"{o['start_s']:.0f}-{o['end_s']:.0f} s {axis}"
-        for o in summary["outages"]
-        if "flexure_flexure" in o
-        for axis, left, u in zip("NED", o["flexure_flexure"], o["uncorrected"], strict=True)
-        if abs(left) > abs(u)
-    ]
+    worse, z = [], []
+    for o in summary["outages"]:
+        if "flexure_flexure" not in o or "flexure_predicted_sigma" not in o:
+            continue
+        for k, axis in enumerate("NED"):
+            left, u = o["flexure_flexure"][k], o["uncorrected"][k]
+            if abs(left) > abs(u):
+                worse.append(f"{o['start_s']:.0f}-{o['end_s']:.0f} s {axis}")
+                z.append(abs(left) / o["flexure_predicted_sigma"][k])
     if worse:
         lines.append(
             "Where a weakly known beta meets a regressor along its weak direction, the "
-            f"correction leaves more flexure drift than none: {', '.join(worse)} (still within "
-            "the predicted sigma)."
+            f"correction leaves more flexure drift than none: {', '.join(worse)} (at most "
+            f"{max(z):.2f} of the predicted sigma there)."
         )
     if all(f"{n}_drift" in s for n in FILTERS):
         lines.append(
