@@ -55,6 +55,9 @@ COMMANDS: Final[dict[str, Command]] = {
         "drift",
         "measure the residual attitude drift after flexure correction in free-inertial windows",
     ),
+    "design": Command(
+        "design", "sweep flight profiles for what makes the flexure coefficients observable"
+    ),
     "montecarlo": Command(
         "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
     ),
