@@ -36,6 +36,10 @@
 # Run it with `jupytext --to notebook --execute` or open it in Jupyter with the
 # jupytext extension. `FLEXOBS_NOTEBOOK_QUICK=1` keeps the first rest and the
 # x-axis dwells only (200 s at 1 kHz).
+#
+# Then two questions that follow: what to fly so that the others become
+# observable (`flexobs.design`, the excitation design, without simulating),
+# and what drift is left after the correction (`flexobs.drift`).
 
 # %%
 # %matplotlib inline
@@ -210,3 +214,56 @@ def design_figure() -> Figure:
 
 
 design_figure()
+
+# %% [markdown]
+# ## The drift left after correction
+#
+# What the coefficients are for: the attitude drift that flexure causes in a
+# free-inertial stretch. `flexobs.drift` runs, on the same data set, the plain
+# filter (no flexure states), the flexure filter and an oracle with the true
+# beta fixed, withholds every aiding over the windows given, and reports each
+# one's attitude drift rate per axis, the flexure part of it from the sensed
+# regressors, and the residual the flexure filter predicts from its beta
+# covariance (`docs/drift.md`). The window lies in the x dwell in phase, where
+# `f_x w_x` rectifies.
+
+# %%
+window = (95.0, 115.0)
+drift = flexobs.drift(data, outages=[window], config={"filter": {"states": ["beta"]}})
+drift.pivot_table(index="run", columns="axis", values="drift_deg_per_hr", sort=False).round(5)
+
+
+# %%
+def drift_figure() -> Figure:
+    fig = Figure(figsize=(7, 3.5), layout="constrained")
+    ax = fig.subplots()
+    axes = list(dict.fromkeys(drift["axis"]))
+    x = np.arange(len(axes))
+    runs = list(dict.fromkeys(drift["run"]))
+    for k, run in enumerate(runs):
+        rows = drift[drift["run"] == run].set_index("axis").loc[axes]
+        sigma = rows["predicted_sigma_deg_per_hr"].to_numpy()
+        ax.bar(
+            x + (k - 1) * 0.25,
+            rows["flexure_deg_per_hr"],
+            0.25,
+            yerr=None if np.isnan(sigma).all() else sigma,
+            label=run,
+        )
+    ax.set_xticks(x, axes)
+    ax.set_ylabel("flexure drift (deg/hr)")
+    ax.set_title(f"flexure part of the drift over {window[0]:g}-{window[1]:g} s")
+    ax.legend()
+    return fig
+
+
+drift_figure()
+
+# %% [markdown]
+# The oracle's flexure part is zero by construction (the true beta is fixed);
+# the plain filter carries all of `beta_true Phi`; the flexure filter carries
+# what is left of `(beta_true - beta_hat) Phi` with the beta it had learned by
+# the start of the window, which its beta covariance predicts (the error bars,
+# `sqrt diag Phi P_beta Phi^T`). In this short run the window starts after
+# half a minute of the x dwell, so the correction removes part of the drift
+# only; a longer excitation, or the profile the design picks, removes more.
