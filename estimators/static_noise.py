@@ -168,6 +168,11 @@ class StaticNoise:
                 "grade": self.grade[key] / s,
                 "used": self.used[key] / s,
             }
+        # how many times the grade's bias instability the filter runs with (1: the grade's)
+        out["bias_instability_ratio"] = {
+            sensor: self.used.get(f"{sensor}_instability_ratio", 1.0)
+            for sensor in ("gyro", "accel")
+        }
         return out
 
     def line(self) -> str:
@@ -187,6 +192,10 @@ def report_line(r: dict[str, Any]) -> str:
         v = r[key]
         mark = " (used)" if v["used"] != v["grade"] else ""
         parts.append(f"{name} {v['measured']:.3g}{mark} vs grade {v['grade']:.3g} {v['unit']}")
+    ratio = r.get("bias_instability_ratio", {})
+    raised = [f"{k} x{v:.3g}" for k, v in ratio.items() if v > 1.0]
+    if raised:
+        parts.append("bias instability " + ", ".join(raised) + " of the grade (used)")
     return f"static stretch {r['t_start_s']:.1f}-{r['t_end_s']:.1f} s: " + ", ".join(parts)
 
 
@@ -462,6 +471,17 @@ def apply(model: FilterModel, found: StaticNoise, mode: str) -> tuple[FilterMode
     :data:`SIGNIFICANCE` of those sigmas (for the accelerometer, plus
     :data:`GRAVITY_MODEL_ERROR`): a grade that says such a bias is
     implausible is optimistic. A lower bound never lowers a prior.
+
+    Where a white-noise density is raised, the unit is shown to be that many
+    times worse than its grade, and its in-run bias instability (the
+    Gauss-Markov sigma of ``gyro_bias_gm`` / ``accel_bias_gm``, or the random
+    walk of a bias block that carries it) is raised by the same ratio: a stretch
+    of a minute cannot measure an instability of a 100-s correlation time
+    (below the white noise at every cluster time it holds), and a unit whose white
+    noise is four times its data sheet's keeps the sheet's instability only by
+    chance. Kept at the sheet, the filter's bias follows the true one too
+    slowly and its position between fixes is several sigmas off
+    (``tests/test_vehicle_log.py``). The ratio never lowers an instability.
     """
     L = model.layout
     gs, as_ = L.slice("gyro_bias"), L.slice("accel_bias")
@@ -489,5 +509,18 @@ def apply(model: FilterModel, found: StaticNoise, mode: str) -> tuple[FilterMode
     prior = np.array(model.prior_sigma, dtype=float)
     prior[gs.start - 9 : gs.stop - 9] = used["gyro_bias"]
     prior[as_.start - 9 : as_.stop - 9] = used["accel_bias"]
-    out = replace(model, arw=used["arw"], vrw=used["vrw"], prior_sigma=prior)
+    walk = np.array(model.random_walk, dtype=float)
+    for sensor, key in (("gyro", "arw"), ("accel", "vrw")):
+        ratio = max(1.0, used[key] / grade[key]) if grade[key] > 0.0 else 1.0
+        grade[f"{sensor}_instability_ratio"] = 1.0
+        used[f"{sensor}_instability_ratio"] = ratio
+        gm = f"{sensor}_bias_gm"
+        # the exact Gauss-Markov block: sigma and driving noise; else the bias block's
+        # random walk, which stands for the instability there
+        block = L.slice(gm) if L.has(gm) else L.slice(f"{sensor}_bias")
+        part = slice(block.start - 9, block.stop - 9)
+        if L.has(gm):
+            prior[part] *= ratio
+        walk[part] *= ratio * ratio
+    out = replace(model, arw=used["arw"], vrw=used["vrw"], prior_sigma=prior, random_walk=walk)
     return out, replace(found, grade=grade, used=used)

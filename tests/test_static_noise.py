@@ -143,6 +143,34 @@ def test_a_worse_unit_gets_its_measured_noise_and_never_less_than_the_grade() ->
     assert out.vrw == 0.5 * model.vrw
 
 
+def test_a_worse_unit_gets_its_bias_instability_raised_by_its_white_noise_ratio() -> None:
+    """ARW measured 4 times the sheet's, VRW 3 times: the Gauss-Markov sigma of each bias
+    scales by that ratio and its driving noise (``2 sigma^2 / tau``) by the square; the
+    turn-on biases keep their priors. A unit at its sheet keeps the sheet's instability."""
+    model = _model_for("automotive-mems")
+    L = model.layout
+    found = _found(4.0 * model.arw, 3.0 * model.vrw, 0.0, 0.0)
+    out, rec = sn.apply(model, found, "inflate")
+    for block, ratio in (("gyro_bias_gm", 4.0), ("accel_bias_gm", 3.0)):
+        part = slice(L.slice(block).start - 9, L.slice(block).stop - 9)
+        np.testing.assert_allclose(out.prior_sigma[part], ratio * model.prior_sigma[part])
+        np.testing.assert_allclose(out.random_walk[part], ratio**2 * model.random_walk[part])
+    for block in ("gyro_bias", "accel_bias"):
+        part = slice(L.slice(block).start - 9, L.slice(block).stop - 9)
+        np.testing.assert_array_equal(out.prior_sigma[part], model.prior_sigma[part])
+    assert rec.report()["bias_instability_ratio"] == pytest.approx({"gyro": 4.0, "accel": 3.0})
+    assert "bias instability gyro x4, accel x3" in rec.line()
+    # the instability carried in the bias block's random walk (no Gauss-Markov block)
+    plain = _model_for("automotive-mems", load_config(None, {"filter.states": []}))
+    out, _ = sn.apply(plain, found, "inflate")
+    gb = slice(plain.layout.slice("gyro_bias").start - 9, plain.layout.slice("gyro_bias").stop - 9)
+    np.testing.assert_allclose(out.random_walk[gb], 16.0 * plain.random_walk[gb])
+    # at the sheet: nothing raised
+    out, rec = sn.apply(model, _found(model.arw, model.vrw, 0.0, 0.0), "inflate")
+    np.testing.assert_array_equal(out.random_walk, model.random_walk)
+    assert rec.report()["bias_instability_ratio"] == {"gyro": 1.0, "accel": 1.0}
+
+
 def test_static_estimate_is_a_configuration_key() -> None:
     assert load_config(None).noise.static_estimate == "inflate"
     cfg = load_config(None, {"noise.static_estimate": "off"})

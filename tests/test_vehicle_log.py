@@ -104,6 +104,11 @@ def test_vehicle_log_on_default_settings_predicts_withheld_fixes(
         assert v["grade"] == pytest.approx(sheet)
         assert abs(v["measured"] - truth) < 3.0 * v["sigma"], key
         assert v["used"] == v["measured"]
+    # the unit is that much worse than its sheet in white noise: its bias instability,
+    # which a minute at rest cannot measure, is raised by the same ratio
+    ratio = static["bias_instability_ratio"]
+    assert ratio["gyro"] == pytest.approx(static["arw"]["used"] / static["arw"]["grade"])
+    assert ratio["accel"] == pytest.approx(static["vrw"]["used"] / static["vrw"]["grade"])
     r = read_result(result)
     nav = r.nav
     assert nav["t"][-1] == pytest.approx(645.0, abs=0.02)  # to the end, no watchdog stop
@@ -138,12 +143,6 @@ def _withheld_scores(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="with the default states of this grade (exact Gauss-Markov bias terms at the "
-    "preset's instability, which the unit exceeds 3-4 times and a stretch at rest cannot "
-    "measure) the largest withheld-fix residual after the re-anchors is 4.37 against 4",
-    strict=True,
-)
 def test_vehicle_log_without_a_stated_attitude_recovers_and_runs_to_the_end(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -151,7 +150,10 @@ def test_vehicle_log_without_a_stated_attitude_recovers_and_runs_to_the_end(
     here, so its heading 1-sigma is 13 deg), drifts by a kilometre through the first turns,
     re-anchors to the fixes and runs to the end; from 300 s on (after the re-anchors,
     measured at 190 and 207 s) the withheld fixes meet the bounds of the stated start
-    (measured: 36 fixes, max 3.3, RMS 1.40 and 1.26)."""
+    (measured: 36 fixes, max 3.17, RMS 1.14 and 1.21). The unit's bias instability is
+    about four times the preset's, as its white noise is: the filter raises it by the
+    ratio the stretch at rest measures for the white noise (3.9 and 4.1); with the
+    preset's instability the last fixes, during the final stop, end 4.4 sigma off."""
     imu, gnss, withheld, _ = _logs(tmp_path)
     data = tmp_path / "drive.h5"
     args = ["import", str(imu), "--gnss", str(gnss), "-o", str(data)]
