@@ -160,6 +160,26 @@ def _gravity(lat: float, h: float) -> tuple[float, float]:
 
 
 @numba.njit(cache=True)
+def _cholesky(P: np.ndarray, L: np.ndarray) -> bool:
+    """Lower Cholesky factor of ``P`` into ``L``; False (``L`` unusable) if not definite."""
+    n = P.shape[0]
+    for j in range(n):
+        s = P[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = P[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return True
+
+
+@numba.njit(cache=True)
 def advance_stretch(
     flat: bool,
     gravity_flat: float,
@@ -260,6 +280,8 @@ def advance_stretch(
     Xn = np.empty((9, 9))
     Yn = np.empty((9, ns))
     rowP = np.empty(9 + ns)
+    Zt = np.empty((ns, 9))
+    Mt = np.empty((9, 9))
     cdp = np.empty(3)
     usum = np.empty(3)
     i_bg, i_ba, i_beta = layout[L_BG] - 9, layout[L_BA] - 9, layout[L_BETA] - 9
@@ -267,6 +289,8 @@ def advance_stretch(
     i_mg, i_ma = layout[L_MG] - 9, layout[L_MA] - 9
     i_xg, i_xa = layout[L_XG] - 9, layout[L_XA] - 9
     h_imu = noise[N_H]
+    Lc = np.zeros((9 + ns, 9 + ns))
+    factored = _cholesky(P0, Lc)
 
     for k in range(m):
         # --- the strapdown step, as Mechanization.step -----------------------------------
@@ -482,42 +506,51 @@ def advance_stretch(
                     Bmat[6 + r, i_ma + b] = -C[r, jj] * dp_b[k, ii]
 
         # --- accumulate: Phi <- Phi_k Phi,  Q <- Phi_k Q Phi_k' + Q_k ----------------------
+        # products with A as sums of rows scaled by A's entries (a contiguous loop, which
+        # the compiler vectorizes; A is half zeros, skipped)
         for r in range(9):
             for c in range(9):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += Amat[r, j] * X[j, c]
-                Xn[r, c] = s1
+                Xn[r, c] = 0.0
+                T1[r, c] = 0.0
             for c in range(ns):
-                s1 = Bmat[r, c] * dacc[c]
-                for j in range(9):
-                    s1 += Amat[r, j] * Y[j, c]
-                Yn[r, c] = s1
+                Yn[r, c] = Bmat[r, c] * dacc[c]
+                U[r, c] = 0.0
+            for j in range(9):
+                a = Amat[r, j]
+                if a == 0.0:
+                    continue
+                for c in range(9):
+                    Xn[r, c] += a * X[j, c]
+                    T1[r, c] += a * Qnn[j, c]
+                for c in range(ns):
+                    Yn[r, c] += a * Y[j, c]
+                    U[r, c] += a * Qns[j, c]
         X[:, :] = Xn
         Y[:, :] = Yn
+        # Qnn <- A Qnn A' + U B' + B U' + B diag(qss) B' = A Qnn A' + M + M', M = Z B' with
+        # Z = U + B diag(qss) / 2 (as transposes, so that the loops run along rows); B is
+        # more than half zeros, skipped
         for r in range(9):
-            for c in range(9):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += Amat[r, j] * Qnn[j, c]
-                T1[r, c] = s1
             for c in range(ns):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += Amat[r, j] * Qns[j, c]
-                U[r, c] = s1
                 V[r, c] = Bmat[r, c] * qss[c]
-        for r in range(9):
+                Zt[c, r] = U[r, c] + 0.5 * V[r, c]
             for c in range(9):
+                Mt[r, c] = 0.0
+        for c in range(9):
+            for j in range(ns):
+                b = Bmat[c, j]
+                if b == 0.0:
+                    continue
+                for r in range(9):
+                    Mt[c, r] += b * Zt[j, r]
+        for r in range(9):
+            for c in range(r, 9):
                 s1 = 0.0
                 for j in range(9):
                     s1 += T1[r, j] * Amat[c, j]
-                for j in range(ns):
-                    s1 += U[r, j] * Bmat[c, j] + Bmat[r, j] * U[c, j] + V[r, j] * Bmat[c, j]
-                Xn[r, c] = s1
-        for r in range(9):
-            for c in range(9):
-                Qnn[r, c] = Xn[r, c]
+                s1 += Mt[c, r] + Mt[r, c]
+                Qnn[r, c] = s1
+                Qnn[c, r] = s1
             for c in range(ns):
                 Qns[r, c] = (U[r, c] + V[r, c]) * decay[c]
         for c in range(ns):
@@ -539,19 +572,31 @@ def advance_stretch(
             Qnn[6 + a, 6 + a] += noise[N_VRW2] * T * T * T / 3.0
 
         # --- 1-sigma of the navigation errors: diag(Phi P0 Phi' + Q) ------------------------
+        # row i of Phi = [X_i, Y_i]; with P0 = L L' the variance is |g_i L|^2, half the work
+        # of g_i P0 g_i'. Both as sums of rows of L (or P0) scaled by g_ij: contiguous
+        # loops without a chain of dependent additions, which the compiler vectorizes
         n = 9 + ns
         for i in range(9):
             for c in range(n):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += X[i, j] * P0[j, c]
-                for j in range(ns):
-                    s1 += Y[i, j] * P0[9 + j, c]
-                rowP[c] = s1
+                rowP[c] = 0.0
+            for j in range(n):
+                g = X[i, j] if j < 9 else Y[i, j - 9]
+                if g == 0.0:
+                    continue
+                if factored:
+                    for c in range(j + 1):
+                        rowP[c] += g * Lc[j, c]
+                else:
+                    for c in range(n):
+                        rowP[c] += g * P0[j, c]
             s1 = 0.0
-            for j in range(9):
-                s1 += rowP[j] * X[i, j]
-            for j in range(ns):
-                s1 += rowP[9 + j] * Y[i, j]
+            if factored:
+                for c in range(n):
+                    s1 += rowP[c] * rowP[c]
+            else:
+                for j in range(9):
+                    s1 += rowP[j] * X[i, j]
+                for j in range(ns):
+                    s1 += rowP[9 + j] * Y[i, j]
             var = s1 + Qnn[i, i]
             out_sigma[k, i] = math.sqrt(var) if var > 0.0 else -1.0

@@ -21,7 +21,6 @@ filter's corrected solution at each epoch with ``s_k`` applied.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
 from flexobs.estimators.eskf import EskfResult
@@ -49,9 +48,10 @@ def rts_smooth(result: EskfResult) -> dict[str, FloatArray]:
     Ps[K - 1] = r.P_post[K - 1]
     for k in range(K - 2, -1, -1):
         Pp = r.P_prior[k + 1]
-        cho = scipy.linalg.cho_factor(Pp)
-        # G = P+ Phi^T Pp^-1, as the solve of Pp G^T = Phi P+
-        G = scipy.linalg.cho_solve(cho, r.Phi[k + 1] @ r.P_post[k]).T
+        # G = P+ Phi^T Pp^-1, as the solve of Pp G^T = Phi P+ (LAPACK's gesv: its
+        # triangular solves with many right-hand sides (potrs) stall on a busy machine
+        # by a factor of 30 at these sizes, threads waiting for cores)
+        G = np.linalg.solve(Pp, r.Phi[k + 1] @ r.P_post[k]).T
         s[k] = G @ (s[k + 1] + r.epoch_dx[k + 1])
         Ps[k] = r.P_post[k] + G @ (Ps[k + 1] - Pp) @ G.T
         Ps[k] = 0.5 * (Ps[k] + Ps[k].T)

@@ -19,7 +19,7 @@ import pytest
 from flexobs.estimators.compensation import SensorEstimates, compensate
 from flexobs.estimators.problem import Intervals
 from flexobs.estimators.propagation import correct_nav, noise_vector, propagate_stretch
-from flexobs.estimators.state import NAV, NAV_ERROR_SIZE, NAV_SIZE, StateLayout
+from flexobs.estimators.state import NAV, NAV_ERROR_SIZE, NAV_SIZE, OPTIONAL, StateLayout
 from flexobs.models import units
 from flexobs.models.earth import Wgs84
 from flexobs.models.rotations import (
@@ -28,6 +28,7 @@ from flexobs.models.rotations import (
     quat_to_dcm,
     rotvec_to_dcm,
 )
+from flexobs.models.strapdown import NavigationIncrements
 
 H = 1.0 / 2000.0
 N = 20
@@ -133,3 +134,50 @@ def test_propagated_covariance_matches_monte_carlo() -> None:
     )
     print(f"relative Frobenius difference {diff:.4f}")
     assert diff < 0.1
+
+
+@pytest.mark.parametrize("definite", [True, False])
+def test_step_sigmas_and_noise_of_every_block_match_the_dense_products(definite: bool) -> None:
+    """Every optional block carried (54 states), a correlated ``P0``: the kernel's 1-sigma
+    after each step equals ``sqrt(diag(Phi_k P0 Phi_k^T + Q_k))`` of its own accumulated
+    transition and noise (the first ``k`` steps run alone), and ``Q`` is symmetric. With
+    ``P0`` only semi-definite (one state known exactly) the kernel cannot factor it and
+    takes the dense product instead, with the same result."""
+    layout = StateLayout(list(OPTIONAL))
+    n = layout.size
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((n, n))
+    corr = A @ A.T / n + 0.5 * np.eye(n)
+    scale = np.full(n, 1e-4)
+    P0 = corr * np.outer(scale, scale)
+    if not definite:
+        P0[5, :] = P0[:, 5] = 0.0
+    est = SensorEstimates()
+    nav0 = np.zeros(NAV_SIZE)
+    nav0[NAV.position] = [37.5 * units.DEG, 126.9 * units.DEG, 3000.0]
+    nav0[NAV.velocity] = [150.0, 80.0, -5.0]
+    nav0[NAV.quaternion] = dcm_to_quat(rotvec_to_dcm(np.array([0.17, 0.09, 0.7])))
+    q_sensor = np.full(layout.sensor_size, 1e-12)
+    noise = noise_vector(0.01 * units.DEG_PER_SQRT_HR, 50 * units.MICRO_G_PER_SQRT_HZ, H)
+    d, u = _raw()
+    steps = 7
+    d, u = d[: N * steps], u[: N * steps]
+    c = compensate(d, u, H, est, N, None, "one-plus-previous")
+    decay = np.ones(layout.sensor_size)
+    decay[layout.slice("gyro_bias_gm").start - 9 : layout.slice("gyro_bias_gm").stop - 9] = np.exp(
+        -T / 300.0
+    )
+    sig_all = None
+    for k in (1, 3, steps):
+        inc = NavigationIncrements(*(x[:k] for x in c.increments))
+        iv = Intervals(1, inc, c.regressor[:k], np.zeros(k))
+        st = propagate_stretch(
+            flat=False, gravity=0.0, T=T, nav=nav0.copy(), intervals=iv, noise=noise,
+            q_sensor=q_sensor, layout=layout, P0=P0, decay=decay,
+        )  # fmt: skip
+        np.testing.assert_array_equal(st.Q, st.Q.T)
+        P = st.Phi @ P0 @ st.Phi.T + st.Q
+        np.testing.assert_allclose(st.sigma[-1], np.sqrt(np.diag(P))[:NAV_ERROR_SIZE], rtol=1e-9)
+        if sig_all is not None:  # the same steps give the same sigmas, however many follow
+            np.testing.assert_allclose(st.sigma[: sig_all.shape[0]], sig_all, rtol=1e-12)
+        sig_all = st.sigma
