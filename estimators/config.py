@@ -86,6 +86,8 @@ class NoiseSection(_Model):
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
+    gyro_quantization_arcsec: NonNeg | None = None
+    """Angle of one gyro output pulse (the truth rounds the running sum to pulses)."""
     static_estimate: Literal["inflate", "replace", "off"] = "inflate"
     """Noise measured on a static stretch of the log: where the grade is optimistic
     (``inflate``), in place of the grade (``replace``), or not at all (``off``)."""
@@ -239,6 +241,11 @@ class FilterModel:
     correlation_time : ndarray, shape (layout.sensor_size,)
         Correlation time of each sensor state, s: finite for the Gauss-Markov
         blocks, infinite for constants and random walks.
+    attitude_output_variance : float
+        Variance of the bounded attitude error of the gyros' pulse quantization,
+        rad^2 per axis: ``q^2 / 12`` for a pulse of ``q`` rad (``docs/estimation.md``,
+        "Every error of the grade"). Not a state: the attitude output's error on top
+        of the state's.
     """
 
     layout: StateLayout
@@ -247,6 +254,7 @@ class FilterModel:
     prior_sigma: Any
     random_walk: Any
     correlation_time: Any
+    attitude_output_variance: float = 0.0
 
     def decay(self, dt: float) -> FloatArray:
         """Transition of each sensor state over ``dt`` s, shape (layout.sensor_size,)."""
@@ -358,4 +366,5 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
             "[noise] or drop the state block",
             field=name,
         )
-    return FilterModel(layout, arw, vrw, prior, np.array(rw), np.array(tau))
+    pulse = _pick(n.gyro_quantization_arcsec, gyro.quantization, units.ARCSEC)
+    return FilterModel(layout, arw, vrw, prior, np.array(rw), np.array(tau), pulse * pulse / 12.0)

@@ -107,7 +107,8 @@ class EskfResult:
     The filter's linearisation along the run, for the observability analysis
     (:mod:`flexobs.estimators.observability`): ``P0`` (n, n) the initial
     covariance, ``Q`` (K, n, n) the process noise accumulated into each
-    epoch's prediction (``P_prior[k] = Phi[k] P_post[k-1] Phi[k]^T + Q[k]``)
+    epoch's prediction (``P_prior[k] = Phi[k] P_post[k-1] Phi[k]^T + Q[k]``, less the
+    ``attitude_output_variance`` on the attitude diagonal of both)
     and ``information`` (K, n, n) the sum of ``H^T R^-1 H`` of the
     measurements used at each epoch.
     """
@@ -138,6 +139,11 @@ class EskfResult:
     P0: FloatArray | None = None
     Q: FloatArray | None = None
     information: FloatArray | None = None
+    attitude_output_variance: float = 0.0
+    """The bounded attitude error of gyro pulse quantization, rad^2 per axis
+    (:attr:`~flexobs.estimators.config.FilterModel.attitude_output_variance`): inside
+    ``P_post``, ``P_prior``, ``epoch_sigma`` and ``nav_sigma`` (the solution's error),
+    not in the state the transitions ``Phi`` and ``Q`` carry."""
 
     @property
     def ok(self) -> bool:
@@ -189,6 +195,7 @@ class Eskf:
         self.noise = noise_vector(model.arw, model.vrw, self.h, *problem.gap_noise)
         self.q_sensor = np.asarray(model.random_walk, dtype=float)
         self.decay = model.decay(self.T)
+        self.attitude_output_variance = float(model.attitude_output_variance)
         self.markov_times = model.markov_times()
         self.mean_rate = np.zeros(3)
         self.vibration_var = np.zeros(3)
@@ -216,7 +223,7 @@ class Eskf:
         )
         # the expectation of a Gauss-Markov bias decays between updates
         self.sensors.decay(m * self.T, *self.markov_times)
-        out_nav, out_sig, Phi, Q = st.nav, st.sigma, st.Phi, st.Q
+        out_nav, out_sig, Phi, Q = st.nav, self.output_sigma(st.sigma), st.Phi, st.Q
         self.x, self.P = kf_predict(self.x, self.P, Phi, Q)
         self.last_Q = Q
         self.information = np.zeros_like(self.P)
@@ -230,6 +237,23 @@ class Eskf:
         prev_v = self.nav[NAV.previous_velocity] if v_before is None else v_before
         self.last_a = (self.nav[NAV.velocity] - prev_v) / self.T
         return out_nav, out_sig, Phi
+
+    def output_covariance(self, P: FloatArray) -> FloatArray:
+        """The covariance of the solution's errors: ``P`` (n, n) with the bounded attitude
+        error of pulse quantization added (a copy)."""
+        out = P.copy()
+        att = self.layout.slice("attitude")
+        out[att, att] += self.attitude_output_variance * np.eye(3)
+        return out
+
+    def output_sigma(self, sigma: FloatArray) -> FloatArray:
+        """1-sigma of the solution's errors from the state's, shape (..., >= 3) with the
+        attitude first (in place; a negative entry, a failed variance, is kept)."""
+        v = self.attitude_output_variance
+        if v > 0.0:
+            a = sigma[..., 0:3]
+            sigma[..., 0:3] = np.where(a >= 0.0, np.sqrt(a * a + v), a)
+        return sigma
 
     def point(self, t: float) -> meas.NavPoint:
         """The navigation state at ``t`` (the end of the last step) for measurement models."""
@@ -576,9 +600,10 @@ class _Recorder:
         self.nav[k - 1] = kf.nav[NAV.solution]
         self.t[e], self.index[e] = self.problem.t0 + k * self.problem.timing.T, k
         self.params[e] = kf.sensors.vector(self.layout)
-        self.P_post[e] = kf.P
+        self.P_post[e] = kf.output_covariance(kf.P)
         self.information[e] = kf.information
         if sigma is not None:
+            sigma = kf.output_sigma(sigma.copy())
             self.epoch_sigma[e] = sigma
             self.sigma[k - 1] = sigma[self.layout.navigation]
         self.epochs = e + 1
@@ -609,6 +634,7 @@ class _Recorder:
             Q=self.Q[:K].copy(),
             information=self.information[:K].copy(),
             innovations=logs.arrays(),
+            attitude_output_variance=kf.attitude_output_variance,
             status=watchdog.status,
             reason=watchdog.reason,
             initialization=p.initial.summary,
@@ -709,7 +735,7 @@ def run(problem: Problem, *, progress: Callable[[int], None] | None = None) -> E
     done = 0
     for k in problem.epochs:
         out_nav, out_sig, Phi = kf.predict(stage.next(k - done, kf.sensors))
-        record.stretch(out_nav, out_sig, Phi, kf.P, kf.last_Q)
+        record.stretch(out_nav, out_sig, Phi, kf.output_covariance(kf.P), kf.last_Q)
         _aid(problem, kf, k, gate, logs, watchdog)
         dx = kf.feedback()
         t_k = problem.t0 + k * problem.timing.T

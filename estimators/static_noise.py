@@ -477,7 +477,7 @@ def apply(model: FilterModel, found: StaticNoise, mode: str) -> tuple[FilterMode
     Gauss-Markov sigma of ``gyro_bias_gm`` / ``accel_bias_gm``, or the random
     walk of a bias block that carries it) is raised by the same ratio: a stretch
     of a minute cannot measure an instability of a 100-s correlation time
-    (below the white noise at every cluster time it holds), and a unit whose white
+    (below the white noise up to the cluster times it resolves), and a unit whose white
     noise is four times its data sheet's keeps the sheet's instability only by
     chance. Kept at the sheet, the filter's bias follows the true one too
     slowly and its position between fixes is several sigmas off

@@ -141,6 +141,7 @@ def _closed_loop_run(sys_: dict[str, np.ndarray], kf: dict[str, np.ndarray]) -> 
         nav_v=kf["x"][:, 3:6] * s[3:6],
         nav_q=np.tile([0.0, 0.0, 0.0, 1.0], (EPOCHS, 1)),
         smoothed=None,
+        attitude_output_variance=0.0,
     )
 
 

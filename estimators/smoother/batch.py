@@ -502,6 +502,10 @@ def _result(
                 for e in range(K):
                     J = _error_jacobian(b, e, C[e])
                     P[e] = J @ lagged.covariance[e] @ J.T
+            # the solution's attitude also carries the bounded error of gyro pulse
+            # quantization, which no factor carries (as the filter reports it)
+            att = L.slice("attitude")
+            P[:, att, att] += inp.model.attitude_output_variance * np.eye(3)
             sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
             if not np.all(np.isfinite(sigma)):
                 raise np.linalg.LinAlgError("non-finite marginal covariance")
