@@ -5,12 +5,13 @@ peak resident memory is its own. The baseline is the plain 15-state filter
 on the same data in the same run; the target for the flexure-augmented
 21-state filter is at most 1.3 times its cost. The filter a navigation-grade
 data set selects by default (every error of the grade: 45 states) is timed
-in the same run against the 21-state one; the target stays 20 s.
+in the same run against the 21-state one; the target stays 20 s. The three
+take turns, so that they share the machine's load.
 
 With ``FLEXOBS_BENCH_BASELINE=<git revision>`` in the environment the
 21-state run is also timed with the package as it was at that revision, on
-the same data, alternating with the current code: the ratio says whether a
-change made the filter slower.
+the same data, taking turns with the current code, and so is the grade's
+default: the ratios say whether a change made the filters slower or faster.
 """
 
 from __future__ import annotations
@@ -57,34 +58,53 @@ def _median(runs: list[dict[str, float]]) -> dict[str, float]:
     return runs[len(runs) // 2]
 
 
-def _filter(path: str, states: list[str] | None, repeats: int = 3) -> dict[str, float]:
-    return _median(
-        [json.loads(run_python(_FILTER, path, json.dumps(states))) for _ in range(repeats)]
-    )
-
-
-def _against(path: str, ref: str, tmp: str, repeats: int = 5) -> list[Figure]:
-    """The 21-state filter, current code and revision ``ref`` alternately."""
-    tree = package_tree(ref, Path(tmp) / "baseline")
-    states = json.dumps(["beta"])
-    now, then = [], []
+def _round_robin(
+    path: str, jobs: dict[str, tuple[list[str] | None, str | None]], repeats: int
+) -> dict[str, dict[str, float]]:
+    """Each job (its states, and a package tree or None for the current code) once per
+    round, ``repeats`` rounds; the median of each. Taking turns, the jobs see the same
+    load: on a shared machine the load changes by more than the ratios measured."""
+    runs: dict[str, list[dict[str, float]]] = {k: [] for k in jobs}
     for _ in range(repeats):
-        now.append(json.loads(run_python(_FILTER, path, states)))
-        then.append(json.loads(run_python(_FILTER, path, states, path=tree)))
-    a, b = _median(now), _median(then)
-    return [
-        Figure(
-            "one hour at 2 kHz, ESKF + RTS, 21 states, this revision",
-            a["total"],
-            "s",
-            f"revision {ref}",
-            a["total"] / b["total"],
-            f"alternating runs; filter alone {a['filter']:.1f} s against {b['filter']:.1f} s "
-            f"(ratio {a['filter'] / b['filter']:.2f}); load average {os.getloadavg()[0]:.1f} "
-            f"on {os.cpu_count()} cores at the end",
-        ),
-        Figure(f"one hour at 2 kHz, ESKF + RTS, 21 states, revision {ref}", b["total"], "s"),
-    ]
+        for key, (states, tree) in jobs.items():
+            runs[key].append(json.loads(run_python(_FILTER, path, json.dumps(states), path=tree)))
+    return {k: _median(v) for k, v in runs.items()}
+
+
+def _against(path: str, ref: str, tmp: str, repeats: int = 3) -> list[Figure]:
+    """The 21-state filter and the grade's default, current code and revision ``ref``
+    taking turns."""
+    tree = str(package_tree(ref, Path(tmp) / "baseline"))
+    m = _round_robin(
+        path,
+        {
+            "now21": (["beta"], None),
+            "then21": (["beta"], tree),
+            "now": (None, None),
+            "then": (None, tree),
+        },
+        repeats,
+    )
+    load = f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end"
+    out = []
+    for key, label in (
+        ("21", "21 states"),
+        ("", f"the grade's default ({m['now']['states']} states)"),
+    ):
+        a, b = m[f"now{key}"], m[f"then{key}"]
+        out += [
+            Figure(
+                f"one hour at 2 kHz, ESKF + RTS, {label}, this revision",
+                a["total"],
+                "s",
+                f"revision {ref}",
+                a["total"] / b["total"],
+                f"runs taking turns; filter alone {a['filter']:.1f} s against "
+                f"{b['filter']:.1f} s (ratio {a['filter'] / b['filter']:.2f}); {load}",
+            ),
+            Figure(f"one hour at 2 kHz, ESKF + RTS, {label}, revision {ref}", b["total"], "s"),
+        ]
+    return out
 
 
 def run() -> list[Figure]:
@@ -92,9 +112,15 @@ def run() -> list[Figure]:
     with tempfile.TemporaryDirectory(dir=Path(__file__).parent) as tmp:
         path = str(Path(tmp) / "hour.h5")
         run_python(_DATA, "1.0", path)
-        plain = _filter(path, [])
-        flexure = _filter(path, ["beta"])
-        grade = _filter(path, None)
+        start_load = os.getloadavg()[0]
+        m = _round_robin(
+            path, {"plain": ([], None), "beta": (["beta"], None), "grade": (None, None)}, 3
+        )
+        plain, flexure, grade = m["plain"], m["beta"], m["grade"]
+        load = (
+            f"load average {start_load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end "
+            f"on {os.cpu_count()} cores"
+        )
         against = _against(path, ref, tmp) if ref else []
     ratio = flexure["total"] / plain["total"]
     return [
@@ -104,7 +130,7 @@ def run() -> list[Figure]:
             "s",
             "21 states",
             grade["total"] / flexure["total"],
-            f"target < 20 s; filter alone {grade['filter']:.1f} s",
+            f"target < 20 s; filter alone {grade['filter']:.1f} s; runs taking turns, {load}",
         ),
         Figure("  peak resident memory", grade["peak_mib"], "MiB", note="target < 2048 MiB"),
         Figure(

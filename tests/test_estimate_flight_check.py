@@ -13,8 +13,9 @@ probability 0.27 %, one of them with about 9 %; one seed is one draw, which is
 why the seed is fixed here and the statistical gate runs over many
 (``tests/test_eskf_consistency.py``, ``make bench SUITES=consistency``).
 Measured with this seed: the largest final error 2.36 sigma (``accel_bias_x``),
-RMS attitude errors 3.58, 3.30 and 16.1 arcsec against mean sigmas of 3.81, 3.76
-and 22.1 (ratios 0.94, 0.88, 0.73).
+RMS attitude errors 3.58, 3.30 and 16.1 arcsec against mean sigmas of 3.83, 3.78
+and 22.1 (ratios 0.93, 0.87, 0.73; the sigmas hold the 0.43 arcsec of gyro pulse
+quantization).
 """
 
 from __future__ import annotations

@@ -20,9 +20,11 @@ sigmas ``sqrt(sigma_gnss^2 + sigma_filter^2)`` per axis (a normal exceeds 4
 sigma with probability 6e-5, 1 % over the 154 values here), and their RMS
 within 1.5 (a consistent filter gives 1; the default state carries no
 scale-factor or misalignment states, whose 1000 ppm and 0.1 deg of the grade
-show in turns). Measured: max 3.2, RMS 1.21 and 1.17 (north, east), no fix
+show in turns). Measured: max 2.9, RMS 1.10 and 1.07 (north, east), no fix
 rejected; within the 1-Hz stretches every residual under 6 m, 4 GNSS sigmas
-(measured 5.3 m).
+(measured 5.7 m). The unit's noise at rest, four times the sheet's, also raises
+the bias instability the filter assumes by that ratio (``docs/estimation.md``,
+"Noise measured at rest").
 """
 
 from __future__ import annotations
