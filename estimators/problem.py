@@ -50,7 +50,7 @@ smoother linearised about nominal sensor errors) passes fixed ones, e.g. with
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Final, Protocol
 
 import numpy as np
@@ -466,18 +466,8 @@ class Problem:
             done += m
 
     def observation(self, a: Aiding) -> Observation:
-        """The value, 1-sigma and lever arm of a scheduled measurement.
-
-        An attitude reference is compared with the navigation solution's attitude,
-        whose gyro pulse quantization adds a bounded error of variance
-        ``model.attitude_output_variance`` per axis, independent from one update
-        to the next: it adds to the reference's own variance.
-        """
-        ob = observation(self.src, a)
-        v = self.model.attitude_output_variance
-        if a.stream == "attitude" and v > 0.0:
-            ob = replace(ob, sigma=np.sqrt(np.square(ob.sigma) + v))
-        return ob
+        """The value, 1-sigma and lever arm of a scheduled measurement."""
+        return observation(self.src, a)
 
 
 def prepare(src: DataSource, config: EskfConfig, *, initial: InitialState | None = None) -> Problem:
