@@ -48,18 +48,18 @@ def rts_smooth(result: EskfResult) -> dict[str, FloatArray]:
     att = r.layout.slice("attitude")
     quant = np.zeros((n, n))
     quant[att, att] = r.attitude_output_variance * np.eye(3)
-    P_post, P_prior = r.P_post - quant, r.P_prior - quant
     s = np.zeros((K, n))
     Ps = np.empty((K, n, n))
-    Ps[K - 1] = P_post[K - 1]
+    Ps[K - 1] = r.P_post[K - 1] - quant
     for k in range(K - 2, -1, -1):
-        Pp = P_prior[k + 1]
+        Pp = r.P_prior[k + 1] - quant
+        P_post = r.P_post[k] - quant
         # G = P+ Phi^T Pp^-1, as the solve of Pp G^T = Phi P+ (LAPACK's gesv: its
         # triangular solves with many right-hand sides (potrs) stall on a busy machine
         # by a factor of 30 at these sizes, threads waiting for cores)
-        G = np.linalg.solve(Pp, r.Phi[k + 1] @ P_post[k]).T
+        G = np.linalg.solve(Pp, r.Phi[k + 1] @ P_post).T
         s[k] = G @ (s[k + 1] + r.epoch_dx[k + 1])
-        Ps[k] = P_post[k] + G @ (Ps[k + 1] - Pp) @ G.T
+        Ps[k] = P_post + G @ (Ps[k + 1] - Pp) @ G.T
         Ps[k] = 0.5 * (Ps[k] + Ps[k].T)
     Ps += quant
     L = r.layout
