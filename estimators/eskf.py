@@ -139,6 +139,9 @@ class EskfResult:
     P0: FloatArray | None = None
     Q: FloatArray | None = None
     information: FloatArray | None = None
+    P_causal: FloatArray | None = None
+    """A smoother's covariance at each epoch given the data up to it (K, n, n), when its
+    ``P_post`` holds its smoothed marginals; None for the filter, whose ``P_post`` is causal."""
     attitude_output_variance: float = 0.0
     """The bounded attitude error of gyro pulse quantization, rad^2 per axis
     (:attr:`~flexobs.estimators.config.FilterModel.attitude_output_variance`): inside

@@ -22,7 +22,7 @@ from collections.abc import Collection, Sequence
 from typing import Final, NamedTuple
 
 import flexobs
-from flexobs.errors import DataError
+from flexobs.errors import FlexobsError
 from flexobs.experiments.commands import PROG, Parser, UsageError
 
 
@@ -50,6 +50,9 @@ COMMANDS: Final[dict[str, Command]] = {
     "observability": Command(
         "observability",
         "report which flexure coefficients and combinations a result could learn",
+    ),
+    "design": Command(
+        "design", "sweep flight profiles for what makes the flexure coefficients observable"
     ),
     "montecarlo": Command(
         "montecarlo", "run a Monte Carlo campaign (seeded simulate-and-estimate runs)"
@@ -137,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{exc.prog}: error: {exc}", file=sys.stderr)
         return 2
-    except DataError as exc:
+    except FlexobsError as exc:  # DataError and the API's other one-line errors
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
