@@ -515,11 +515,11 @@ def _result(
                     P[e] = J @ lagged.covariance[e] @ J.T
             P_causal[0] = P0  # keyframe 0 has no aiding: its prior
             _causal_marginals(b, sol, C, P_causal)
-            # the solution's attitude also carries the bounded error of gyro pulse
-            # quantization, which no factor carries (as the filter reports it)
+            # after the start the solution's attitude also carries the bounded error of
+            # gyro pulse quantization, which no factor carries (as the filter reports it)
             att = L.slice("attitude")
-            P[:, att, att] += inp.model.attitude_output_variance * np.eye(3)
-            P_causal[:, att, att] += inp.model.attitude_output_variance * np.eye(3)
+            P[1:, att, att] += inp.model.attitude_output_variance * np.eye(3)
+            P_causal[1:, att, att] += inp.model.attitude_output_variance * np.eye(3)
             sigma = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
             if not np.all(np.isfinite(sigma)) or not np.all(np.isfinite(P_causal)):
                 raise np.linalg.LinAlgError("non-finite marginal covariance")
