@@ -45,6 +45,7 @@ _API = {
     "paper_inputs": "flexobs.experiments.api",
     "demo": "flexobs.experiments.api",
     "campaign": "flexobs.experiments.api",
+    "drift": "flexobs.experiments.api",
     "design": "flexobs.experiments.api",
 }
 
@@ -65,6 +66,7 @@ if TYPE_CHECKING:
     from flexobs.experiments.api import configuration as configuration
     from flexobs.experiments.api import demo as demo
     from flexobs.experiments.api import design as design
+    from flexobs.experiments.api import drift as drift
     from flexobs.experiments.api import estimate as estimate
     from flexobs.experiments.api import import_log as import_log
     from flexobs.experiments.api import import_options as import_options
