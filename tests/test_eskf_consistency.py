@@ -20,8 +20,7 @@ same way for the three streams;
 every beta error within 3 sigma for 99% of the pairs. The GTSAM smoother on the
 same runs: the NEES of its attitude (3 states) and of its beta block (6) at the
 keyframes, each in ``[chi2.ppf(0.025, 10 d) / 10, chi2.ppf(0.975, 10 d) / 10]``
-(``[1.68, 4.70]`` and ``[4.05, 8.33]``) at 90% of the keyframes or more (the
-attitude falls short, a strict expected failure). The same
+(``[1.68, 4.70]`` and ``[4.05, 8.33]``) at 90% of the keyframes or more. The same
 runs through a filter without the flexure states (every other block kept, 39
 states; the flexure then shows up as unmodelled gyro drift under the in-phase
 dwell) must fail the gate.
@@ -114,12 +113,6 @@ def test_smoother_beta_nees_is_inside_its_interval(gate_summary: dict[str, Any])
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="smoother attitude NEES 4.12 against [1.68, 4.70], 70% of the keyframes inside "
-    "(the filter's 3.06 on the same runs): likely the gyro quantization, 0.43 arcsec rms per "
-    "axis and in neither covariance, a larger part of the smoother's smaller attitude sigma",
-    strict=False,
-)
 def test_smoother_attitude_nees_is_inside_its_interval(gate_summary: dict[str, Any]) -> None:
     b = _smoother_block(gate_summary, "attitude", 3)
     assert b["fraction_in_band"] >= 0.9, b
