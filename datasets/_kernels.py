@@ -213,7 +213,10 @@ def increments_kernel(
     extra: FloatArray,
     out: FloatArray,
 ) -> None:
-    """Fill ``out`` (3, n, 3) with ``dtheta``, ``dv`` and ``dphi`` of each sample.
+    """Fill ``out`` (6, n, 3) with the integrals of each sample.
+
+    Rows: ``dtheta``, ``dv``, ``dphi`` (``f_i w_i``), ``w_i^2``, ``w_x w_y, w_x w_z,
+    w_y w_z`` and ``f_i^2``.
 
     Nodes are placed by index, not by time: sample ``k`` holds the pieces
     (knot intervals) ``k pieces .. k pieces + pieces - 1`` of the call, and
@@ -422,6 +425,7 @@ def increments_kernel(
         # weighted sums per sample, nodes in time order
         for k in range(bs):
             s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+            u0 = u1 = u2 = u3 = u4 = u5 = u6 = u7 = u8 = 0.0
             for p in range(pieces):
                 for q in range(nodes):
                     g = wt[q]
@@ -445,10 +449,22 @@ def increments_kernel(
                     s6 += g * fb0 * wb0
                     s7 += g * fb1 * wb1
                     s8 += g * fb2 * wb2
+                    u0 += g * wb0 * wb0
+                    u1 += g * wb1 * wb1
+                    u2 += g * wb2 * wb2
+                    u3 += g * wb0 * wb1
+                    u4 += g * wb0 * wb2
+                    u5 += g * wb1 * wb2
+                    u6 += g * fb0 * fb0
+                    u7 += g * fb1 * fb1
+                    u8 += g * fb2 * fb2
             o = k0 + k
             out[0, o, 0], out[0, o, 1], out[0, o, 2] = s0, s1, s2
             out[1, o, 0], out[1, o, 1], out[1, o, 2] = s3, s4, s5
             out[2, o, 0], out[2, o, 1], out[2, o, 2] = s6, s7, s8
+            out[3, o, 0], out[3, o, 1], out[3, o, 2] = u0, u1, u2
+            out[4, o, 0], out[4, o, 1], out[4, o, 2] = u3, u4, u5
+            out[5, o, 0], out[5, o, 1], out[5, o, 2] = u6, u7, u8
 
 
 @numba.njit(cache=True)

@@ -232,7 +232,8 @@ class SensorModel:
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise DataError(f"not a number ({value!r})", field=f"{field_name}.{key}")
             x = float(value)
-            if not math.isfinite(x) or (prefix != "flexure" and x < 0.0):
+            signed = prefix == "flexure" or name.startswith("lever_arm_")
+            if not math.isfinite(x) or (not signed and x < 0.0):
                 raise DataError(f"must be finite and >= 0 ({x!r})", field=f"{field_name}.{key}")
             parts[prefix][name] = x
         try:

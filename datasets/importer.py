@@ -55,7 +55,7 @@ from flexobs.datasets.initial_state import InitialStateOptions
 from flexobs.errors import DataError
 from flexobs.models import units
 from flexobs.models.earth import OMEGA_IE
-from flexobs.models.sensors import ImuErrorSpec
+from flexobs.models.sensors import LEVER_ARM_FIELDS, ImuErrorSpec
 
 __all__ = [
     "ACCEL_UNITS",
@@ -745,6 +745,12 @@ def stated_sensor_model(
         gyro_arw_deg_per_sqrt_hr=gyro_arw_deg_per_sqrt_hr,
         accel_bias_micro_g=accel_bias_micro_g,
         accel_vrw_micro_g_per_sqrt_hz=accel_vrw_micro_g_per_sqrt_hz,
+    )
+    # the grade's lever arms describe a typical layout, not the logged unit's, whose own
+    # firmware compensates its size effect: an imported log states none
+    spec = dataclasses.replace(
+        spec,
+        accel=dataclasses.replace(spec.accel, **dict.fromkeys(LEVER_ARM_FIELDS, 0.0)),
     )
     return SensorModel.from_spec(spec, grade, tuple(k for k, v in given.items() if v is not None))
 

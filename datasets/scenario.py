@@ -83,6 +83,7 @@ class Imu(_Model):
     accel_vrw_micro_g_per_sqrt_hz: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
+    accel_g2_sensitivity_micro_g_per_g2: NonNeg | None = None
     quantization: bool = True
 
     def datasheet_overrides(self) -> dict[str, float | None]:

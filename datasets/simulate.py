@@ -303,7 +303,7 @@ def run(
         for start, count in _chunks(sim.samples, CHUNK):
             t_end = h * np.arange(start + 1, start + count + 1, dtype=np.float64)
             inc = truth.increments(t_end, h, sim.nodes, sim.pieces)
-            dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi)
+            dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi, inc.moments())
             writer.append_imu(ImuChunk(t_end, dtheta, dv))
             t_a, t_b = start * h, (start + count) * h
             writer.append_truth(

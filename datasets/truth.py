@@ -127,6 +127,17 @@ class Increments(NamedTuple):
     dv: FloatArray
     dphi: FloatArray
     """Integral of the products ``f_i w_i`` over each interval (the flexure regressor)."""
+    dww: FloatArray
+    """Integral of ``w_i w_j`` over each interval, shape (n, 6): xx, yy, zz, xy, xz, yz,
+    rad^2/s (the accelerometers' centripetal size effect)."""
+    dff: FloatArray
+    """Integral of ``f_i^2`` over each interval, (m/s^2)^2 s (vibration rectification)."""
+    dw: FloatArray
+    """Change of the body rate across each interval, rad/s (the tangential size effect)."""
+
+    def moments(self) -> dict[str, FloatArray]:
+        """``dw``, ``dww`` and ``dff`` by name, as :meth:`ImuCorruptor.apply` takes them."""
+        return {"dw": self.dw, "dww": self.dww, "dff": self.dff}
 
 
 @dataclass(frozen=True)
@@ -324,10 +335,15 @@ class TruthTrajectory:
         """
         t_end = np.asarray(t_end, dtype=float)
         n = t_end.shape[0]
+        if n > 0:
+            w_ends = self.body_rate(np.concatenate([t_end[:1] - h, t_end]))
+            dw = np.diff(w_ends, axis=0)
+        else:
+            dw = np.zeros((0, 3))
         if self.vibration and compiled and n > 0:
             out = self._increments_compiled(t_end, h, nodes, pieces)
             if out is not None:
-                return out
+                return Increments(*out, dw)
         x, weights = _gauss_legendre(nodes)
         hp = h / pieces
         offsets = (hp * (np.arange(pieces)[:, None] + 0.5 * (x + 1.0))).ravel()
@@ -339,15 +355,31 @@ class TruthTrajectory:
         w = w_ib_b.reshape(n, m, 3)
         f = f_ib_b.reshape(n, m, 3)
         wt = np.tile(0.5 * hp * weights, pieces)
+        ww = np.concatenate([w * w, w[..., [0, 0, 1]] * w[..., [1, 2, 2]]], axis=2)
         return Increments(
             np.einsum("j,njk->nk", wt, w),
             np.einsum("j,njk->nk", wt, f),
             np.einsum("j,njk->nk", wt, f * w),
+            np.einsum("j,njk->nk", wt, ww),
+            np.einsum("j,njk->nk", wt, f * f),
+            dw,
         )
+
+    def body_rate(self, t: FloatArray) -> FloatArray:
+        """Body rate ``w_ib_b`` of the block at ``t``, rad/s, shape (n, 3).
+
+        The array form of the node arithmetic (vehicle terms interpolated as in
+        :meth:`increments`), so that its differences across samples match the
+        sums of the quadrature.
+        """
+        t = np.asarray(t, dtype=float)
+        slow = self._slow_interpolated(t)
+        vib = self.block_motion(t) if self.vibration else None
+        return self._measured(slow, vib)[0]
 
     def _increments_compiled(
         self, t_end: FloatArray, h: float, nodes: int, pieces: int
-    ) -> Increments | None:
+    ) -> tuple[FloatArray, ...] | None:
         """The same sums by :mod:`flexobs.datasets._kernels`; None where it does not apply.
 
         Nodes are placed by their global index (knot interval ``m`` from
@@ -422,7 +454,7 @@ class TruthTrajectory:
                 axis=1,
             )
         )
-        out = np.empty((3, n, 3))
+        out = np.empty((6, n, 3))
         _kernels.increments_kernel(
             n,
             pieces,
@@ -436,7 +468,7 @@ class TruthTrajectory:
             extra,
             out,
         )
-        return Increments(out[0], out[1], out[2])
+        return out[0], out[1], out[2], np.concatenate([out[3], out[4]], axis=1), out[5]
 
     def _slow_interpolated(self, t: FloatArray) -> SlowTerms:
         H = SLOW_STEP

@@ -10,13 +10,24 @@ Measurement model of one IMU sample (``h`` the sample interval):
 .. math::
     \Delta\theta_m &= (I + \mathrm{diag}\,s_g + M_g)(\Delta\theta + \Delta\Phi\,B)
       + (b_g + x_g) h + G\,\Delta v \\
-    \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,\Delta v + (b_a + x_a) h
+    \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,(\Delta v + \Delta v_r
+      + K_2 \circ \Delta\Psi) + (b_a + x_a) h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample, ``B[i, j] =
 beta_ij`` (eqs. 25-26, ``docs/physics.md``) and the misalignments ``M[j, i]``
 (zero diagonal: the part of body axis ``i`` that sensor ``j`` senses); ``b``
 are the turn-on biases and ``x`` their first-order Gauss-Markov parts where
-carried. The kHz stage (:func:`compensate`, which every estimator reaches
+carried. ``Delta v_r`` is the size effect: accelerometer ``j`` at lever arm
+``r_j`` senses ``e_j . (w_dot x r_j + w x (w x r_j))`` besides the specific
+force of the navigation reference point. The lever arms are the unit's
+design values, stated by the data set's sensor model and not estimated; the
+stage removes the effect with the measured rates, ``dw x r_j`` with ``dw``
+the change of the sample-mean rate from the previous sample (half a sample
+late, which leaves only a part in phase with ``w``, and that does not
+rectify) and ``W r_j - tr(W) r_j`` with ``W = Delta theta Delta theta^T / h``.
+``K2`` is each accelerometer's vibration rectification (``Delta Psi_j``
+the integral of ``f_j^2`` over the sample, formed as ``Delta v_j^2 / h``).
+The kHz stage (:func:`compensate`, which every estimator reaches
 through the front end's :class:`~flexobs.estimators.problem.KhzStage`) inverts
 it with the current estimates, sample by sample, and forms ``Delta Phi`` from
 the measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
@@ -76,6 +87,7 @@ class SensorEstimates:
     gyro_misalignment: FloatArray = field(default_factory=_z33)
     accel_scale_factor: FloatArray = field(default_factory=_z3)
     accel_misalignment: FloatArray = field(default_factory=_z33)
+    accel_g2_sensitivity: FloatArray = field(default_factory=_z3)
     gyro_g_sensitivity: FloatArray = field(default_factory=_z33)
 
     def copy(self) -> SensorEstimates:
@@ -146,6 +158,8 @@ class Compensated:
     """Compensated increments per interval (``dp_b`` in metres)."""
     regressor: FloatArray
     """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
+    rectification: FloatArray
+    """``Psi_j = integral of f_j^2 dt`` per interval, shape (m, 3), (m/s^2)^2 s."""
     last: tuple[FloatArray, FloatArray]
     """The last compensated sample, for the next run's previous-sample terms."""
 
@@ -158,6 +172,7 @@ def compensate(
     samples: int,
     previous: tuple[FloatArray, FloatArray] | None,
     algorithm: str,
+    lever_arms: FloatArray | None = None,
 ) -> Compensated:
     """Apply the estimates to raw samples and form the navigation-rate increments.
 
@@ -174,6 +189,9 @@ def compensate(
         The compensated sample before ``dtheta[0]``.
     algorithm : str
         Coning and sculling algorithm (:func:`navigation_increments`).
+    lever_arms : ndarray, shape (3, 3), optional
+        Row ``j``: lever arm of accelerometer ``j`` from the navigation
+        reference point, m (default zero: no size effect).
 
     Returns
     -------
@@ -183,9 +201,57 @@ def compensate(
     d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
     d = d @ est.gyro_gain_inverse().T - dphi @ est.beta
     u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ est.accel_gain_inverse().T
+    dpsi = u * u / h
+    u = u - dpsi * est.accel_g2_sensitivity
+    if lever_arms is not None and np.any(lever_arms != 0.0):
+        u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous)
     inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
     m = d.shape[0] // samples
     reg = dphi.reshape(m, samples, 3).sum(axis=1)
+    psi = dpsi.reshape(m, samples, 3).sum(axis=1)
     return Compensated(
-        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
+        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h),
+        reg,
+        psi,
+        (d[-1].copy(), u[-1].copy()),
     )
+
+
+def size_effect(
+    d: FloatArray,
+    h: float,
+    lever_arms: FloatArray,
+    previous: tuple[FloatArray, FloatArray] | None = None,
+) -> FloatArray:
+    """Velocity the accelerometers' lever arms add to each sample, from the rates, m/s.
+
+    Accelerometer ``j`` senses, along its axis ``e_j``, ``w_dot x r_j + w x (w x
+    r_j)`` beyond the specific force of the reference point. Over a sample that
+    is ``e_j . (dw x r_j + W r_j - tr(W) r_j)``, with ``dw`` the change of the
+    sample-mean rate since the previous sample and ``W = d d^T / h``.
+
+    Parameters
+    ----------
+    d : ndarray, shape (n, 3)
+        Compensated angle increments, rad.
+    h : float
+        Sample interval, s.
+    lever_arms : ndarray, shape (3, 3)
+        Row ``j``: lever arm of accelerometer ``j``, m.
+    previous : (dtheta, dv) or None
+        The compensated sample before ``d[0]`` (None: the rate is taken as
+        steady into the first sample).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+    """
+    w = d / h
+    before = w[:1] if previous is None else previous[0][None, :] / h
+    dw = np.diff(np.vstack([before, w]), axis=0)
+    axes = np.arange(3)
+    # row j of the cross product is dw x r_j; accelerometer j senses its component j
+    tangential = np.cross(dw[:, None, :], lever_arms[None])[:, axes, axes]
+    wr = np.einsum("ni,ji->nj", w, lever_arms)
+    centripetal = (w * wr - np.einsum("ni,ni->n", w, w)[:, None] * np.diag(lever_arms)) * h
+    return np.asarray(tangential + centripetal, dtype=np.float64)

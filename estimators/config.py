@@ -85,6 +85,7 @@ class NoiseSection(_Model):
     gyro_misalignment_arcsec: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
+    accel_g2_sensitivity_micro_g_per_g2: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
     static_estimate: Literal["inflate", "replace", "off"] = "inflate"
     """Noise measured on a static stretch of the log: where the grade is optimistic
@@ -323,6 +324,11 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
         "accel_scale_factor": _pick(n.accel_scale_factor_ppm, accel.scale_factor_sigma, units.PPM),
         "accel_misalignment": _pick(
             n.accel_misalignment_arcsec, accel.misalignment_sigma, units.ARCSEC
+        ),
+        "accel_g2_sensitivity": _pick(
+            n.accel_g2_sensitivity_micro_g_per_g2,
+            accel.g2_sensitivity_sigma,
+            units.MICRO_G / units.G0**2,
         ),
         "gyro_g_sensitivity": _pick(
             n.gyro_g_sensitivity_deg_per_hr_per_g,

@@ -236,10 +236,18 @@ class Intervals:
     (m/s^2) rad."""
     bridged: FloatArray
     """IMU samples of each interval that bridge a gap, shape (count,) (whole numbers)."""
+    rectification: FloatArray | None = None
+    """Rectification regressors ``Psi_j = integral of f_j^2 dt`` per interval, shape
+    (count, 3), (m/s^2)^2 s (the accelerometers' ``K2``); None: zero."""
 
     @property
     def count(self) -> int:
         return int(self.regressor.shape[0])
+
+    def regressors(self) -> FloatArray:
+        """``Phi`` and ``Psi`` side by side, shape (count, 6), as the compiled loop takes them."""
+        psi = np.zeros_like(self.regressor) if self.rectification is None else self.rectification
+        return np.ascontiguousarray(np.hstack([self.regressor, psi]))
 
 
 class KhzStage:
@@ -251,8 +259,17 @@ class KhzStage:
     from one call to the next).
     """
 
-    def __init__(self, src: DataSource, start: int, timing: NavTiming) -> None:
+    def __init__(
+        self,
+        src: DataSource,
+        start: int,
+        timing: NavTiming,
+        lever_arms: FloatArray | None = None,
+    ) -> None:
         self.timing = timing
+        self.lever_arms = np.zeros((3, 3)) if lever_arms is None else np.asarray(lever_arms)
+        """Accelerometer lever arms the kHz stage compensates the size effect with, m,
+        row ``j`` the arm of accelerometer ``j`` (the data set's stated sensor model)."""
         self._feed = _Feed(src, start, timing.h)
         self._previous: tuple[FloatArray, FloatArray] | None = None
         self._step = 1
@@ -275,9 +292,17 @@ class KhzStage:
         """The next ``count`` navigation intervals, compensated with ``estimates``."""
         N = self.timing.samples
         d, u, bridged = self._feed.take(count * N)
-        c = compensate(d, u, self.timing.h, estimates, N, self._previous, self.timing.coning)
+        c = compensate(
+            d, u, self.timing.h, estimates, N, self._previous, self.timing.coning, self.lever_arms
+        )
         self._previous = c.last
-        out = Intervals(self._step, c.increments, c.regressor, bridged.reshape(count, N).sum(1))
+        out = Intervals(
+            self._step,
+            c.increments,
+            c.regressor,
+            bridged.reshape(count, N).sum(1),
+            c.rectification,
+        )
         self._step += count
         return out
 
@@ -454,7 +479,12 @@ class Problem:
 
     def stage(self) -> KhzStage:
         """A fresh pass of the kHz stage from the start."""
-        return KhzStage(self.src, self.initial.index, self.timing)
+        return KhzStage(
+            self.src,
+            self.initial.index,
+            self.timing,
+            self.info.sensor_model.accel.lever_arms(),
+        )
 
     def intervals(self, estimates: SensorEstimates, chunk: int = 1000) -> Iterator[Intervals]:
         """Every navigation interval compensated with fixed ``estimates``, ``chunk`` at a time."""

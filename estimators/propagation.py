@@ -31,6 +31,7 @@ _SENSOR_BLOCKS = (
     "accel_misalignment",
     "gyro_bias_gm",
     "accel_bias_gm",
+    "accel_g2_sensitivity",
 )
 
 
@@ -117,7 +118,7 @@ def propagate_stretch(
     out_nav, out_sig = np.empty((m, NAV_SOLUTION_SIZE)), np.empty((m, ne))
     inc = intervals.increments
     _kernel.advance_stretch(
-        flat, gravity, T, nav, inc.phi, inc.dv_b, inc.dp_b, intervals.regressor,
+        flat, gravity, T, nav, inc.phi, inc.dv_b, inc.dp_b, intervals.regressors(),
         intervals.bridged, noise, q_sensor, d, layout_vector(layout), X, Y, dacc, Qnn, Qns,
         qss, P0, out_nav, out_sig,
     )  # fmt: skip

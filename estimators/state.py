@@ -86,6 +86,7 @@ BLOCKS: Final = {
         _pairs("gyro_misalignment", "arcsec", units.ARCSEC),
         _triad("accel_scale_factor", _XYZ, "ppm", units.PPM),
         _pairs("accel_misalignment", "arcsec", units.ARCSEC),
+        _triad("accel_g2_sensitivity", _XYZ, "micro-g/g^2", units.MICRO_G / units.G0**2),
         Block(
             "gyro_g_sensitivity",
             tuple(f"gyro_g_sensitivity_{j}{i}" for j in _XYZ for i in _XYZ),
@@ -126,13 +127,17 @@ OPTIONAL: Final = (
     "gyro_misalignment",
     "accel_scale_factor",
     "accel_misalignment",
+    "accel_g2_sensitivity",
     "gyro_g_sensitivity",
 )
 """Blocks selected by configuration. ``gyro_g_sensitivity`` is ``G[j, i]``, the bias of
 gyro ``j`` per m/s^2 along ``i``: the form sensor-level flexure takes
 (``docs/physics.md``). The misalignment blocks are ``M[j, i]`` (``_ji``), the part
 of body axis ``i`` that sensor ``j`` senses: misalignment and non-orthogonality of
-the triad together (six per triad). The
+the triad together (six per triad). ``accel_g2_sensitivity`` is the
+second-order coefficient ``K2`` of each accelerometer, whose output gains
+``K2 f_j^2``: the rectification of linear vibration into a bias that follows
+the vibration level (``docs/estimation.md``). The
 ``_gm`` blocks are the first-order Gauss-Markov parts of the biases; with them the
 ``gyro_bias`` and ``accel_bias`` blocks are the turn-on constants alone."""
 

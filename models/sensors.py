@@ -34,7 +34,9 @@ Gyro, angle increments in rad::
 
 Accelerometer, velocity increments in m/s::
 
-    dv_s = dv + dv @ (diag(sf_a) + M_a).T
+    dv_r[j] = dv[j] + e_j . (dw x r_j + W r_j - tr(W) r_j)   # 1. size effect
+                    + K2[j] dff[j]                            # 2. vibration rectification
+    dv_s = dv_r + dv_r @ (diag(sf_a) + M_a).T
     dv_b = dv_s + (b_a + b_gm_a[k]) h
     dv_n = dv_b + vrw sqrt(h) w_a[k]
     dv_meas = quantize(dv_n)
@@ -45,6 +47,17 @@ Accelerometer, velocity increments in m/s::
   the high-rate truth: the product of sample means is not the mean of the
   product, and the rectified part lives at the vibration frequency
   (``docs/physics.md``).
+* The size effect: accelerometer ``j`` sits at ``r_j`` from the navigation
+  reference point, so it senses the specific force of its own place,
+  ``f + w_dot x r_j + w x (w x r_j)``, along its input axis ``e_j``. Over a
+  sample the tangential term integrates exactly to ``dw x r_j``, ``dw`` the
+  change of the body rate across the sample, and the centripetal one to
+  ``W r_j - tr(W) r_j`` with ``W`` the integral of ``w w^T``
+  (``w x (w x r) = w (w . r) - |w|^2 r``). ``K2[j]`` multiplies the integral
+  ``dff[j]`` of ``f_j^2`` over the sample: the rectification of a pendulous
+  accelerometer's second-order nonlinearity (``docs/estimation.md``). Both
+  integrals come from the high-rate truth, like ``dphi``: the square of the
+  sample mean loses the band above the sample rate.
 * ``M[j, i]`` (zero diagonal) is how much of body axis ``i`` sensor ``j``
   senses; ``G[j, i]`` is the bias of gyro ``j`` per m/s^2 along ``i``.
 * The bias terms are rates; each is integrated over its sample, which is why
@@ -91,6 +104,19 @@ y' = x``; ``z`` gyro: the body axes), so each stays right-handed and the
 ``z`` gyro is the paper's case, eqs. (10)-(20).
 """
 
+NAVIGATION_LEVER_ARMS: Final = (
+    (0.020, 0.005, -0.004),
+    (-0.004, 0.020, 0.005),
+    (0.005, -0.004, 0.020),
+)
+"""Lever arms of the navigation grade's accelerometers, m: row ``j`` is ``r_j``.
+
+The layout of an instrument block about 10 cm across with its three
+accelerometers on the faces of a central cube: each proof mass 2 cm from the
+navigation reference point along its own input axis, a few millimetres off it
+across. Typical of the geometry, not of any one product.
+"""
+
 NOISE_STREAMS: Final = ("gyro_arw", "accel_vrw", "gyro_gm", "accel_gm", "gm_initial")
 """The independent random streams of :class:`ImuCorruptor`, in spawn order."""
 
@@ -119,12 +145,18 @@ def _check_correlation_time(owner: str, sigma_name: str, sigma: float, tau: floa
 # --- statistical description ------------------------------------------------------------------
 
 
+LEVER_ARM_FIELDS: Final = tuple(f"lever_arm_{j}{i}" for j in AXES for i in AXES)
+"""The :class:`AccelSpec` fields of the accelerometers' lever arms, ``r_j`` component ``i``."""
+
+
 def _validate_triad_spec(spec: GyroSpec | AccelSpec) -> None:
     """Coerce a sensor spec's fields to float and check them, naming the bad one."""
     name = type(spec).__name__
     for f in fields(spec):
         object.__setattr__(spec, f.name, float(getattr(spec, f.name)))
-        if f.name != "bias_correlation_time":
+        if f.name in LEVER_ARM_FIELDS:
+            _check_finite(name, f.name, getattr(spec, f.name))
+        elif f.name != "bias_correlation_time":
             _check_nonnegative(name, f.name, getattr(spec, f.name))
     _check_correlation_time(
         name, "bias_instability", spec.bias_instability, spec.bias_correlation_time
@@ -150,6 +182,7 @@ _DATASHEET: Final[dict[str, dict[str, tuple[str, float]]]] = {
         "scale_factor_ppm": ("scale_factor_sigma", units.PPM),
         "misalignment_arcsec": ("misalignment_sigma", units.ARCSEC),
         "quantization_m_per_s": ("quantization", 1.0),
+        "g2_sensitivity_micro_g_per_g2": ("g2_sensitivity_sigma", units.MICRO_G / units.G0**2),
     },
 }
 """Data-sheet figures by keyword: the spec field each sets and its SI value per unit."""
@@ -261,6 +294,16 @@ class AccelSpec:
         Misalignment, rad.
     quantization : float
         Velocity per output pulse, m/s.
+    g2_sensitivity_sigma : float
+        Vibration rectification: the second-order coefficient ``K2`` of each
+        accelerometer (its output gains ``K2 f^2`` along its input axis),
+        (m/s^2)/(m/s^2)^2, drawn per axis.
+    lever_arm_xx ... lever_arm_zz : float
+        Lever arms of the accelerometers (the size effect), m: ``lever_arm_ji``
+        is component ``i`` of ``r_j``, where accelerometer ``j``'s proof mass
+        sits relative to the navigation reference point (the point whose
+        motion the IMU reports). A design value, the same for every unit of a
+        grade, not drawn; :meth:`lever_arms` gives the matrix.
     """
 
     bias_sigma: float = 0.0
@@ -270,6 +313,16 @@ class AccelSpec:
     scale_factor_sigma: float = 0.0
     misalignment_sigma: float = 0.0
     quantization: float = 0.0
+    g2_sensitivity_sigma: float = 0.0
+    lever_arm_xx: float = 0.0
+    lever_arm_xy: float = 0.0
+    lever_arm_xz: float = 0.0
+    lever_arm_yx: float = 0.0
+    lever_arm_yy: float = 0.0
+    lever_arm_yz: float = 0.0
+    lever_arm_zx: float = 0.0
+    lever_arm_zy: float = 0.0
+    lever_arm_zz: float = 0.0
 
     def __post_init__(self) -> None:
         _validate_triad_spec(self)
@@ -285,9 +338,15 @@ class AccelSpec:
         scale_factor_ppm: float = 0.0,
         misalignment_arcsec: float = 0.0,
         quantization_m_per_s: float = 0.0,
+        g2_sensitivity_micro_g_per_g2: float = 0.0,
+        lever_arms_m: ArrayLike | None = None,
     ) -> AccelSpec:
-        """Build from data-sheet units (1-sigma values)."""
+        """Build from data-sheet units (1-sigma values); ``lever_arms_m`` (3, 3), rows ``r_j``."""
+        arms = np.zeros((3, 3)) if lever_arms_m is None else np.asarray(lever_arms_m, float)
+        if arms.shape != (3, 3):
+            raise ValueError(f"AccelSpec.lever_arms_m must have shape (3, 3), got {arms.shape}")
         return cls(
+            **dict(zip(LEVER_ARM_FIELDS, map(float, arms.ravel()), strict=True)),
             **_si(
                 "accel",
                 bias_micro_g=bias_micro_g,
@@ -297,8 +356,13 @@ class AccelSpec:
                 scale_factor_ppm=scale_factor_ppm,
                 misalignment_arcsec=misalignment_arcsec,
                 quantization_m_per_s=quantization_m_per_s,
-            )
+                g2_sensitivity_micro_g_per_g2=g2_sensitivity_micro_g_per_g2,
+            ),
         )
+
+    def lever_arms(self) -> FloatArray:
+        """Lever arms ``R[j] = r_j`` of accelerometer ``j``, m, shape (3, 3)."""
+        return np.array([getattr(self, n) for n in LEVER_ARM_FIELDS]).reshape(3, 3)
 
 
 @dataclass(frozen=True)
@@ -471,7 +535,11 @@ class ImuErrorSpec:
         pulse 1.5 arcsec, no g-sensitivity (an RLG has no proof mass; its
         g-dependent errors are the flexure terms). Accelerometer: bias
         25 micro-g, Gauss-Markov 5 micro-g over 600 s, VRW 10 micro-g/sqrt(Hz),
-        scale factor 50 ppm, misalignment 5 arcsec, no quantization.
+        scale factor 50 ppm, misalignment 5 arcsec, no quantization; vibration
+        rectification ``K2`` 20 micro-g/g^2 (navigation-grade quartz pendulous
+        accelerometers state 10-30); proof masses at the lever arms
+        :data:`NAVIGATION_LEVER_ARMS` (2 cm along each input axis and a few
+        millimetres across it: the size effect).
         Flexure: all six ``beta_ij`` 0.3 arcsec/g (the paper's value, inside the
         typical 0.1-2 arcsec/g) unless given; sensor level off unless given.
         """
@@ -492,6 +560,8 @@ class ImuErrorSpec:
                 vrw_micro_g_per_sqrt_hz=10.0,
                 scale_factor_ppm=50.0,
                 misalignment_arcsec=5.0,
+                g2_sensitivity_micro_g_per_g2=20.0,
+                lever_arms_m=NAVIGATION_LEVER_ARMS,
             ),
             flexure=FlexureCoefficients.uniform_arcsec_per_g(0.3) if flexure is None else flexure,
             sensor_level=_no_sensor_level() if sensor_level is None else sensor_level,
@@ -762,6 +832,9 @@ class ImuErrorSpec:
             accel_bias_correlation_time=a.bias_correlation_time,
             accel_vrw=a.vrw,
             accel_quantization=a.quantization,
+            # drawn last, so that the draws before keep their values
+            accel_g2_sensitivity=a.g2_sensitivity_sigma * rng.standard_normal(3),
+            accel_lever_arms=a.lever_arms(),
             flexure=self.flexure,
             sensor_level=self.sensor_level,
         )
@@ -769,8 +842,21 @@ class ImuErrorSpec:
 
 # --- the values of one IMU ----------------------------------------------------------------------
 
-_VECTORS: Final = ("gyro_bias", "gyro_scale_factor", "accel_bias", "accel_scale_factor")
-_MATRICES: Final = ("gyro_misalignment", "gyro_g_sensitivity", "accel_misalignment")
+_VECTORS: Final = (
+    "gyro_bias",
+    "gyro_scale_factor",
+    "accel_bias",
+    "accel_scale_factor",
+    "accel_g2_sensitivity",
+)
+_MATRICES: Final = (
+    "gyro_misalignment",
+    "gyro_g_sensitivity",
+    "accel_misalignment",
+    "accel_lever_arms",
+)
+_ADDED_LATER: Final = ("accel_g2_sensitivity", "accel_lever_arms")
+"""Keys that data files written before the accelerometers' vibration terms lack (zero)."""
 _SCALARS: Final = (
     "gyro_bias_instability",
     "gyro_bias_correlation_time",
@@ -826,6 +912,10 @@ class ImuErrorTruth:
         m/s/sqrt(s).
     accel_quantization : float
         m/s per pulse.
+    accel_g2_sensitivity : array_like, shape (3,)
+        Vibration rectification ``K2`` per accelerometer, (m/s^2)/(m/s^2)^2.
+    accel_lever_arms : array_like, shape (3, 3)
+        Row ``j``: lever arm ``r_j`` of accelerometer ``j``, m.
     flexure : FlexureCoefficients
     sensor_level : tuple of 3 SensorLevelFlexure
     """
@@ -845,6 +935,8 @@ class ImuErrorTruth:
     accel_bias_correlation_time: float = 0.0
     accel_vrw: float = 0.0
     accel_quantization: float = 0.0
+    accel_g2_sensitivity: FloatArray = field(default_factory=_zeros3)
+    accel_lever_arms: FloatArray = field(default_factory=_zeros33)
     flexure: FlexureCoefficients = field(default_factory=FlexureCoefficients)
     sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure] = field(
         default_factory=_no_sensor_level
@@ -912,6 +1004,7 @@ class ImuErrorTruth:
             On a missing or unknown key, naming it, or on an invalid value.
         """
         expected = set(cls().as_dict())
+        values = {**{k: cls().as_dict()[k] for k in _ADDED_LATER}, **values}
         missing, unknown = sorted(expected - set(values)), sorted(set(values) - expected)
         if missing:
             raise ValueError(f"ImuErrorTruth: missing key {missing[0]!r}")
@@ -954,10 +1047,19 @@ class _GaussMarkov:
         """Value at the next sample; stationary start."""
 
 
+MOMENTS: Final = ("dw", "dww", "dff")
+"""The per-sample integrals beyond the increments that the accelerometer terms need:
+``dw`` (n, 3) the change of the body rate across each sample, rad/s; ``dww`` (n, 6)
+the integral of ``w_i w_j`` in the order xx, yy, zz, xy, xz, yz, rad^2/s; ``dff``
+(n, 3) the integral of ``f_i^2``, (m/s^2)^2 s."""
+
+
 def _corrupt_samples(
     dtheta: FloatArray,
     dv: FloatArray,
     dphi: FloatArray,
+    moments: FloatArray,
+    accel_terms: FloatArray,
     h: float,
     mats: FloatArray,
     bias: FloatArray,
@@ -976,6 +1078,8 @@ def _corrupt_samples(
 ) -> None:
     """The model of the module docstring over one chunk, sample by sample.
 
+    ``moments`` (n, 12): ``dw``, ``dww``, ``dff`` of :data:`MOMENTS` side by side;
+    ``accel_terms`` (4, 3): the lever arms ``r_j`` (rows 0-2) and ``K2``.
     ``mats`` (4, 3, 3): ``B``, gyro ``E``, ``G``, accelerometer ``E``;
     ``bias`` (2, 3): gyro and accelerometer constant bias. Per sensor (gyro,
     accelerometer): ``gm_par`` (2, 3) the Gauss-Markov ``phi, q`` and 1 when
@@ -999,6 +1103,7 @@ def _corrupt_samples(
     arw, vrw = noise[0], noise[1]
     x = np.empty(3)
     y = np.empty(3)
+    z = np.empty(3)
     for k in range(n):
         # gyro: flexure (eqs. 25-26 over the sample), then scale factor and misalignment
         for c in range(3):
@@ -1025,9 +1130,29 @@ def _corrupt_samples(
                 q_state[0, 0, c] = total
                 q_state[0, 1, c] = count
             out_dtheta[k, c] = xc
-        # accelerometer
+        # accelerometer: size effect and rectification at each proof mass, then scale
+        # factor and misalignment
+        w0, w1, w2 = moments[k, 0], moments[k, 1], moments[k, 2]
+        Wxx, Wyy, Wzz = moments[k, 3], moments[k, 4], moments[k, 5]
+        Wxy, Wxz, Wyz = moments[k, 6], moments[k, 7], moments[k, 8]
+        trW = Wxx + Wyy + Wzz
+        r0, r1, r2 = accel_terms[0, 0], accel_terms[0, 1], accel_terms[0, 2]
+        z[0] = dv[k, 0] + (
+            ((w1 * r2 - w2 * r1) + (Wxx * r0 + Wxy * r1 + Wxz * r2 - trW * r0))
+            + accel_terms[3, 0] * moments[k, 9]
+        )
+        r0, r1, r2 = accel_terms[1, 0], accel_terms[1, 1], accel_terms[1, 2]
+        z[1] = dv[k, 1] + (
+            ((w2 * r0 - w0 * r2) + (Wxy * r0 + Wyy * r1 + Wyz * r2 - trW * r1))
+            + accel_terms[3, 1] * moments[k, 10]
+        )
+        r0, r1, r2 = accel_terms[2, 0], accel_terms[2, 1], accel_terms[2, 2]
+        z[2] = dv[k, 2] + (
+            ((w0 * r1 - w1 * r0) + (Wxz * r0 + Wyz * r1 + Wzz * r2 - trW * r2))
+            + accel_terms[3, 2] * moments[k, 11]
+        )
         for c in range(3):
-            y[c] = dv[k, c] + (dv[k, 0] * Ea[c, 0] + dv[k, 1] * Ea[c, 1] + dv[k, 2] * Ea[c, 2])
+            y[c] = z[c] + (z[0] * Ea[c, 0] + z[1] * Ea[c, 1] + z[2] * Ea[c, 2])
         for c in range(3):
             g = 0.0
             if gm_on_a:
@@ -1124,6 +1249,12 @@ class ImuCorruptor:
             )
         )
         self._bias = np.stack([t.gyro_bias, t.accel_bias])
+        self._accel_terms = np.ascontiguousarray(
+            np.vstack([t.accel_lever_arms, t.accel_g2_sensitivity[None, :]])
+        )
+        self.needs_moments = bool(np.any(self._accel_terms != 0.0))
+        """Whether :meth:`apply` needs the :data:`MOMENTS` (the truth has a size effect
+        or vibration rectification)."""
         self._noise = np.array([t.gyro_arw * math.sqrt(h), t.accel_vrw * math.sqrt(h)])
         self._pulse = np.array([t.gyro_quantization, t.accel_quantization])
         # per sensor: running sum of the inputs, pulses put out so far (float64:
@@ -1136,7 +1267,11 @@ class ImuCorruptor:
         shape (n, 2, 3): gyro (rad/s) then accelerometer (m/s^2), body axes."""
 
     def apply(
-        self, dtheta: ArrayLike, dv: ArrayLike, dphi: ArrayLike
+        self,
+        dtheta: ArrayLike,
+        dv: ArrayLike,
+        dphi: ArrayLike,
+        moments: Mapping[str, ArrayLike] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """Corrupt one chunk of exact increments (model in the module docstring).
 
@@ -1149,6 +1284,10 @@ class ImuCorruptor:
         dphi : array_like, shape (n, 3)
             Integral over each sample of ``f_i w_i`` per body axis, (m/s^2) rad,
             formed by the simulator from the high-rate truth.
+        moments : mapping, optional
+            ``dw``, ``dww`` and ``dff`` of :data:`MOMENTS`, from the high-rate
+            truth; needed when the truth has lever arms or ``K2``
+            (:attr:`needs_moments`), else zero.
 
         Returns
         -------
@@ -1167,6 +1306,18 @@ class ImuCorruptor:
                 f"{dv.shape[0]}, {dphi.shape[0]}"
             )
         h = self.h
+        mom = np.zeros((n, 12))
+        if moments is not None:
+            for name, (a, b) in zip(MOMENTS, ((0, 3), (3, 9), (9, 12)), strict=True):
+                x = np.asarray(moments[name], dtype=float)
+                if x.shape != (n, b - a) or not np.all(np.isfinite(x)):
+                    raise ValueError(f"moments[{name!r}] must be finite with shape {(n, b - a)}")
+                mom[:, a:b] = x
+        elif self.needs_moments:
+            raise ValueError(
+                "the truth has accelerometer lever arms or K2: apply needs the moments "
+                f"{', '.join(MOMENTS)}"
+            )
         if n == 0:
             self.bias = np.zeros((0, 2, 3))
             return dtheta.copy(), dv.copy()
@@ -1179,6 +1330,8 @@ class ImuCorruptor:
             dtheta,
             dv,
             dphi,
+            mom,
+            self._accel_terms,
             h,
             self._mats,
             self._bias,

@@ -50,6 +50,7 @@ SCALE = {
     "accel_misalignment": 1e-4,
     "gyro_bias_gm": 1e-8,
     "accel_bias_gm": 1e-4,
+    "accel_g2_sensitivity": 1e-6,
 }
 
 
@@ -97,6 +98,8 @@ def _estimates(layout: StateLayout) -> SensorEstimates:
         est.gyro_misalignment = np.array([[0, 4, -2], [3, 0, 5], [-6, 1, 0]]) * units.ARCSEC
     if layout.has("accel_misalignment"):
         est.accel_misalignment = np.array([[0, -7, 3], [8, 0, -4], [2, 6, 0]]) * units.ARCSEC
+    if layout.has("accel_g2_sensitivity"):
+        est.accel_g2_sensitivity = np.array([20.0, -15.0, 10.0]) * units.MICRO_G / units.G0**2
     if layout.has("gyro_g_sensitivity"):
         est.gyro_g_sensitivity = np.arange(9.0).reshape(3, 3) * 1e-3 * units.DEG_PER_HR / units.G0
     return est
@@ -123,7 +126,7 @@ def _step(
     prev = (dtheta[0] * 0.9, dv[0] * 1.1)
     c = compensate(dtheta, dv, H, est, N, prev, "one-plus-previous")
     nav = nav.copy()
-    iv = Intervals(1, c.increments, c.regressor, np.zeros(1))
+    iv = Intervals(1, c.increments, c.regressor, np.zeros(1), c.rectification)
     st = propagate_stretch(
         flat=flat, gravity=9.80665, T=T, nav=nav, intervals=iv,
         noise=noise_vector(1e-6, 1e-5, H), q_sensor=np.full(layout.sensor_size, 1e-20),

@@ -47,6 +47,14 @@ def _motion(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return w * H, f * H, f * w * H
 
 
+def _moments(dtheta: np.ndarray, dv: np.ndarray) -> dict[str, np.ndarray]:
+    """The accelerometer terms' moments of samples whose rate and force are constant over each."""
+    w, f = dtheta / H, dv / H
+    dw = np.diff(np.vstack([w[:1], w]), axis=0)
+    ww = np.hstack([w * w, w[:, [0, 0, 1]] * w[:, [1, 2, 2]]])
+    return {"dw": dw, "dww": ww * H, "dff": f * f * H}
+
+
 def _run(
     truth: ImuErrorTruth,
     dtheta: np.ndarray,
@@ -58,8 +66,14 @@ def _run(
     c = ImuCorruptor(truth, np.random.SeedSequence(seed), H)
     n = len(dtheta)
     step = n if chunk is None else chunk
+    mom = _moments(dtheta, dv)
     outs = [
-        c.apply(dtheta[k : k + step], dv[k : k + step], dphi[k : k + step])
+        c.apply(
+            dtheta[k : k + step],
+            dv[k : k + step],
+            dphi[k : k + step],
+            {name: x[k : k + step] for name, x in mom.items()},
+        )
         for k in range(0, n, step)
     ]
     return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
@@ -287,12 +301,7 @@ def test_gauss_markov_starts_stationary() -> None:
     Chi-square bounds at ALPHA with 9000 degrees of freedom.
     """
     truth = _gm_truth(100.0)
-    first = np.array(
-        [
-            ImuCorruptor(truth, np.random.SeedSequence(s), H).apply(*([np.zeros((1, 3))] * 3))[0][0]
-            for s in range(3000)
-        ]
-    )
+    first = np.array([_run(truth, *([np.zeros((1, 3))] * 3), seed=s)[0][0] for s in range(3000)])
     lo, hi = _chi2_bounds(first.size)
     assert lo < np.mean((first / H) ** 2) / NAV.gyro.bias_instability**2 < hi
 
@@ -335,8 +344,8 @@ def test_same_seed_same_numbers_other_seed_other_numbers() -> None:
     assert not np.array_equal(a[0], c[0]) and not np.array_equal(a[1], c[1])
     # the same SeedSequence object, used twice, repeats the run (its counter is not advanced)
     seed = np.random.SeedSequence(5)
-    d = ImuCorruptor(truth, seed, H).apply(dtheta, dv, dphi)
-    e = ImuCorruptor(truth, seed, H).apply(dtheta, dv, dphi)
+    d = ImuCorruptor(truth, seed, H).apply(dtheta, dv, dphi, _moments(dtheta, dv))
+    e = ImuCorruptor(truth, seed, H).apply(dtheta, dv, dphi, _moments(dtheta, dv))
     assert np.array_equal(d[0], a[0]) and np.array_equal(e[0], a[0])
 
 
@@ -538,7 +547,19 @@ def _array_model(
     x = x + ((t.gyro_bias + gm) + plus_times(dv / H, t.gyro_g_matrix())) * H
     if t.gyro_arw > 0.0:
         x = x + (t.gyro_arw * math.sqrt(H)) * rngs[0].standard_normal((n, 3))
-    y = dv + plus_times(dv, accel_E)
+    # size effect and rectification at each proof mass (the moments of _moments)
+    mom = _moments(dtheta, dv)
+    dw, W, dff = mom["dw"], mom["dww"], mom["dff"]
+    R, K2 = t.accel_lever_arms, t.accel_g2_sensitivity
+    trW = W[:, 0] + W[:, 1] + W[:, 2]
+    Wfull = W[:, [[0, 3, 4], [3, 1, 5], [4, 5, 2]]]  # (n, 3, 3)
+    z = np.empty((n, 3))
+    for j in range(3):
+        a, b = (j + 1) % 3, (j + 2) % 3
+        tangential = dw[:, a] * R[j, b] - dw[:, b] * R[j, a]
+        Wr = Wfull[:, j, 0] * R[j, 0] + Wfull[:, j, 1] * R[j, 1] + Wfull[:, j, 2] * R[j, 2]
+        z[:, j] = dv[:, j] + ((tangential + (Wr - trW * R[j, j])) + K2[j] * dff[:, j])
+    y = z + plus_times(z, accel_E)
     gm_a = gauss_markov(t.accel_bias_instability, t.accel_bias_correlation_time, x0[1], rngs[3])
     y = y + (t.accel_bias + gm_a) * H
     if t.accel_vrw > 0.0:
