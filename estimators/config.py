@@ -44,6 +44,9 @@ class FilterSection(_Model):
     epoch_interval_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
     states: tuple[str, ...] | None = None
     """Optional state blocks; ``None``: :func:`default_states` for the data set's grade."""
+    size_effect: bool = True
+    """Compensate the accelerometers' size effect with the lever arms the data set's
+    sensor model states (none stated: nothing to compensate)."""
 
     @field_validator("coning")
     @classmethod

@@ -483,7 +483,7 @@ class Problem:
             self.src,
             self.initial.index,
             self.timing,
-            self.info.sensor_model.accel.lever_arms(),
+            self.info.sensor_model.accel.lever_arms() if self.config.filter.size_effect else None,
         )
 
     def intervals(self, estimates: SensorEstimates, chunk: int = 1000) -> Iterator[Intervals]:
