@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexobs.experiments.cli import main
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
 from flexobs.estimators.compensation import size_effect
+from flexobs.experiments.cli import main
 from flexobs.models import units
 from flexobs.models.sensors import NAVIGATION_LEVER_ARMS, ImuCorruptor, ImuErrorSpec, ImuErrorTruth
 
