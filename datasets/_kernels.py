@@ -213,10 +213,10 @@ def increments_kernel(
     extra: FloatArray,
     out: FloatArray,
 ) -> None:
-    """Fill ``out`` (6, n, 3) with the integrals of each sample.
+    """Fill ``out`` (7, n, 3) with the integrals of each sample.
 
     Rows: ``dtheta``, ``dv``, ``dphi`` (``f_i w_i``), ``w_i^2``, ``w_x w_y, w_x w_z,
-    w_y w_z`` and ``f_i^2``.
+    w_y w_z``, ``f_i^2`` and ``f_x f_y, f_x f_z, f_y f_z``.
 
     Nodes are placed by index, not by time: sample ``k`` holds the pieces
     (knot intervals) ``k pieces .. k pieces + pieces - 1`` of the call, and
@@ -425,7 +425,7 @@ def increments_kernel(
         # weighted sums per sample, nodes in time order
         for k in range(bs):
             s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
-            u0 = u1 = u2 = u3 = u4 = u5 = u6 = u7 = u8 = 0.0
+            u0 = u1 = u2 = u3 = u4 = u5 = u6 = u7 = u8 = u9 = u10 = u11 = 0.0
             for p in range(pieces):
                 for q in range(nodes):
                     g = wt[q]
@@ -458,6 +458,9 @@ def increments_kernel(
                     u6 += g * fb0 * fb0
                     u7 += g * fb1 * fb1
                     u8 += g * fb2 * fb2
+                    u9 += g * fb0 * fb1
+                    u10 += g * fb0 * fb2
+                    u11 += g * fb1 * fb2
             o = k0 + k
             out[0, o, 0], out[0, o, 1], out[0, o, 2] = s0, s1, s2
             out[1, o, 0], out[1, o, 1], out[1, o, 2] = s3, s4, s5
@@ -465,6 +468,7 @@ def increments_kernel(
             out[3, o, 0], out[3, o, 1], out[3, o, 2] = u0, u1, u2
             out[4, o, 0], out[4, o, 1], out[4, o, 2] = u3, u4, u5
             out[5, o, 0], out[5, o, 1], out[5, o, 2] = u6, u7, u8
+            out[6, o, 0], out[6, o, 1], out[6, o, 2] = u9, u10, u11
 
 
 @numba.njit(cache=True)

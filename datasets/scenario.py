@@ -84,6 +84,7 @@ class Imu(_Model):
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
     accel_g2_sensitivity_micro_g_per_g2: NonNeg | None = None
+    accel_cross_coupling_micro_g_per_g2: NonNeg | None = None
     quantization: bool = True
 
     def datasheet_overrides(self) -> dict[str, float | None]:

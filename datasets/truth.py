@@ -131,7 +131,8 @@ class Increments(NamedTuple):
     """Integral of ``w_i w_j`` over each interval, shape (n, 6): xx, yy, zz, xy, xz, yz,
     rad^2/s (the accelerometers' centripetal size effect)."""
     dff: FloatArray
-    """Integral of ``f_i^2`` over each interval, (m/s^2)^2 s (vibration rectification)."""
+    """Integral of ``f_i f_j`` over each interval, shape (n, 6): xx, yy, zz, xy, xz, yz,
+    (m/s^2)^2 s (the accelerometers' vibration rectification and cross-coupling)."""
     dw: FloatArray
     """Change of the body rate across each interval, rad/s (the tangential size effect)."""
 
@@ -336,7 +337,10 @@ class TruthTrajectory:
         t_end = np.asarray(t_end, dtype=float)
         n = t_end.shape[0]
         if n > 0:
-            w_ends = self.body_rate(np.concatenate([t_end[:1] - h, t_end]))
+            # the first edge as the previous chunk's last (k h on the sample grid)
+            first = round(t_end[0] / h) - 1
+            edge = first * h if abs(first * h - (t_end[0] - h)) <= 1e-9 * h else t_end[0] - h
+            w_ends = self.body_rate(np.concatenate([[edge], t_end]))
             dw = np.diff(w_ends, axis=0)
         else:
             dw = np.zeros((0, 3))
@@ -356,12 +360,13 @@ class TruthTrajectory:
         f = f_ib_b.reshape(n, m, 3)
         wt = np.tile(0.5 * hp * weights, pieces)
         ww = np.concatenate([w * w, w[..., [0, 0, 1]] * w[..., [1, 2, 2]]], axis=2)
+        ff = np.concatenate([f * f, f[..., [0, 0, 1]] * f[..., [1, 2, 2]]], axis=2)
         return Increments(
             np.einsum("j,njk->nk", wt, w),
             np.einsum("j,njk->nk", wt, f),
             np.einsum("j,njk->nk", wt, f * w),
             np.einsum("j,njk->nk", wt, ww),
-            np.einsum("j,njk->nk", wt, f * f),
+            np.einsum("j,njk->nk", wt, ff),
             dw,
         )
 
@@ -454,7 +459,7 @@ class TruthTrajectory:
                 axis=1,
             )
         )
-        out = np.empty((6, n, 3))
+        out = np.empty((7, n, 3))
         _kernels.increments_kernel(
             n,
             pieces,
@@ -468,7 +473,8 @@ class TruthTrajectory:
             extra,
             out,
         )
-        return out[0], out[1], out[2], np.concatenate([out[3], out[4]], axis=1), out[5]
+        cat = np.concatenate
+        return out[0], out[1], out[2], cat([out[3], out[4]], axis=1), cat([out[5], out[6]], axis=1)
 
     def _slow_interpolated(self, t: FloatArray) -> SlowTerms:
         H = SLOW_STEP
@@ -476,9 +482,12 @@ class TruthTrajectory:
         j1 = int(np.floor(t.max() / H)) + 2
         grid = H * np.arange(j0, j1 + 1, dtype=float)
         values = np.concatenate(self._slow(grid)[0], axis=1)  # (g, 15)
-        pos = t / H - j0
-        j = np.clip(np.floor(pos).astype(np.intp), 1, grid.size - 3)
-        u = pos - j
+        # the place within the grid interval from t alone, so that a time gets the same
+        # weights in any chunk
+        pos = t / H
+        whole = np.floor(pos)
+        u = pos - whole
+        j = np.clip(whole.astype(np.intp) - j0, 1, grid.size - 3)
         # cubic Lagrange weights on the points j-1, j, j+1, j+2
         wts = (
             -u * (u - 1) * (u - 2) / 6,

@@ -51,7 +51,7 @@ from flexobs.models.earth import K as _K
 from flexobs.models.earth import M as _M
 
 # layout vector: start of each sensor block in the full state, -1 when absent
-L_BG, L_BA, L_BETA, L_SG, L_SA, L_G, L_MG, L_MA, L_XG, L_XA, L_K2 = range(11)
+L_BG, L_BA, L_BETA, L_SG, L_SA, L_G, L_MG, L_MA, L_XG, L_XA, L_K2, L_KC = range(12)
 # noise vector
 N_ARW2, N_VRW2, N_GAP_RATE2, N_GAP_ACCEL2, N_H = range(5)
 # beta_<acceleration axis i><sensing axis j> in BETA_NAMES order
@@ -198,9 +198,10 @@ def advance_stretch(
         (:class:`flexobs.estimators.state.NavVector`).
     phi, dv_b, dp_b : ndarray, shape (m, 3)
         Compensated navigation increments (``dp_b`` in metres).
-    reg : ndarray, shape (m, 6)
+    reg : ndarray, shape (m, 9)
         Flexure regressors ``Phi_i = integral of f_i w_i`` per interval, (m/s^2) rad,
-        then the rectification regressors ``Psi_j = integral of f_j^2``, (m/s^2)^2 s.
+        then the rectification regressors ``Psi_j = integral of f_j^2`` and the
+        integrals of ``f_j f_p`` (``p`` accelerometer ``j``'s pendulum axis), (m/s^2)^2 s.
     gap : ndarray, shape (m,)
         Number of IMU samples of each interval that bridge a gap.
     noise : ndarray, shape (5,)
@@ -215,7 +216,7 @@ def advance_stretch(
         Start index of gyro bias, accel bias, beta, gyro and accel scale
         factor, gyro g-sensitivity, gyro and accel misalignment and the
         Gauss-Markov parts of the gyro and accel biases and the accelerometers'
-        ``K2``, -1 when not carried.
+        ``K2`` and cross-coupling, -1 when not carried.
     X, Y, dacc : ndarray, shapes (9, 9), (9, ns), (ns,)
         In/out: the accumulated transition ``[[X, Y], [0, diag(dacc)]]``.
     Qnn, Qns, qss : ndarray, shapes (9, 9), (9, ns), (ns,)
@@ -268,7 +269,7 @@ def advance_stretch(
     i_sg, i_sa, i_G = layout[L_SG] - 9, layout[L_SA] - 9, layout[L_G] - 9
     i_mg, i_ma = layout[L_MG] - 9, layout[L_MA] - 9
     i_xg, i_xa = layout[L_XG] - 9, layout[L_XA] - 9
-    i_k2 = layout[L_K2] - 9
+    i_k2, i_kc = layout[L_K2] - 9, layout[L_KC] - 9
     h_imu = noise[N_H]
 
     for k in range(m):
@@ -461,15 +462,17 @@ def advance_stretch(
                     if i_xa >= 0:
                         Bmat[3 + r, i_xa + c] = s1 * T
                         Bmat[6 + r, i_xa + c] = -C[r, c] * 0.5 * T * T
-        if i_k2 >= 0:
-            # K2 acts like a bias that is Psi_j / T over the interval
+        for i_r, col in ((i_k2, 3), (i_kc, 6)):
+            if i_r < 0:
+                continue
+            # K2 (cross-coupling) acts like a bias that is Psi_j / T over the interval
             for r in range(3):
                 for c in range(3):
                     s1 = 0.0
                     for j in range(3):
                         s1 += Mv[r, j] * Jl[j, c]
-                    Bmat[3 + r, i_k2 + c] = s1 * reg[k, 3 + c]
-                    Bmat[6 + r, i_k2 + c] = -C[r, c] * 0.5 * T * reg[k, 3 + c]
+                    Bmat[3 + r, i_r + c] = s1 * reg[k, col + c]
+                    Bmat[6 + r, i_r + c] = -C[r, c] * 0.5 * T * reg[k, col + c]
         if i_sa >= 0:
             # the scale factor acts on each sample in its own axes, integrated as the body
             # turns (C J_l)

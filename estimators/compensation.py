@@ -26,7 +26,9 @@ the change of the sample-mean rate from the previous sample (half a sample
 late, which leaves only a part in phase with ``w``, and that does not
 rectify) and ``W r_j - tr(W) r_j`` with ``W = Delta theta Delta theta^T / h``.
 ``K2`` is each accelerometer's vibration rectification (``Delta Psi_j``
-the integral of ``f_j^2`` over the sample, formed as ``Delta v_j^2 / h``).
+the integral of ``f_j^2`` over the sample, formed as ``Delta v_j^2 / h``),
+and ``K_c`` its cross-coupling with its pendulum axis ``p`` (z, x, y for the
+x, y, z accelerometer), on ``Delta v_j Delta v_p / h``.
 The kHz stage (:func:`compensate`, which every estimator reaches
 through the front end's :class:`~flexobs.estimators.problem.KhzStage`) inverts
 it with the current estimates, sample by sample, and forms ``Delta Phi`` from
@@ -39,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,6 +63,8 @@ _BETA_ROWS, _BETA_COLS = (
 
 _OFF_ROWS, _OFF_COLS = (np.array(x) for x in zip(*OFF_DIAGONAL, strict=True))
 _MATRIX_BLOCKS = ("gyro_misalignment", "accel_misalignment")
+PENDULUM: Final = [2, 0, 1]
+"""Pendulum axis of the x, y, z accelerometer: z, x, y (the truth model's convention)."""
 
 
 def _z3() -> FloatArray:
@@ -88,6 +93,7 @@ class SensorEstimates:
     accel_scale_factor: FloatArray = field(default_factory=_z3)
     accel_misalignment: FloatArray = field(default_factory=_z33)
     accel_g2_sensitivity: FloatArray = field(default_factory=_z3)
+    accel_cross_coupling: FloatArray = field(default_factory=_z3)
     gyro_g_sensitivity: FloatArray = field(default_factory=_z33)
 
     def copy(self) -> SensorEstimates:
@@ -159,7 +165,8 @@ class Compensated:
     regressor: FloatArray
     """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
     rectification: FloatArray
-    """``Psi_j = integral of f_j^2 dt`` per interval, shape (m, 3), (m/s^2)^2 s."""
+    """``Psi_j = integral of f_j^2 dt``, then the integrals of ``f_j f_p``, per interval,
+    shape (m, 6), (m/s^2)^2 s."""
     last: tuple[FloatArray, FloatArray]
     """The last compensated sample, for the next run's previous-sample terms."""
 
@@ -201,14 +208,14 @@ def compensate(
     d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
     d = d @ est.gyro_gain_inverse().T - dphi @ est.beta
     u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ est.accel_gain_inverse().T
-    dpsi = u * u / h
-    u = u - dpsi * est.accel_g2_sensitivity
+    dpsi = np.hstack([u * u, u * u[:, PENDULUM]]) / h
+    u = u - (dpsi[:, :3] * est.accel_g2_sensitivity + dpsi[:, 3:] * est.accel_cross_coupling)
     if lever_arms is not None and np.any(lever_arms != 0.0):
         u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous)
     inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
     m = d.shape[0] // samples
     reg = dphi.reshape(m, samples, 3).sum(axis=1)
-    psi = dpsi.reshape(m, samples, 3).sum(axis=1)
+    psi = dpsi.reshape(m, samples, 6).sum(axis=1)
     return Compensated(
         NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h),
         reg,

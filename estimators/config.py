@@ -89,6 +89,7 @@ class NoiseSection(_Model):
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
     accel_g2_sensitivity_micro_g_per_g2: NonNeg | None = None
+    accel_cross_coupling_micro_g_per_g2: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
     static_estimate: Literal["inflate", "replace", "off"] = "inflate"
     """Noise measured on a static stretch of the log: where the grade is optimistic
@@ -331,6 +332,11 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
         "accel_g2_sensitivity": _pick(
             n.accel_g2_sensitivity_micro_g_per_g2,
             accel.g2_sensitivity_sigma,
+            units.MICRO_G / units.G0**2,
+        ),
+        "accel_cross_coupling": _pick(
+            n.accel_cross_coupling_micro_g_per_g2,
+            accel.cross_coupling_sigma,
             units.MICRO_G / units.G0**2,
         ),
         "gyro_g_sensitivity": _pick(

@@ -237,16 +237,19 @@ class Intervals:
     bridged: FloatArray
     """IMU samples of each interval that bridge a gap, shape (count,) (whole numbers)."""
     rectification: FloatArray | None = None
-    """Rectification regressors ``Psi_j = integral of f_j^2 dt`` per interval, shape
-    (count, 3), (m/s^2)^2 s (the accelerometers' ``K2``); None: zero."""
+    """Rectification regressors per interval, shape (count, 6), (m/s^2)^2 s: ``Psi_j``,
+    the integral of ``f_j^2`` (the accelerometers' ``K2``), then the integral of
+    ``f_j f_p`` with ``p`` accelerometer ``j``'s pendulum axis (cross-coupling);
+    None: zero."""
 
     @property
     def count(self) -> int:
         return int(self.regressor.shape[0])
 
     def regressors(self) -> FloatArray:
-        """``Phi`` and ``Psi`` side by side, shape (count, 6), as the compiled loop takes them."""
-        psi = np.zeros_like(self.regressor) if self.rectification is None else self.rectification
+        """``Phi`` and the rectification regressors side by side, shape (count, 9), as the
+        compiled loop takes them."""
+        psi = np.zeros((self.count, 6)) if self.rectification is None else self.rectification
         return np.ascontiguousarray(np.hstack([self.regressor, psi]))
 
 

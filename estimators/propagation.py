@@ -32,6 +32,7 @@ _SENSOR_BLOCKS = (
     "gyro_bias_gm",
     "accel_bias_gm",
     "accel_g2_sensitivity",
+    "accel_cross_coupling",
 )
 
 

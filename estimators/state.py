@@ -87,6 +87,7 @@ BLOCKS: Final = {
         _triad("accel_scale_factor", _XYZ, "ppm", units.PPM),
         _pairs("accel_misalignment", "arcsec", units.ARCSEC),
         _triad("accel_g2_sensitivity", _XYZ, "micro-g/g^2", units.MICRO_G / units.G0**2),
+        _triad("accel_cross_coupling", _XYZ, "micro-g/g^2", units.MICRO_G / units.G0**2),
         Block(
             "gyro_g_sensitivity",
             tuple(f"gyro_g_sensitivity_{j}{i}" for j in _XYZ for i in _XYZ),
@@ -128,6 +129,7 @@ OPTIONAL: Final = (
     "accel_scale_factor",
     "accel_misalignment",
     "accel_g2_sensitivity",
+    "accel_cross_coupling",
     "gyro_g_sensitivity",
 )
 """Blocks selected by configuration. ``gyro_g_sensitivity`` is ``G[j, i]``, the bias of
@@ -137,7 +139,10 @@ of body axis ``i`` that sensor ``j`` senses: misalignment and non-orthogonality 
 the triad together (six per triad). ``accel_g2_sensitivity`` is the
 second-order coefficient ``K2`` of each accelerometer, whose output gains
 ``K2 f_j^2``: the rectification of linear vibration into a bias that follows
-the vibration level (``docs/estimation.md``). The
+the vibration level (``docs/estimation.md``); ``accel_cross_coupling`` is
+the coupling ``K_ip`` of each accelerometer ``i`` with its pendulum axis
+``p``, its output gaining ``K_ip f_i f_p`` (``p`` is z, x, y for the x, y, z
+accelerometer, as the truth model's ``PENDULUM_AXES``). The
 ``_gm`` blocks are the first-order Gauss-Markov parts of the biases; with them the
 ``gyro_bias`` and ``accel_bias`` blocks are the turn-on constants alone."""
 

@@ -35,7 +35,7 @@ Gyro, angle increments in rad::
 Accelerometer, velocity increments in m/s::
 
     dv_r[j] = dv[j] + e_j . (dw x r_j + W r_j - tr(W) r_j)   # 1. size effect
-                    + K2[j] dff[j]                            # 2. vibration rectification
+                    + K2[j] dff[jj] + Kc[j] dff[jp]           # 2. vibration rectification
     dv_s = dv_r + dv_r @ (diag(sf_a) + M_a).T
     dv_b = dv_s + (b_a + b_gm_a[k]) h
     dv_n = dv_b + vrw sqrt(h) w_a[k]
@@ -54,7 +54,8 @@ Accelerometer, velocity increments in m/s::
   change of the body rate across the sample, and the centripetal one to
   ``W r_j - tr(W) r_j`` with ``W`` the integral of ``w w^T``
   (``w x (w x r) = w (w . r) - |w|^2 r``). ``K2[j]`` multiplies the integral
-  ``dff[j]`` of ``f_j^2`` over the sample: the rectification of a pendulous
+  ``dff[jj]`` of ``f_j^2`` over the sample and ``Kc[j]`` that of ``f_j f_p``
+  with ``p`` its pendulum axis (:data:`PENDULUM_AXES`): the rectification of a pendulous
   accelerometer's second-order nonlinearity (``docs/estimation.md``). Both
   integrals come from the high-rate truth, like ``dphi``: the square of the
   sample mean loses the band above the sample rate.
@@ -116,6 +117,15 @@ accelerometers on the faces of a central cube: each proof mass 2 cm from the
 navigation reference point along its own input axis, a few millimetres off it
 across. Typical of the geometry, not of any one product.
 """
+
+PENDULUM_AXES: Final = (2, 0, 1)
+"""Pendulum axis of each accelerometer x, y, z: the body axis along which its proof
+mass hangs from its hinge (z, x, y), across its input axis. The cross-axis coupling
+``K_ip`` multiplies ``f_i f_p`` with ``p`` this axis."""
+
+PENDULUM_PRODUCTS: Final = (4, 3, 5)
+"""Where ``f_i f_p`` of accelerometer ``i`` sits among the six products xx, yy, zz, xy,
+xz, yz of :data:`MOMENTS`' ``dff`` (x with z: xz; y with x: xy; z with y: yz)."""
 
 NOISE_STREAMS: Final = ("gyro_arw", "accel_vrw", "gyro_gm", "accel_gm", "gm_initial")
 """The independent random streams of :class:`ImuCorruptor`, in spawn order."""
@@ -183,6 +193,7 @@ _DATASHEET: Final[dict[str, dict[str, tuple[str, float]]]] = {
         "misalignment_arcsec": ("misalignment_sigma", units.ARCSEC),
         "quantization_m_per_s": ("quantization", 1.0),
         "g2_sensitivity_micro_g_per_g2": ("g2_sensitivity_sigma", units.MICRO_G / units.G0**2),
+        "cross_coupling_micro_g_per_g2": ("cross_coupling_sigma", units.MICRO_G / units.G0**2),
     },
 }
 """Data-sheet figures by keyword: the spec field each sets and its SI value per unit."""
@@ -298,6 +309,10 @@ class AccelSpec:
         Vibration rectification: the second-order coefficient ``K2`` of each
         accelerometer (its output gains ``K2 f^2`` along its input axis),
         (m/s^2)/(m/s^2)^2, drawn per axis.
+    cross_coupling_sigma : float
+        Cross-axis coupling ``K_ip`` of each accelerometer with its pendulum
+        axis ``p`` (:data:`PENDULUM_AXES`): its output gains ``K_ip f_i f_p``,
+        (m/s^2)/(m/s^2)^2, drawn per axis.
     lever_arm_xx ... lever_arm_zz : float
         Lever arms of the accelerometers (the size effect), m: ``lever_arm_ji``
         is component ``i`` of ``r_j``, where accelerometer ``j``'s proof mass
@@ -314,6 +329,7 @@ class AccelSpec:
     misalignment_sigma: float = 0.0
     quantization: float = 0.0
     g2_sensitivity_sigma: float = 0.0
+    cross_coupling_sigma: float = 0.0
     lever_arm_xx: float = 0.0
     lever_arm_xy: float = 0.0
     lever_arm_xz: float = 0.0
@@ -339,6 +355,7 @@ class AccelSpec:
         misalignment_arcsec: float = 0.0,
         quantization_m_per_s: float = 0.0,
         g2_sensitivity_micro_g_per_g2: float = 0.0,
+        cross_coupling_micro_g_per_g2: float = 0.0,
         lever_arms_m: ArrayLike | None = None,
     ) -> AccelSpec:
         """Build from data-sheet units (1-sigma values); ``lever_arms_m`` (3, 3), rows ``r_j``."""
@@ -357,6 +374,7 @@ class AccelSpec:
                 misalignment_arcsec=misalignment_arcsec,
                 quantization_m_per_s=quantization_m_per_s,
                 g2_sensitivity_micro_g_per_g2=g2_sensitivity_micro_g_per_g2,
+                cross_coupling_micro_g_per_g2=cross_coupling_micro_g_per_g2,
             ),
         )
 
@@ -537,7 +555,8 @@ class ImuErrorSpec:
         25 micro-g, Gauss-Markov 5 micro-g over 600 s, VRW 10 micro-g/sqrt(Hz),
         scale factor 50 ppm, misalignment 5 arcsec, no quantization; vibration
         rectification ``K2`` 20 micro-g/g^2 (navigation-grade quartz pendulous
-        accelerometers state 10-30); proof masses at the lever arms
+        accelerometers state 10-30), cross-axis coupling with the pendulum axis
+        10 micro-g/g^2; proof masses at the lever arms
         :data:`NAVIGATION_LEVER_ARMS` (2 cm along each input axis and a few
         millimetres across it: the size effect).
         Flexure: all six ``beta_ij`` 0.3 arcsec/g (the paper's value, inside the
@@ -561,6 +580,7 @@ class ImuErrorSpec:
                 scale_factor_ppm=50.0,
                 misalignment_arcsec=5.0,
                 g2_sensitivity_micro_g_per_g2=20.0,
+                cross_coupling_micro_g_per_g2=10.0,
                 lever_arms_m=NAVIGATION_LEVER_ARMS,
             ),
             flexure=FlexureCoefficients.uniform_arcsec_per_g(0.3) if flexure is None else flexure,
@@ -834,6 +854,7 @@ class ImuErrorSpec:
             accel_quantization=a.quantization,
             # drawn last, so that the draws before keep their values
             accel_g2_sensitivity=a.g2_sensitivity_sigma * rng.standard_normal(3),
+            accel_cross_coupling=a.cross_coupling_sigma * rng.standard_normal(3),
             accel_lever_arms=a.lever_arms(),
             flexure=self.flexure,
             sensor_level=self.sensor_level,
@@ -848,6 +869,7 @@ _VECTORS: Final = (
     "accel_bias",
     "accel_scale_factor",
     "accel_g2_sensitivity",
+    "accel_cross_coupling",
 )
 _MATRICES: Final = (
     "gyro_misalignment",
@@ -855,7 +877,7 @@ _MATRICES: Final = (
     "accel_misalignment",
     "accel_lever_arms",
 )
-_ADDED_LATER: Final = ("accel_g2_sensitivity", "accel_lever_arms")
+_ADDED_LATER: Final = ("accel_g2_sensitivity", "accel_cross_coupling", "accel_lever_arms")
 """Keys that data files written before the accelerometers' vibration terms lack (zero)."""
 _SCALARS: Final = (
     "gyro_bias_instability",
@@ -914,6 +936,9 @@ class ImuErrorTruth:
         m/s per pulse.
     accel_g2_sensitivity : array_like, shape (3,)
         Vibration rectification ``K2`` per accelerometer, (m/s^2)/(m/s^2)^2.
+    accel_cross_coupling : array_like, shape (3,)
+        Cross-axis coupling ``K_ip`` per accelerometer (with its pendulum axis,
+        :data:`PENDULUM_AXES`), (m/s^2)/(m/s^2)^2.
     accel_lever_arms : array_like, shape (3, 3)
         Row ``j``: lever arm ``r_j`` of accelerometer ``j``, m.
     flexure : FlexureCoefficients
@@ -936,6 +961,7 @@ class ImuErrorTruth:
     accel_vrw: float = 0.0
     accel_quantization: float = 0.0
     accel_g2_sensitivity: FloatArray = field(default_factory=_zeros3)
+    accel_cross_coupling: FloatArray = field(default_factory=_zeros3)
     accel_lever_arms: FloatArray = field(default_factory=_zeros33)
     flexure: FlexureCoefficients = field(default_factory=FlexureCoefficients)
     sensor_level: tuple[SensorLevelFlexure, SensorLevelFlexure, SensorLevelFlexure] = field(
@@ -1051,7 +1077,7 @@ MOMENTS: Final = ("dw", "dww", "dff")
 """The per-sample integrals beyond the increments that the accelerometer terms need:
 ``dw`` (n, 3) the change of the body rate across each sample, rad/s; ``dww`` (n, 6)
 the integral of ``w_i w_j`` in the order xx, yy, zz, xy, xz, yz, rad^2/s; ``dff``
-(n, 3) the integral of ``f_i^2``, (m/s^2)^2 s."""
+(n, 6) the integral of ``f_i f_j`` in the same order, (m/s^2)^2 s."""
 
 
 def _corrupt_samples(
@@ -1078,8 +1104,8 @@ def _corrupt_samples(
 ) -> None:
     """The model of the module docstring over one chunk, sample by sample.
 
-    ``moments`` (n, 12): ``dw``, ``dww``, ``dff`` of :data:`MOMENTS` side by side;
-    ``accel_terms`` (4, 3): the lever arms ``r_j`` (rows 0-2) and ``K2``.
+    ``moments`` (n, 15): ``dw`` (3), ``dww`` (6), ``dff`` (6) of :data:`MOMENTS` side by side;
+    ``accel_terms`` (5, 3): the lever arms ``r_j`` (rows 0-2), ``K2`` and ``Kc``.
     ``mats`` (4, 3, 3): ``B``, gyro ``E``, ``G``, accelerometer ``E``;
     ``bias`` (2, 3): gyro and accelerometer constant bias. Per sensor (gyro,
     accelerometer): ``gm_par`` (2, 3) the Gauss-Markov ``phi, q`` and 1 when
@@ -1139,17 +1165,17 @@ def _corrupt_samples(
         r0, r1, r2 = accel_terms[0, 0], accel_terms[0, 1], accel_terms[0, 2]
         z[0] = dv[k, 0] + (
             ((w1 * r2 - w2 * r1) + (Wxx * r0 + Wxy * r1 + Wxz * r2 - trW * r0))
-            + accel_terms[3, 0] * moments[k, 9]
+            + (accel_terms[3, 0] * moments[k, 9] + accel_terms[4, 0] * moments[k, 13])
         )
         r0, r1, r2 = accel_terms[1, 0], accel_terms[1, 1], accel_terms[1, 2]
         z[1] = dv[k, 1] + (
             ((w2 * r0 - w0 * r2) + (Wxy * r0 + Wyy * r1 + Wyz * r2 - trW * r1))
-            + accel_terms[3, 1] * moments[k, 10]
+            + (accel_terms[3, 1] * moments[k, 10] + accel_terms[4, 1] * moments[k, 12])
         )
         r0, r1, r2 = accel_terms[2, 0], accel_terms[2, 1], accel_terms[2, 2]
         z[2] = dv[k, 2] + (
             ((w0 * r1 - w1 * r0) + (Wxz * r0 + Wyz * r1 + Wzz * r2 - trW * r2))
-            + accel_terms[3, 2] * moments[k, 11]
+            + (accel_terms[3, 2] * moments[k, 11] + accel_terms[4, 2] * moments[k, 14])
         )
         for c in range(3):
             y[c] = z[c] + (z[0] * Ea[c, 0] + z[1] * Ea[c, 1] + z[2] * Ea[c, 2])
@@ -1250,7 +1276,7 @@ class ImuCorruptor:
         )
         self._bias = np.stack([t.gyro_bias, t.accel_bias])
         self._accel_terms = np.ascontiguousarray(
-            np.vstack([t.accel_lever_arms, t.accel_g2_sensitivity[None, :]])
+            np.vstack([t.accel_lever_arms, t.accel_g2_sensitivity, t.accel_cross_coupling])
         )
         self.needs_moments = bool(np.any(self._accel_terms != 0.0))
         """Whether :meth:`apply` needs the :data:`MOMENTS` (the truth has a size effect
@@ -1306,9 +1332,9 @@ class ImuCorruptor:
                 f"{dv.shape[0]}, {dphi.shape[0]}"
             )
         h = self.h
-        mom = np.zeros((n, 12))
+        mom = np.zeros((n, 15))
         if moments is not None:
-            for name, (a, b) in zip(MOMENTS, ((0, 3), (3, 9), (9, 12)), strict=True):
+            for name, (a, b) in zip(MOMENTS, ((0, 3), (3, 9), (9, 15)), strict=True):
                 x = np.asarray(moments[name], dtype=float)
                 if x.shape != (n, b - a) or not np.all(np.isfinite(x)):
                     raise ValueError(f"moments[{name!r}] must be finite with shape {(n, b - a)}")

@@ -68,6 +68,8 @@ def test_estimate_writes_a_result_and_a_json_summary(
         "gyro_misalignment",
         "accel_scale_factor",
         "accel_misalignment",
+        "accel_g2_sensitivity",
+        "accel_cross_coupling",
     ]
     assert r.nav["t"].size == 7000 and r.smoothed is not None
     assert set(r.innovations) == {"attitude", "fixed_position", "zero_velocity"}

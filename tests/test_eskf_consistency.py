@@ -3,16 +3,16 @@
 A campaign of the Monte Carlo runner (``benchmarks/campaigns/consistency-shaker.toml``
 cut short): ten runs of the first 140 s of ``shaker-sine-dwell`` at 1 kHz (rest,
 then the x dwells), campaign seed 7, each run with its own seed, every error of
-the navigation grade on (the filter carries its default states, the 48 the
+the navigation grade on (the filter carries its default states, the 51 the
 grade selects), true flexure coefficients drawn from the filter's prior and
 initial errors drawn from its initial covariance. Bounds, all two-sided 95%
-chi-square intervals for N = 10 runs: the pooled NEES of 48 states in
-``[chi2.ppf(0.025, 480) / 10, chi2.ppf(0.975, 480) / 10] = [42.1, 54.3]`` at
+chi-square intervals for N = 10 runs: the pooled NEES of 51 states in
+``[chi2.ppf(0.025, 510) / 10, chi2.ppf(0.975, 510) / 10] = [44.9, 57.4]`` at
 90% of the epochs or more and on average; each state's mean squared error in
-``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10]`` with ``a = 0.05 / 48``
+``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10]`` with ``a = 0.05 / 51``
 (all states together at 95%); each stream's mean NIS in the interval of all its
 innovations; every beta error within 3 sigma for 99% of the pairs. The same
-runs through a filter without the flexure states (every other block kept, 42
+runs through a filter without the flexure states (every other block kept, 45
 states; the flexure then shows up as unmodelled gyro drift under the in-phase
 dwell) must fail the gate. ``make bench`` runs the full gate with 50 runs on
 two scenarios (``benchmarks/campaigns/``).
@@ -29,7 +29,7 @@ from scipy.stats import chi2
 from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
 
 RUNS = 10
-STATES = 48
+STATES = 51
 SPEC = Path(__file__).resolve().parents[1] / "benchmarks" / "campaigns" / "consistency-shaker.toml"
 NO_FLEXURE = """
 [[estimator]]
@@ -38,6 +38,7 @@ method = "eskf"
 set = { "filter.states" = [
     "gyro_bias_gm", "accel_bias_gm", "gyro_scale_factor", "gyro_misalignment",
     "accel_scale_factor", "accel_misalignment", "accel_g2_sensitivity",
+    "accel_cross_coupling",
 ] }
 """
 

@@ -51,6 +51,7 @@ SCALE = {
     "gyro_bias_gm": 1e-8,
     "accel_bias_gm": 1e-4,
     "accel_g2_sensitivity": 1e-6,
+    "accel_cross_coupling": 1e-6,
 }
 
 
@@ -100,6 +101,8 @@ def _estimates(layout: StateLayout) -> SensorEstimates:
         est.accel_misalignment = np.array([[0, -7, 3], [8, 0, -4], [2, 6, 0]]) * units.ARCSEC
     if layout.has("accel_g2_sensitivity"):
         est.accel_g2_sensitivity = np.array([20.0, -15.0, 10.0]) * units.MICRO_G / units.G0**2
+    if layout.has("accel_cross_coupling"):
+        est.accel_cross_coupling = np.array([-8.0, 12.0, 5.0]) * units.MICRO_G / units.G0**2
     if layout.has("gyro_g_sensitivity"):
         est.gyro_g_sensitivity = np.arange(9.0).reshape(3, 3) * 1e-3 * units.DEG_PER_HR / units.G0
     return est

@@ -43,6 +43,8 @@ def test_navigation_grade_carries_every_error_it_states() -> None:
         "gyro_misalignment",
         "accel_scale_factor",
         "accel_misalignment",
+        "accel_g2_sensitivity",
+        "accel_cross_coupling",
     )  # no g-sensitivity: the grade states none
     L = model.layout
     names = L.names[L.sensors]

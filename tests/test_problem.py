@@ -61,9 +61,10 @@ def test_stage_in_runs_of_any_length_equals_one_pass(lab: Path) -> None:
 
 
 def test_stage_applies_the_estimates_before_the_coning_correction(lab: Path) -> None:
-    """Independently: invert the sensor model by hand over the first 50 intervals, then
-    the strapdown module's increments; and the regressor as the sum of ``dv * dtheta / h``
-    of the sensed samples (eq. 26)."""
+    """Independently: invert the sensor model by hand over the first 50 intervals (the
+    accelerometers' size effect with the grade's lever arms included), then the
+    strapdown module's increments; and the regressor as the sum of ``dv * dtheta / h``
+    of the sensed samples (eq. 26), the rectification regressor as that of ``dv^2 / h``."""
     config = load_config(None, {})
     est = _estimates()
     with open_dataset(lab) as src:
@@ -75,12 +76,23 @@ def test_stage_applies_the_estimates_before_the_coning_correction(lab: Path) -> 
     d = (raw.dtheta - est.gyro_bias * h) / (1.0 + est.gyro_scale_factor)
     d -= (raw.dv * raw.dtheta / h) @ B
     u = raw.dv - est.accel_bias * h
+    psi = np.add.reduceat(u * u / h, np.arange(0, 50 * N, N), axis=0)
+    # the size effect of the grade's lever arms, sample by sample from the rates
+    R = src.info.sensor_model.accel.lever_arms()
+    w = d / h
+    for k in range(u.shape[0]):
+        dw = w[k] - w[max(k - 1, 0)]
+        for j in range(3):
+            centripetal = (w[k, j] * (w[k] @ R[j]) - (w[k] @ w[k]) * R[j, j]) * h
+            u[k, j] -= np.cross(dw, R[j])[j] + centripetal
     ref = navigation_increments(d, u, N, None, algorithm=config.filter.coning)
     np.testing.assert_allclose(iv.increments.phi, ref.phi, rtol=0, atol=1e-16)
     np.testing.assert_allclose(iv.increments.dv_b, ref.dv_b, rtol=0, atol=1e-14)
     np.testing.assert_allclose(iv.increments.dp_b, ref.dp_b * h, rtol=0, atol=1e-16)
     reg = np.add.reduceat(raw.dv * raw.dtheta / h, np.arange(0, 50 * N, N), axis=0)
     np.testing.assert_allclose(iv.regressor, reg, rtol=1e-13)
+    assert iv.rectification is not None
+    np.testing.assert_allclose(iv.rectification[:, :3], psi, rtol=1e-13)
     assert np.all(iv.bridged == 0)
 
 

@@ -19,6 +19,7 @@ from flexobs.models.closed_forms import sensor_level_drift
 from flexobs.models.earth import OMEGA_IE
 from flexobs.models.flexure import FlexureCoefficients, sensed_rate_first_order
 from flexobs.models.sensors import (
+    PENDULUM_PRODUCTS,
     AccelSpec,
     GyroSpec,
     ImuCorruptor,
@@ -52,7 +53,8 @@ def _moments(dtheta: np.ndarray, dv: np.ndarray) -> dict[str, np.ndarray]:
     w, f = dtheta / H, dv / H
     dw = np.diff(np.vstack([w[:1], w]), axis=0)
     ww = np.hstack([w * w, w[:, [0, 0, 1]] * w[:, [1, 2, 2]]])
-    return {"dw": dw, "dww": ww * H, "dff": f * f * H}
+    ff = np.hstack([f * f, f[:, [0, 0, 1]] * f[:, [1, 2, 2]]])
+    return {"dw": dw, "dww": ww * H, "dff": ff * H}
 
 
 def _run(
@@ -550,7 +552,7 @@ def _array_model(
     # size effect and rectification at each proof mass (the moments of _moments)
     mom = _moments(dtheta, dv)
     dw, W, dff = mom["dw"], mom["dww"], mom["dff"]
-    R, K2 = t.accel_lever_arms, t.accel_g2_sensitivity
+    R, K2, Kc = t.accel_lever_arms, t.accel_g2_sensitivity, t.accel_cross_coupling
     trW = W[:, 0] + W[:, 1] + W[:, 2]
     Wfull = W[:, [[0, 3, 4], [3, 1, 5], [4, 5, 2]]]  # (n, 3, 3)
     z = np.empty((n, 3))
@@ -558,7 +560,8 @@ def _array_model(
         a, b = (j + 1) % 3, (j + 2) % 3
         tangential = dw[:, a] * R[j, b] - dw[:, b] * R[j, a]
         Wr = Wfull[:, j, 0] * R[j, 0] + Wfull[:, j, 1] * R[j, 1] + Wfull[:, j, 2] * R[j, 2]
-        z[:, j] = dv[:, j] + ((tangential + (Wr - trW * R[j, j])) + K2[j] * dff[:, j])
+        rect = K2[j] * dff[:, j] + Kc[j] * dff[:, PENDULUM_PRODUCTS[j]]
+        z[:, j] = dv[:, j] + ((tangential + (Wr - trW * R[j, j])) + rect)
     y = z + plus_times(z, accel_E)
     gm_a = gauss_markov(t.accel_bias_instability, t.accel_bias_correlation_time, x0[1], rngs[3])
     y = y + (t.accel_bias + gm_a) * H

@@ -286,7 +286,11 @@ def test_few_nodes_per_knot_interval_suffice() -> None:
     """With the quadrature cut at the spline knots, the integrands are polynomials there.
 
     Take-off vibration of flight-vibration: 3 nodes per knot interval against 9,
-    per sample and summed over 2 s (the flexure regressor's rectified part).
+    per sample and summed over 2 s (the flexure regressor's rectified part, and the
+    accelerometers' products ``w_i w_j`` and ``f_i f_j`` likewise; ``f_i f_j`` is of
+    twice the spline's degree, and three nodes miss about 1e-9 of its integral over
+    the 2 s, 1e-7 micro-g through a ``K2`` of 20 micro-g/g^2; the rate change comes
+    from the sample edges, not the nodes).
     """
     scn, text = sc.load("flight-vibration")
     sim = sm.prepare(scn, text)
@@ -295,7 +299,7 @@ def test_few_nodes_per_knot_interval_suffice() -> None:
     t_end = 520.0 + h * np.arange(1, 4001)
     used = sim.truth.increments(t_end, h, sim.nodes, sim.pieces)
     more = sim.truth.increments(t_end, h, 9, sim.pieces)
-    for a, b, tol in zip(used, more, (1e-13, 1e-12, 1e-10), strict=True):
+    for a, b, tol in zip(used, more, (1e-13, 1e-12, 1e-10, 1e-10, 1e-7, 1e-13), strict=True):
         assert np.abs(a - b).max() < tol * np.abs(b).max()
         assert np.abs((a - b).sum(axis=0)).max() < 10 * tol * np.abs(b).max()
 

@@ -76,7 +76,7 @@ def test_pure_rotation_at_constant_angular_acceleration_gives_the_lever_arm_forc
     moments = {
         "dw": np.tile(alpha * H, (n, 1)),
         "dww": ww[:, [0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]],
-        "dff": np.zeros((n, 3)),
+        "dff": np.zeros((n, 6)),
     }
     truth = ImuErrorTruth(accel_lever_arms=R)
     c = ImuCorruptor(truth, np.random.SeedSequence(1), H)

@@ -187,7 +187,7 @@ def test_unsupported_state_block_is_refused(data: Path) -> None:
 
 
 def test_default_states_are_the_grades_blocks_the_smoother_carries(data: Path) -> None:
-    """With ``filter.states`` left out, the navigation grade selects 48 filter states
+    """With ``filter.states`` left out, the navigation grade selects 51 filter states
     (``default_states``); the smoother carries beta of them and names the rest."""
     config = load_config(None, {})
     with open_dataset(data) as src:
