@@ -384,8 +384,10 @@ class TruthTrajectory:
 
     def _increments_compiled(
         self, t_end: FloatArray, h: float, nodes: int, pieces: int
-    ) -> tuple[FloatArray, ...] | None:
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
         """The same sums by :mod:`flexobs.datasets._kernels`; None where it does not apply.
+
+        Returns ``dtheta``, ``dv``, ``dphi``, ``dww`` and ``dff`` (:class:`Increments`).
 
         Nodes are placed by their global index (knot interval ``m`` from
         ``t = 0``, position ``u`` within it: ``t = (m + u) dt``), so a node's

@@ -30,6 +30,7 @@ from flexobs.models.sensors import NAVIGATION_LEVER_ARMS, ImuCorruptor, ImuError
 H = 1.0 / 2000.0
 R = np.array(NAVIGATION_LEVER_ARMS)
 K2 = np.array([20.0, -12.0, 7.0]) * units.MICRO_G / units.G0**2
+KC = np.array([-9.0, 0.0, 0.0]) * units.MICRO_G / units.G0**2
 
 
 def _constant_acceleration(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -126,7 +127,9 @@ def test_simulator_moments_and_output_of_a_shaker_tone_are_the_closed_forms() ->
     ``dw_x = eps nu (cos(nu t1 + b) - cos(nu t0 + b))``, the integral of
     ``w_x^2`` is ``(eps nu)^2 / 2 (h + (sin 2(nu t1 + b) - sin 2(nu t0 + b)) /
     (2 nu))``, that of ``f_x^2`` likewise with ``A``, ``a`` and a minus sign.
-    The accelerometers then see, beyond a perfect IMU: ``K2_x dff_x`` on x,
+    With gravity on z, ``f_x f_z`` integrates to ``-g A (cos(nu t0 + a) - cos(nu t1
+    + a)) / nu``, the x accelerometer's cross-coupling product (pendulum axis z).
+    The accelerometers then see, beyond a perfect IMU: ``K2_x dff_x + Kc_x dff_xz`` on x,
     ``-r_yz dw_x - r_yy W_xx`` on y and ``r_zy dw_x - r_zz W_xx + K2_z g^2 h`` on
     z (the
     tangential ``w_dot x r`` and centripetal ``w x (w x r)`` terms of a rotation
@@ -164,11 +167,20 @@ def test_simulator_moments_and_output_of_a_shaker_tone_are_the_closed_forms() ->
         c = ImuCorruptor(truth, np.random.SeedSequence(2), H)
         return c.apply(inc.dtheta, inc.dv, inc.dphi, inc.moments())[1]
 
-    extra = out(ImuErrorTruth(accel_lever_arms=R, accel_g2_sensitivity=K2)) - out(ImuErrorTruth())
+    errors = ImuErrorTruth(accel_lever_arms=R, accel_g2_sensitivity=K2, accel_cross_coupling=KC)
+    extra = out(errors) - out(ImuErrorTruth())
+    # the x accelerometer's pendulum axis is z, where gravity is: f_x f_z = -g A sin(...),
+    # to the 1 - cos(eps) = 4.2e-8 by which the rotation takes gravity off z
+    Fxz = -units.G0 * A * (np.cos(nu * t0 + a) - np.cos(nu * t1 + a)) / nu
+    np.testing.assert_allclose(inc.dff[:, 4], Fxz, rtol=0, atol=1e-7 * np.abs(Fxz).max())
     # gravity stays on z (to 1 - cos(60 arcsec) = 4e-8): K2_z g^2 there
     g2h = units.G0**2 * H
     expected = np.column_stack(
-        [K2[0] * Fxx, -R[1, 2] * dw - R[1, 1] * Wxx, R[2, 1] * dw - R[2, 2] * Wxx + K2[2] * g2h]
+        [
+            K2[0] * Fxx + KC[0] * Fxz,
+            -R[1, 2] * dw - R[1, 1] * Wxx,
+            R[2, 1] * dw - R[2, 2] * Wxx + K2[2] * g2h,
+        ]
     )
     np.testing.assert_allclose(extra, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
     # rectified over whole periods (40 samples a period at 80 Hz): K2 A^2 / 2 on x and the
