@@ -63,7 +63,7 @@ _BETA_ROWS, _BETA_COLS = (
 
 _OFF_ROWS, _OFF_COLS = (np.array(x) for x in zip(*OFF_DIAGONAL, strict=True))
 _MATRIX_BLOCKS = ("gyro_misalignment", "accel_misalignment")
-PENDULUM: Final = [2, 0, 1]
+PENDULUM: Final = (2, 0, 1)
 """Pendulum axis of the x, y, z accelerometer: z, x, y (the truth model's convention)."""
 
 
@@ -208,7 +208,7 @@ def compensate(
     d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
     d = d @ est.gyro_gain_inverse().T - dphi @ est.beta
     u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ est.accel_gain_inverse().T
-    dpsi = np.hstack([u * u, u * u[:, PENDULUM]]) / h
+    dpsi = np.hstack([u * u, u * u[:, list(PENDULUM)]]) / h
     u = u - (dpsi[:, :3] * est.accel_g2_sensitivity + dpsi[:, 3:] * est.accel_cross_coupling)
     if lever_arms is not None and np.any(lever_arms != 0.0):
         u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous)
