@@ -11,7 +11,7 @@ Measurement model of one IMU sample (``h`` the sample interval):
     \Delta\theta_m &= (I + \mathrm{diag}\,s_g + M_g)(\Delta\theta + \Delta\Phi\,B)
       + (b_g + x_g) h + G\,\Delta v \\
     \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,(\Delta v + \Delta v_r
-      + K_2 \circ \Delta\Psi) + (b_a + x_a) h
+      + K_2 \circ \Delta\Psi + K_c \circ \Delta\Psi_p) + (b_a + x_a) h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample, ``B[i, j] =
 beta_ij`` (eqs. 25-26, ``docs/physics.md``) and the misalignments ``M[j, i]``
@@ -28,7 +28,7 @@ rectify) and ``W r_j - tr(W) r_j`` with ``W = Delta theta Delta theta^T / h``.
 ``K2`` is each accelerometer's vibration rectification (``Delta Psi_j``
 the integral of ``f_j^2`` over the sample, formed as ``Delta v_j^2 / h``),
 and ``K_c`` its cross-coupling with its pendulum axis ``p`` (z, x, y for the
-x, y, z accelerometer), on ``Delta v_j Delta v_p / h``.
+x, y, z accelerometer), on ``Delta Psi_p``, formed as ``Delta v_j Delta v_p / h``.
 The kHz stage (:func:`compensate`, which every estimator reaches
 through the front end's :class:`~flexobs.estimators.problem.KhzStage`) inverts
 it with the current estimates, sample by sample, and forms ``Delta Phi`` from
@@ -169,6 +169,8 @@ class Compensated:
     shape (m, 6), (m/s^2)^2 s."""
     last: tuple[FloatArray, FloatArray]
     """The last compensated sample, for the next run's previous-sample terms."""
+    before_last: FloatArray | None = None
+    """The compensated gyro sample before it (the size effect's rate extrapolation)."""
 
 
 def compensate(
@@ -180,6 +182,7 @@ def compensate(
     previous: tuple[FloatArray, FloatArray] | None,
     algorithm: str,
     lever_arms: FloatArray | None = None,
+    before: FloatArray | None = None,
 ) -> Compensated:
     """Apply the estimates to raw samples and form the navigation-rate increments.
 
@@ -199,6 +202,9 @@ def compensate(
     lever_arms : ndarray, shape (3, 3), optional
         Row ``j``: lever arm of accelerometer ``j`` from the navigation
         reference point, m (default zero: no size effect).
+    before : ndarray, shape (3,), optional
+        The compensated gyro sample before ``previous`` (the size effect's rate
+        extrapolation; None: as ``previous``).
 
     Returns
     -------
@@ -211,7 +217,7 @@ def compensate(
     dpsi = np.hstack([u * u, u * u[:, list(PENDULUM)]]) / h
     u = u - (dpsi[:, :3] * est.accel_g2_sensitivity + dpsi[:, 3:] * est.accel_cross_coupling)
     if lever_arms is not None and np.any(lever_arms != 0.0):
-        u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous)
+        u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous, before)
     inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
     m = d.shape[0] // samples
     reg = dphi.reshape(m, samples, 3).sum(axis=1)
@@ -221,6 +227,7 @@ def compensate(
         reg,
         psi,
         (d[-1].copy(), u[-1].copy()),
+        d[-2].copy() if d.shape[0] > 1 else (None if previous is None else previous[0].copy()),
     )
 
 
@@ -229,13 +236,18 @@ def size_effect(
     h: float,
     lever_arms: FloatArray,
     previous: tuple[FloatArray, FloatArray] | None = None,
+    before: FloatArray | None = None,
 ) -> FloatArray:
     """Velocity the accelerometers' lever arms add to each sample, from the rates, m/s.
 
     Accelerometer ``j`` senses, along its axis ``e_j``, ``w_dot x r_j + w x (w x
     r_j)`` beyond the specific force of the reference point. Over a sample that
-    is ``e_j . (dw x r_j + W r_j - tr(W) r_j)``, with ``dw`` the change of the
-    sample-mean rate since the previous sample and ``W = d d^T / h``.
+    is ``e_j . (dw x r_j + W r_j - tr(W) r_j)``, with ``W = d d^T / h`` and ``dw``
+    the change of the rate across the sample, the rates at the sample's ends
+    extrapolated from the sample means ``wbar`` (``w(t_k) = (3 wbar_k -
+    wbar_{k-1}) / 2``): ``dw = (3 wbar_k - 4 wbar_{k-1} + wbar_{k-2}) / 2``, exact
+    for a rate linear in time and without the half-sample delay of the plain
+    difference of means.
 
     Parameters
     ----------
@@ -248,14 +260,18 @@ def size_effect(
     previous : (dtheta, dv) or None
         The compensated sample before ``d[0]`` (None: the rate is taken as
         steady into the first sample).
+    before : ndarray, shape (3,), optional
+        The compensated gyro sample before that (None: as ``previous``).
 
     Returns
     -------
     ndarray, shape (n, 3)
     """
     w = d / h
-    before = w[:1] if previous is None else previous[0][None, :] / h
-    dw = np.diff(np.vstack([before, w]), axis=0)
+    w1 = w[:1] if previous is None else previous[0][None, :] / h
+    w2 = w1 if before is None else before[None, :] / h
+    x = np.vstack([w2, w1, w])
+    dw = 0.5 * (3.0 * x[2:] - 4.0 * x[1:-1] + x[:-2])
     axes = np.arange(3)
     # row j of the cross product is dw x r_j; accelerometer j senses its component j
     tangential = np.cross(dw[:, None, :], lever_arms[None])[:, axes, axes]

@@ -275,6 +275,7 @@ class KhzStage:
         row ``j`` the arm of accelerometer ``j`` (the data set's stated sensor model)."""
         self._feed = _Feed(src, start, timing.h)
         self._previous: tuple[FloatArray, FloatArray] | None = None
+        self._before: FloatArray | None = None
         self._step = 1
 
     @property
@@ -296,9 +297,17 @@ class KhzStage:
         N = self.timing.samples
         d, u, bridged = self._feed.take(count * N)
         c = compensate(
-            d, u, self.timing.h, estimates, N, self._previous, self.timing.coning, self.lever_arms
+            d,
+            u,
+            self.timing.h,
+            estimates,
+            N,
+            self._previous,
+            self.timing.coning,
+            self.lever_arms,
+            self._before,
         )
-        self._previous = c.last
+        self._previous, self._before = c.last, c.before_last
         out = Intervals(
             self._step,
             c.increments,

@@ -81,7 +81,8 @@ def test_stage_applies_the_estimates_before_the_coning_correction(lab: Path) -> 
     R = src.info.sensor_model.accel.lever_arms()
     w = d / h
     for k in range(u.shape[0]):
-        dw = w[k] - w[max(k - 1, 0)]
+        # the rates at the sample's ends extrapolated from the means of it and the two before
+        dw = 1.5 * w[k] - 2.0 * w[max(k - 1, 0)] + 0.5 * w[max(k - 2, 0)]
         for j in range(3):
             centripetal = (w[k, j] * (w[k] @ R[j]) - (w[k] @ w[k]) * R[j, j]) * h
             u[k, j] -= np.cross(dw, R[j])[j] + centripetal

@@ -197,7 +197,8 @@ def test_khz_compensation_leaves_only_the_in_sample_centripetal_loss() -> None:
     """The kHz stage's ``size_effect`` on the samples of a constant-acceleration rotation.
 
     For a rate linear in time the sample means are the mid-sample rates, so the
-    rate change is exact (``alpha h``) and ``d d^T / h`` misses only
+    rate change extrapolated from them is exact (``alpha h``) and ``d d^T / h``
+    misses only
     ``alpha alpha^T h^3 / 12`` of the integral of ``w w^T``: the residual is
     ``h^3 / 12 (alpha (alpha . r_j) - |alpha|^2 r_j)_j`` (1e-9 m/s), held to
     1e-15 m/s (the rounding of rate differences of rates near 1 rad/s).
@@ -207,12 +208,13 @@ def test_khz_compensation_leaves_only_the_in_sample_centripetal_loss() -> None:
     w_mid = w0 + alpha * (edges[:-1] + 0.5 * H)[:, None]
     d = w_mid * H
     previous = ((w0 - 0.5 * alpha * H) * H, np.zeros(3))  # the sample before t = 0
+    before = (w0 - 1.5 * alpha * H) * H  # and the one before that
 
     def force(t: np.ndarray) -> np.ndarray:
         return _lever_arm_force(w0 + alpha * t[:, None], np.tile(alpha, (t.size, 1)))
 
     exact = _quadrature(edges, force)
-    got = size_effect(d, H, R, previous)
+    got = size_effect(d, H, R, previous, before)
     loss = np.array(
         [H**3 / 12 * (alpha[j] * (alpha @ R[j]) - (alpha @ alpha) * R[j, j]) for j in range(3)]
     )
