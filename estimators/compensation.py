@@ -22,9 +22,9 @@ carried. ``Delta v_r`` is the size effect: accelerometer ``j`` at lever arm
 force of the navigation reference point. The lever arms are the unit's
 design values, stated by the data set's sensor model and not estimated; the
 stage removes the effect with the measured rates, ``dw x r_j`` with ``dw``
-the change of the sample-mean rate from the previous sample (half a sample
-late, which leaves only a part in phase with ``w``, and that does not
-rectify) and ``W r_j - tr(W) r_j`` with ``W = Delta theta Delta theta^T / h``.
+the change of the rate across the sample (the rates at its ends extrapolated
+from the sample means, :func:`size_effect`) and ``W r_j - tr(W) r_j`` with
+``W = Delta theta Delta theta^T / h``.
 ``K2`` is each accelerometer's vibration rectification (``Delta Psi_j``
 the integral of ``f_j^2`` over the sample, formed as ``Delta v_j^2 / h``),
 and ``K_c`` its cross-coupling with its pendulum axis ``p`` (z, x, y for the
