@@ -6,8 +6,6 @@ import argparse
 from pathlib import Path
 
 from flexobs.experiments.commands import Subparsers, UsageError
-from flexobs.experiments.reports.flight import write_flight_report
-from flexobs.experiments.reports.paper import write_paper_report
 
 
 def register(sub: Subparsers) -> None:
@@ -17,7 +15,9 @@ def register(sub: Subparsers) -> None:
         help="run the main job on the built-in default and write the report",
         description="Reproduce the paper's flexure results, then simulate a flight with "
         "flight-phase vibration and GNSS outages, estimate the flexure coefficients with the "
-        "ESKF and RTS smoother (with and without the flexure states), and write HTML reports.",
+        "ESKF and RTS smoother (plain, flexure and oracle filters) and the GTSAM batch "
+        "smoother, report which coefficients the flight makes observable and the drift left "
+        "over the outages, and write HTML reports.",
     )
     p.add_argument(
         "--out", type=Path, default=Path("out"), help="output folder (default: %(default)s)"
@@ -35,8 +35,8 @@ def register(sub: Subparsers) -> None:
 def _run_demo(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be positive")
-    path = write_paper_report(args.out / "paper", quick=args.quick)
-    print(f"report written to {path}")
-    path = write_flight_report(args.out / "flight", duration=args.duration)
-    print(f"report written to {path}")
+    from flexobs.experiments import api
+
+    for path in api.demo(args.out, quick=args.quick, duration_s=args.duration):
+        print(f"report written to {path}")
     return 0
