@@ -96,11 +96,11 @@ def test_beta_agrees_with_eskf_rts(runs: dict[str, Any]) -> None:
 
 
 def test_every_sensor_state_and_attitude_agree_with_eskf_rts(runs: dict[str, Any]) -> None:
-    """Every sensor block of the 45 states, at every epoch (measured on this run: within 0.01
+    """Every sensor block of the 51 states, at every epoch (measured on this run: within 0.01
     sigma, sigmas within 2e-4)."""
     e: EskfResult = runs["eskf"]
     blocks = tuple(b.name for b in e.layout.sensor_blocks)
-    assert len(blocks) == 9 and e.layout.size == 45
+    assert len(blocks) == 11 and e.layout.size == 51
     assert runs["gtsam"].layout.names == e.layout.names
     assert_agrees_with_rts(e, runs["gtsam"], blocks, 0.1)
 

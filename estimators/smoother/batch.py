@@ -178,7 +178,13 @@ class _Builder:
             start = gtsam.NavState(gtsam.Rot3(self.chart.C[e]), self.chart.p[e], self.chart.v[e])
             self.gains.append(
                 self.sensors.gain(
-                    inp.phi[k0:k1], inp.dv_b[k0:k1], inp.regressor[k0:k1], iv.pim, start, iv.g
+                    inp.phi[k0:k1],
+                    inp.dv_b[k0:k1],
+                    inp.regressor[k0:k1],
+                    iv.pim,
+                    start,
+                    iv.g,
+                    None if inp.rectification is None else inp.rectification[k0:k1],
                 )
             )
             if progress is not None:

@@ -79,6 +79,9 @@ class SmootherInput:
     counts: dict[str, object]
     problem: problem.Problem
     """The prepared problem (its observations give each measurement's data)."""
+    rectification: FloatArray | None = None
+    """The accelerometers' rectification regressors per interval, shape (steps, 6)
+    (:class:`~flexobs.estimators.problem.Intervals`)."""
 
     @property
     def steps(self) -> int:
@@ -111,7 +114,7 @@ def from_problem(
     steps = prob.steps
     sensors = init.sensors.copy() if init.sensors is not None else SensorEstimates()
     phi, dv_b, dp_b = (np.empty((steps, 3)) for _ in range(3))
-    reg, gap = np.empty((steps, 3)), np.empty(steps)
+    reg, gap, rect = np.empty((steps, 3)), np.empty(steps), np.zeros((steps, 6))
     stage = prob.stage()
     done = 0
     while done < steps:
@@ -120,6 +123,8 @@ def from_problem(
         inc = iv.increments
         phi[sl], dv_b[sl], dp_b[sl] = inc.phi, inc.dv_b, inc.dp_b
         reg[sl], gap[sl] = iv.regressor, iv.bridged
+        if iv.rectification is not None:
+            rect[sl] = iv.rectification
         done += iv.count
     keyframes = np.array([0, *prob.epochs], dtype=np.int64)
     # nominal at every step end: the filter's solution (it may have stopped early: hold it)
@@ -167,4 +172,5 @@ def from_problem(
         initial=init,
         counts=counts,
         problem=prob,
+        rectification=rect,
     )

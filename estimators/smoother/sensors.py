@@ -11,7 +11,9 @@ the excess rotation ``Mg_s S`` and velocity ``Ma_s S`` (to first order), with
   ``M[j, i]``: ``Mg_s[j] = phi_i``; gyro g-sensitivity ``G[j, i]``:
   ``Mg_s[j] = u_i``;
 - accelerometer scale factor ``c``: ``Ma_s[c] = u_c``; accelerometer
-  misalignment ``M[j, i]``: ``Ma_s[j] = u_i``,
+  misalignment ``M[j, i]``: ``Ma_s[j] = u_i``; accelerometer ``K2`` and
+  cross-coupling ``c``: ``Ma_s[c]`` the step's rectification regressor (the
+  integral of ``f_c^2``, of ``f_c f_p``),
 
 where ``u = dv_b - phi x dv_b / 2`` is the sum of the step's velocity samples
 in their own axes (the filter's regressor); the accelerometer rows are taken to
@@ -53,7 +55,12 @@ FloatArray = NDArray[np.float64]
 
 GYRO_LINEAR = ("beta", "gyro_scale_factor", "gyro_misalignment", "gyro_g_sensitivity")
 """Constant blocks that act on the gyro increments."""
-ACCEL_LINEAR = ("accel_scale_factor", "accel_misalignment")
+ACCEL_LINEAR = (
+    "accel_scale_factor",
+    "accel_misalignment",
+    "accel_g2_sensitivity",
+    "accel_cross_coupling",
+)
 """Constant blocks that act on the accelerometer increments."""
 
 
@@ -124,9 +131,16 @@ class SensorMap:
 
     # --- per-step rows and per-interval gains ------------------------------------------------
     def rows(
-        self, phi: FloatArray, dv: FloatArray, regressor: FloatArray
+        self,
+        phi: FloatArray,
+        dv: FloatArray,
+        regressor: FloatArray,
+        rectification: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """``Mg_s`` and ``Ma_s`` of each step (module docstring), shapes (m, 3, p) each."""
+        """``Mg_s`` and ``Ma_s`` of each step (module docstring), shapes (m, 3, p) each.
+
+        ``rectification`` (m, 6): the accelerometers' rectification regressors
+        (:class:`~flexobs.estimators.problem.Intervals`); None: zero."""
         m, p = phi.shape[0], self.p
         Mg, Ma = np.zeros((m, 3, p)), np.zeros((m, 3, p))
         u = dv - 0.5 * np.cross(phi, dv)
@@ -140,6 +154,10 @@ class SensorMap:
             if self.layout.has(name):
                 for (j, i), col in zip(OFF_DIAGONAL, self.columns(name), strict=True):
                     M[:, j, col] = x[:, i]
+        rect = np.zeros((m, 6)) if rectification is None else rectification
+        for name, first in (("accel_g2_sensitivity", 0), ("accel_cross_coupling", 3)):
+            for a, col in enumerate(self.columns(name)):
+                Ma[:, a, col] = rect[:, first + a]
         c = self.columns("gyro_g_sensitivity")
         if c.size:
             for j in range(3):
@@ -158,6 +176,7 @@ class SensorMap:
         pim: gtsam.PreintegratedImuMeasurements,
         start: gtsam.NavState,
         beta_gain: FloatArray | None = None,
+        rectification: FloatArray | None = None,
     ) -> FloatArray:
         """``G`` of one interval: effective bias (GTSAM order) per unit of ``S``, (6, p).
 
@@ -174,7 +193,7 @@ class SensorMap:
             G[3:6, cb] = beta_gain
         if not others and (beta_gain is not None or not cb.size):
             return G
-        Mg, Ma = self.rows(phi, dv, regressor)
+        Mg, Ma = self.rows(phi, dv, regressor, rectification)
         cum = np.empty((phi.shape[0], 3, 3))
         R = gtsam.Rot3()
         for s_, ph in enumerate(phi):
