@@ -310,14 +310,16 @@ def run(
     with DatasetWriter(path, info) as writer:
         for start, count in _chunks(sim.samples, CHUNK):
             t_end = h * np.arange(start + 1, start + count + 1, dtype=np.float64)
+            inc = truth.increments(t_end, h, sim.nodes, sim.pieces)
             if exact:
-                dtheta_f, dv_exact = exact_flexure_increments(
+                dtheta_f, _ = exact_flexure_increments(
                     truth, t_end, h, sim.nodes, sim.pieces, errors.flexure
                 )
-                dtheta, dv = corruptor.apply(dtheta_f, dv_exact, np.zeros_like(dv_exact))
+                dtheta, dv = corruptor.apply(
+                    dtheta_f, inc.dv, np.zeros_like(inc.dphi), inc.moments()
+                )
             else:
-                inc = truth.increments(t_end, h, sim.nodes, sim.pieces)
-                dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi)
+                dtheta, dv = corruptor.apply(inc.dtheta, inc.dv, inc.dphi, inc.moments())
             writer.append_imu(ImuChunk(t_end, dtheta, dv))
             t_a, t_b = start * h, (start + count) * h
             writer.append_truth(

@@ -44,6 +44,9 @@ class FilterSection(_Model):
     epoch_interval_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
     states: tuple[str, ...] | None = None
     """Optional state blocks; ``None``: :func:`default_states` for the data set's grade."""
+    size_effect: bool = True
+    """Compensate the accelerometers' size effect with the lever arms the data set's
+    sensor model states (none stated: nothing to compensate)."""
 
     @field_validator("coning")
     @classmethod
@@ -85,6 +88,8 @@ class NoiseSection(_Model):
     gyro_misalignment_arcsec: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
+    accel_g2_sensitivity_micro_g_per_g2: NonNeg | None = None
+    accel_cross_coupling_micro_g_per_g2: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
     gyro_quantization_arcsec: NonNeg | None = None
     """Angle of one gyro output pulse (the truth rounds the running sum to pulses)."""
@@ -331,6 +336,16 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
         "accel_scale_factor": _pick(n.accel_scale_factor_ppm, accel.scale_factor_sigma, units.PPM),
         "accel_misalignment": _pick(
             n.accel_misalignment_arcsec, accel.misalignment_sigma, units.ARCSEC
+        ),
+        "accel_g2_sensitivity": _pick(
+            n.accel_g2_sensitivity_micro_g_per_g2,
+            accel.g2_sensitivity_sigma,
+            units.MICRO_G / units.G0**2,
+        ),
+        "accel_cross_coupling": _pick(
+            n.accel_cross_coupling_micro_g_per_g2,
+            accel.cross_coupling_sigma,
+            units.MICRO_G / units.G0**2,
         ),
         "gyro_g_sensitivity": _pick(
             n.gyro_g_sensitivity_deg_per_hr_per_g,

@@ -7,21 +7,21 @@ the navigation grade on, the truth independent of the filter's model: the gyros
 sense along the exact flexed axes of eqs. (22)-(24) (the filter models eq. 26),
 the true flexure coefficients are drawn uniformly in [-sqrt(3), sqrt(3)] arcsec/g
 (the variance of the filter's Gaussian prior, not its shape), and the initial
-errors from the initial covariance. The filter carries its default states (the 45
+errors from the initial covariance. The filter carries its default states (the 51
 the grade selects). Bounds, all two-sided 95% chi-square intervals for N = 10
 runs, of the same distributions as the 50-run gate of ``make bench`` (wider, for
-the fewer runs): the pooled NEES of 45 states in
-``[chi2.ppf(0.025, 450) / 10, chi2.ppf(0.975, 450) / 10] = [39.3, 51.1]`` at
-90% of the epochs or more and on average (50 runs: [42.4, 47.7]); each state's
+the fewer runs): the pooled NEES of 51 states in
+``[chi2.ppf(0.025, 510) / 10, chi2.ppf(0.975, 510) / 10] = [44.9, 57.4]`` at
+90% of the epochs or more and on average (50 runs: [48.2, 53.8]); each state's
 mean squared error in ``[chi2.ppf(a/2, 10) / 10, chi2.ppf(1 - a/2, 10) / 10] =
-[0.13, 3.11]`` with ``a = 0.05 / 45`` (all states together at 95%; 50 runs:
-[0.47, 1.78]); each stream's mean NIS in the interval of all its innovations, corrected in the
+[0.13, 3.15]`` with ``a = 0.05 / 51`` (all states together at 95%; 50 runs:
+[0.47, 1.79]); each stream's mean NIS in the interval of all its innovations, corrected in the
 same way for the three streams;
 every beta error within 3 sigma for 99% of the pairs. The GTSAM smoother on the
 same runs: the NEES of its attitude (3 states) and of its beta block (6) at the
 keyframes, each in ``[chi2.ppf(0.025, 10 d) / 10, chi2.ppf(0.975, 10 d) / 10]``
 (``[1.68, 4.70]`` and ``[4.05, 8.33]``) at 90% of the keyframes or more. The same
-runs through a filter without the flexure states (every other block kept, 39
+runs through a filter without the flexure states (every other block kept, 45
 states; the flexure then shows up as unmodelled gyro drift under the in-phase
 dwell) must fail the gate.
 """
@@ -37,7 +37,7 @@ from scipy.stats import chi2
 from flexobs.experiments.montecarlo import Cluster, load_campaign, run_campaign
 
 RUNS = 10
-STATES = 45
+STATES = 51
 SPEC = Path(__file__).resolve().parents[1] / "benchmarks" / "campaigns" / "consistency-shaker.toml"
 NO_FLEXURE = """
 [[estimator]]
@@ -45,7 +45,8 @@ name = "no-flexure"
 method = "eskf"
 set = { "filter.states" = [
     "gyro_bias_gm", "accel_bias_gm", "gyro_scale_factor", "gyro_misalignment",
-    "accel_scale_factor", "accel_misalignment",
+    "accel_scale_factor", "accel_misalignment", "accel_g2_sensitivity",
+    "accel_cross_coupling",
 ] }
 """
 
