@@ -5,7 +5,7 @@ specified in ``benchmarks/campaigns/consistency-*.toml``: every error of the
 navigation grade is on, the true flexure coefficients are drawn uniformly with
 the variance of the filter's prior (not from the prior itself), the shaker's
 gyros sense along the exact flexed axes of eqs. (22)-(24), and the filter
-carries its default states (the 45 the grade selects); the shaker campaign runs
+carries its default states (the 51 the grade selects); the shaker campaign runs
 the GTSAM smoother on the same runs. The gate (``docs/montecarlo.md``, "The
 consistency gate"): for the filter, the pooled NEES in its 95% chi-square band
 at 90% of the epochs or more and on average, every state's mean squared error
