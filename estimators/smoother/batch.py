@@ -43,11 +43,16 @@ from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.measurements import vibration_variance
 from flexobs.estimators.problem import Aiding, DataSource
 from flexobs.estimators.smoother.graph import (
+    CHAIN_SIGMA,
+    FLEXURE_SEGMENT,
     Chart,
     F,
     Interval,
     Preintegrator,
     earth_model,
+    flexure_copy_ends,
+    flexure_copy_starts,
+    flexure_key,
     make_chart,
     mechanize,
 )
@@ -131,6 +136,8 @@ class _Builder:
             config.gaps.accel_sigma_m_per_s2,
         )
         self.K = inp.keyframes.size
+        # keyframes per copy of beta (graph.flexure_key): one copy for the fixed-lag smoother
+        self.segment = self.K if config.smoother.mode == "fixed-lag" else FLEXURE_SEGMENT
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
@@ -197,6 +204,9 @@ class _Builder:
         for e in range(self.K):
             self._insert(e, X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
             self._insert(e, V(e), ch.v[e])
+            if self.has_beta and flexure_copy_starts(e, self.segment):
+                self._insert(e, flexure_key(e, self.segment), beta0)
+                zero.insert(flexure_key(e, self.segment), np.zeros(6))
             if e < self.K - 1:
                 r = self._residual_params(int(inp.keyframes[e]))
                 bg = r[L.slice("gyro_bias").start - 9 : L.slice("gyro_bias").stop - 9]
@@ -256,12 +266,26 @@ class _Builder:
             self._linear(1, [(B(0), I6), (F, -self.G(0))], sig0)
         else:
             self._linear(1, [(B(0), I6)], sig0)
+        if self.has_beta:
+            assert self.sig_beta is not None
+            step = CHAIN_SIGMA * self.sig_beta
+            for e in range(1, self.K):
+                if flexure_copy_starts(e, self.segment):
+                    self._linear(
+                        e,
+                        [
+                            (flexure_key(e, self.segment), I6),
+                            (flexure_key(e - 1, self.segment), -I6),
+                        ],
+                        step,
+                    )
         for e in range(E - 1):
             dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
             sig = np.maximum(np.sqrt(q * dt), floor)
             if self.has_beta:
                 dG = self.G(e + 1) - self.G(e)
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6), (F, -dG)], sig)
+                beta = flexure_key(e + 1, self.segment)
+                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6), (beta, -dG)], sig)
             else:
                 self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6)], sig)
 
@@ -593,6 +617,10 @@ def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> 
         if e < K - 1:
             keys.append(B(e))
             dims[B(e)] = 6
+        f = flexure_key(e, b.segment)
+        if b.has_beta and flexure_copy_ends(e, K, b.segment) and f != F:
+            keys.append(f)
+            dims[f] = 6
         order += keys
         g = [X(e), V(e), B(min(e, K - 2))]
         if b.has_beta:

@@ -28,6 +28,10 @@ flexure corrections ``beta`` (rad/(m/s^2)). Every factor is native C++:
   G_k beta) ~ N(0, q dt)`` (``G_k = [0; g_k]``), a prior on ``B_0 - G_0
   beta`` and on ``beta``: ``LinearContainerFactor`` over ``JacobianFactor``,
   with the linearization point given (without it ``error()`` is zero);
+- ``beta`` carried as a copy per run of keyframes, each tied to the previous
+  one by a step far below its prior (:func:`flexure_key`): the bias factor of
+  interval ``k`` uses the copy of keyframe ``k + 1``, so that no variable is
+  in every factor;
 - GNSS position with lever arm (``GPSFactorArm``), GNSS velocity and zero
   velocity (priors on ``V``), attitude reference (``PoseRotationPrior3D``,
   body-axis sigma), fixed position (``GPSFactor``), each optionally with a
@@ -75,7 +79,44 @@ from flexobs.models.strapdown import NavigationIncrements
 FloatArray = NDArray[np.float64]
 
 F = gtsam.symbol("f", 0)
-"""Key of the flexure vector ``beta``."""
+"""Key of the flexure vector ``beta`` (its copy at the first keyframe, :func:`flexure_key`)."""
+
+CHAIN_SIGMA = 1e-6
+"""1-sigma of the step between consecutive copies of ``beta``, relative to its prior sigma."""
+
+FLEXURE_SEGMENT = 10
+"""Keyframes that share one copy of ``beta`` (:func:`flexure_key`)."""
+
+
+def flexure_key(e: int, segment: int = FLEXURE_SEGMENT) -> int:
+    """Key of the copy of ``beta`` that the factors of keyframe ``e`` use (``F`` for the first).
+
+    ``beta`` is one constant of the whole data set; the graph carries a copy
+    for each run of :data:`FLEXURE_SEGMENT` keyframes, tied to the previous
+    copy by a step of :data:`CHAIN_SIGMA` times its prior sigma (over an hour
+    of one-second keyframes the copies may part by 2e-5 of it). Each factor
+    then touches a copy of its own part of the flight. With one variable in
+    every bias factor, iSAM2 visits all of them at every update (``beta``
+    sits in the root clique with the newest keyframe), and its update time
+    grew with the length of the graph, about 50 times over an hour of flight;
+    with a copy per keyframe, every keyframe carries 21 variables instead of
+    15 and each update costs twice the plain graph's. The fixed-lag smoother
+    keeps one copy (``segment`` at least the number of keyframes): its
+    marginalization eliminates with Cholesky, which takes the tight link
+    between two copies for an indeterminate system.
+    """
+    return int(gtsam.symbol("f", e // segment))
+
+
+def flexure_copy_starts(e: int, segment: int = FLEXURE_SEGMENT) -> bool:
+    """Whether keyframe ``e`` is the first of a new copy of ``beta`` (not the first copy)."""
+    return e > 0 and e % segment == 0
+
+
+def flexure_copy_ends(e: int, K: int, segment: int = FLEXURE_SEGMENT) -> bool:
+    """Whether keyframe ``e`` (of ``K``) is the last that uses its copy of ``beta``."""
+    return (e + 1) % segment == 0 or e == K - 1
+
 
 BETA_I = (0, 0, 1, 1, 2, 2)
 """Acceleration axis ``i`` of each ``beta_ij`` in ``BETA_NAMES`` order."""

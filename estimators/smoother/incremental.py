@@ -26,16 +26,51 @@ from flexobs.estimators.smoother.graph import F
 FloatArray = NDArray[np.float64]
 
 
-RELINEARIZE_THRESHOLD = 0.1
-"""Tangent step (rad, m, m/s) above which a variable is relinearized: GTSAM's default of 0.1
-leaves navigation-grade IMU factors, whose information is far tighter, off their optimum."""
+RELINEARIZE_ROTATION = 1e-3
+"""Attitude step (rad) above which a pose is relinearized.
+
+An attitude left off by ``d`` rad misplaces the velocity change of a
+one-second interval (about ``g`` times a second) by ``d^2 g / 2`` to second
+order: 5e-6 m/s at 1e-3 rad, a twentieth of the velocity noise of a
+navigation-grade interval; GTSAM's default of 0.1 rad would allow 5e-2 m/s."""
+
+RELINEARIZE_LINEAR = 1e3
+"""Step (m, m/s, bias units) above which a position, velocity or bias is relinearized.
+
+The IMU factor is linear in the positions and velocities for a fixed
+attitude (its Jacobians by them depend on the attitudes only), the GNSS and
+velocity factors are linear in them too, and the bias enters the IMU factor
+through GTSAM's first-order bias correction, which is linear: relinearizing
+them changes nothing but costs a re-elimination from each relinearized
+keyframe to the root. With one threshold for everything (GTSAM's 0.1), every
+smoothed position that moves a decimetre from the filter's pulls its part of
+the tree into each update (measured: about 60 variables relinearized and
+110 re-eliminated per keyframe on an hour of flight, against the new
+keyframe's own few)."""
+
+
+RELINEARIZE_SKIP = 10
+"""Updates between two relinearization checks."""
+
+
+def _thresholds() -> gtsam.ISAM2ThresholdMap:
+    """Relinearization threshold per variable type (pose, velocity, bias, flexure)."""
+    m = gtsam.ISAM2ThresholdMap()
+    lin = RELINEARIZE_LINEAR
+    m.insert(("x", np.array([RELINEARIZE_ROTATION] * 3 + [lin] * 3)))
+    m.insert(("v", np.full(3, lin)))
+    m.insert(("b", np.full(6, lin)))
+    m.insert(("f", np.full(6, lin)))
+    return m
 
 
 def _params(full_backsubstitution: bool) -> gtsam.ISAM2Params:
     p = gtsam.ISAM2Params()
     p.setFactorization("QR")
-    p.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
-    p.relinearizeSkip = 1
+    p.setRelinearizeThreshold(_thresholds())
+    # the relinearization check visits every variable: at every update its cost grows with
+    # the graph; the attitudes it looks for move far slower than one keyframe
+    p.relinearizeSkip = RELINEARIZE_SKIP
     if full_backsubstitution:
         # GTSAM's default wildfire threshold (1e-3) leaves the biases and flexure
         # coefficients, whose steps are far smaller, at stale values in each estimate
@@ -43,12 +78,14 @@ def _params(full_backsubstitution: bool) -> gtsam.ISAM2Params:
     return p
 
 
-def _timing(times: list[float]) -> dict[str, float]:
-    t = np.asarray(times) * 1e3
-    return {
-        "update_ms_median": float(np.median(t)) if t.size else 0.0,
-        "update_ms_max": float(t.max()) if t.size else 0.0,
-    }
+def _timing(times: list[float], cpu: list[float]) -> dict[str, float]:
+    """Median and maximum update time, wall and process CPU, ms."""
+    out = {}
+    for name, values in (("update_ms", times), ("update_ms_cpu", cpu)):
+        t = np.asarray(values) * 1e3
+        out[f"{name}_median"] = float(np.median(t)) if t.size else 0.0
+        out[f"{name}_max"] = float(t.max()) if t.size else 0.0
+    return out
 
 
 def run_isam2(
@@ -58,22 +95,25 @@ def run_isam2(
     """Feed the stages to iSAM2 one by one; the estimate after the last.
 
     Returns the estimate and ``update_ms_median`` / ``update_ms_max`` (wall
-    time of each keyframe's update).
+    time of each keyframe's update) and ``update_ms_cpu_median`` /
+    ``update_ms_cpu_max`` (its process CPU time, which a shared machine's
+    load does not stretch).
     """
     # partial back-substitution while feeding (its cost does not grow with the graph), one
     # full back-substitution for the estimate at the end
     isam = gtsam.ISAM2(_params(full_backsubstitution=False))
-    times = []
+    times, cpu = [], []
     for e, (graph, values) in enumerate(stages):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         isam.update(graph, values)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         if progress is not None:
             progress(e)
     # let the last relinearizations settle
     for _ in range(3):
         isam.update()
-    return isam.calculateBestEstimate(), _timing(times)
+    return isam.calculateBestEstimate(), _timing(times, cpu)
 
 
 @dataclass
@@ -109,7 +149,7 @@ def run_fixed_lag(
     K = len(stages)
     last_error = float("nan")
     out = LaggedEstimates()
-    times = []
+    times, cpu = [], []
     reported = 0
     for e, (graph, values) in enumerate(stages):
         stamps: dict[Any, Any] = {}
@@ -117,9 +157,10 @@ def run_fixed_lag(
             stamps[int(k)] = float(t[e])
         if has_beta:
             stamps[int(F)] = float(t[e])
-        tic = time.perf_counter()
+        tic, c = time.perf_counter(), time.process_time()
         res = smoother.update(graph, values, stamps)
         times.append(time.perf_counter() - tic)
+        cpu.append(time.process_time() - c)
         last_error = float(res.getError())
         nxt = t[e + 1] - lag if e + 1 < K else np.inf
         est = None
@@ -146,7 +187,7 @@ def run_fixed_lag(
             progress(e)
     if has_beta:
         out.values.insert(F, smoother.calculateEstimate().atVector(F))
-    return out, {**_timing(times), "window_error": last_error}
+    return out, {**_timing(times, cpu), "window_error": last_error}
 
 
 def _joint(isam: gtsam.ISAM2, keys: list[int]) -> FloatArray:
