@@ -53,6 +53,7 @@ from flexobs.estimators.smoother.graph import (
     flexure_copy_ends,
     flexure_copy_starts,
     flexure_key,
+    linear_factor,
     make_chart,
     mechanize,
 )
@@ -204,6 +205,9 @@ class _Builder:
         for e in range(self.K):
             self._insert(e, X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
             self._insert(e, V(e), ch.v[e])
+            # the frame terms of the bias factors are linear about the nominal (_frame_terms)
+            zero.insert(X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
+            zero.insert(V(e), ch.v[e])
             if self.has_beta and flexure_copy_starts(e, self.segment):
                 self._insert(e, flexure_key(e, self.segment), beta0)
                 zero.insert(flexure_key(e, self.segment), np.zeros(6))
@@ -243,17 +247,33 @@ class _Builder:
             )
 
     def _linear(self, stage: int, keys: list[tuple[int, FloatArray]], sigma: FloatArray) -> None:
-        """A linear factor ``sum A_k x_k ~ N(0, diag sigma^2)`` about the zero point."""
-        b = np.zeros(6)
-        model = gtsam.noiseModel.Diagonal.Sigmas(sigma)
-        if len(keys) == 1:
-            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], b, model)
-        elif len(keys) == 2:
-            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], keys[1][0], keys[1][1], b, model)
-        else:
-            (k1, A1), (k2, A2), (k3, A3) = keys
-            jf = gtsam.JacobianFactor(k1, A1, k2, A2, k3, A3, b, model)
-        self._add(stage, gtsam.LinearContainerFactor(jf, self.zero))
+        """A linear factor ``sum A_k x_k ~ N(0, diag sigma^2)`` about the nominal point."""
+        self._add(stage, gtsam.LinearContainerFactor(linear_factor(keys, sigma), self.zero))
+
+    def _frame_terms(self, e: int, sign: float) -> list[tuple[int, FloatArray]]:
+        """``sign`` times the frame part ``H_e [dr_e; dv_e]`` of interval ``e``'s effective bias.
+
+        ``dr_e`` (north-east-down, the chart's axes) and ``dv_e`` are keyframe
+        ``e``'s departure from the nominal, from the tangents of ``X(e)``
+        (translation in body axes: ``dr = C dt``) and ``V(e)``; none on a flat
+        frame.
+        """
+        if self.inp.frame == "flat":
+            return []
+        H = self.intervals[e].frame
+        AX = np.zeros((6, 6))
+        AX[:, 3:6] = H[:, 0:3] @ self.chart.C[e]
+        return [(X(e), sign * AX), (V(e), sign * H[:, 3:6])]
+
+    def frame_departure(self, e: int, sol: gtsam.Values) -> FloatArray:
+        """``H_e [dr_e; dv_e]`` at a solution (``_frame_terms``), (6,)."""
+        if self.inp.frame == "flat":
+            return np.zeros(6)
+        ch = self.chart
+        dr = np.asarray(sol.atPose3(X(e)).translation()) - ch.p[e]
+        dv = sol.atVector(V(e)) - ch.v[e]
+        out: FloatArray = self.intervals[e].frame @ np.concatenate([dr, dv])
+        return out
 
     def _bias_factors(self) -> None:
         I6 = np.eye(6)
@@ -262,10 +282,9 @@ class _Builder:
         # constant parts get a random walk far below their prior instead of none
         floor = 1e-6 * sig0
         E = len(self.intervals)
-        if self.has_beta:
-            self._linear(1, [(B(0), I6), (F, -self.G(0))], sig0)
-        else:
-            self._linear(1, [(B(0), I6)], sig0)
+        # the physical bias is B - G beta - H [dr; dv] (graph.frame_bias_gain)
+        beta0 = [(F, -self.G(0))] if self.has_beta else []
+        self._linear(1, [(B(0), I6), *beta0, *self._frame_terms(0, -1.0)], sig0)
         if self.has_beta:
             assert self.sig_beta is not None
             step = CHAIN_SIGMA * self.sig_beta
@@ -282,12 +301,12 @@ class _Builder:
         for e in range(E - 1):
             dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
             sig = np.maximum(np.sqrt(q * dt), floor)
+            walk = [(B(e + 1), I6), (B(e), -I6)]
             if self.has_beta:
                 dG = self.G(e + 1) - self.G(e)
-                beta = flexure_key(e + 1, self.segment)
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6), (beta, -dG)], sig)
-            else:
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -I6)], sig)
+                walk.append((flexure_key(e + 1, self.segment), -dG))
+            walk += self._frame_terms(e + 1, -1.0) + self._frame_terms(e, 1.0)
+            self._linear(e + 2, walk, sig)
 
     # --- aiding ----------------------------------------------------------------------------
     def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -375,8 +394,14 @@ def _error_jacobian(b: _Builder, e: int, C: FloatArray) -> FloatArray:
     J[L.slice("velocity"), 6:9] = np.eye(3)
     J[L.slice("accel_bias"), 9:12] = np.eye(3)
     J[L.slice("gyro_bias"), 12:15] = np.eye(3)
+    ei = min(e, len(b.intervals) - 1)
+    if b.inp.frame != "flat":
+        # the physical biases are B - G beta - H [dr; dv] (_Builder._frame_terms)
+        H = b.intervals[ei].frame
+        for rows, sl in ((slice(0, 3), L.slice("accel_bias")), (slice(3, 6), L.slice("gyro_bias"))):
+            J[sl, 3:6] = -H[rows, 0:3] @ C
+            J[sl, 6:9] = -H[rows, 3:6]
     if b.has_beta:
-        ei = min(e, len(b.intervals) - 1)
         J[L.slice("gyro_bias"), 15:21] = -b.intervals[ei].g
         J[L.slice("beta"), 15:21] = np.eye(6)
     return J
@@ -508,7 +533,7 @@ def _result(
         beta = lagged.beta[e] if lagged is not None and b.has_beta else beta_end
         bias = sol.atConstantBias(B(min(e, K - 2)))
         eff = np.concatenate([bias.accelerometer(), bias.gyroscope()])
-        phys = eff - b.G(min(e, K - 2)) @ beta
+        phys = eff - b.G(min(e, K - 2)) @ beta - b.frame_departure(min(e, K - 2), sol)
         r = np.zeros(n)
         r[L.slice("accel_bias")] = phys[0:3]
         r[L.slice("gyro_bias")] = phys[3:6]
@@ -653,11 +678,15 @@ def _carry(
     q = dcm_to_quat(C)
     for e in range(b.K - 1):
         k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
+        # the mechanization has the frame rates of the state itself: the frame part of the
+        # effective bias stays out
         bias = sol.atConstantBias(B(e))
+        frame = b.frame_departure(e, sol)
+        b_a, b_g = bias.accelerometer() - frame[0:3], bias.gyroscope() - frame[3:6]
         sl = slice(k0, k1)
-        phi = inp.phi[sl] - bias.gyroscope() * inp.T
-        dv = inp.dv_b[sl] - bias.accelerometer() * inp.T
-        dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * bias.accelerometer()
+        phi = inp.phi[sl] - b_g * inp.T
+        dv = inp.dv_b[sl] - b_a * inp.T
+        dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * b_a
         start = np.concatenate([pos[e], vel[e], q[e]])
         previous = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6]) if k0 > 0 else None
         out[k0:k1] = mechanize(inp, start, previous, phi, dv, dp)

@@ -50,15 +50,22 @@ increments), is added as a correction: the filter's mechanization
 (:mod:`flexobs.estimators._kernel`) is run over the interval from the
 nominal state and the difference to GTSAM's prediction from the same state
 is put into the first and last increments. At the nominal path the factor
-therefore predicts what the mechanization does; the corrections depend on
-the state only through products of the frame rate with the state's small
-departure from the nominal. Positions are in a chart: keyframe ``k`` sits at
+therefore predicts what the mechanization does. How the frame rate and
+gravity change with the state's departure from the nominal (the Schuler
+coupling of velocity into attitude through the transport rate, the
+Coriolis and transport terms of the velocity, gravity's change with height
+and latitude) enters the effective bias as ``H_k [dr_k; dv_k]``
+(:func:`frame_bias_gain`), the departure of the interval's start: the
+physical bias is ``B_k - G_k beta - H_k [dr_k; dv_k]``, and the bias
+factors that carry it are linear factors over the keyframes' poses and
+velocities too (:func:`linear_factor`). Positions are in a chart: keyframe ``k`` sits at
 ``p_k`` metres, its geodetic position is the nominal one displaced by
 ``p - p_nom_k`` north-east-down (``EarthModel.displace``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import gtsam
@@ -289,6 +296,9 @@ class Interval:
     """Frame correction put into the increments: rotation (rad), velocity, position (NED)."""
     residual: float
     """Largest remaining difference to the mechanization at the nominal (rad, m/s, m)."""
+    frame: FloatArray = field(default_factory=lambda: np.zeros((6, 6)))
+    """Effective bias per departure ``[dr; dv]`` of the start from the nominal, (6, 6)
+    (:func:`frame_bias_gain`; zero on a flat frame)."""
 
 
 @dataclass
@@ -416,4 +426,171 @@ class Preintegrator:
             phi[-1] = gtsam.Rot3.Logmap(gtsam.Rot3.Expmap(phi[-1]).compose(gtsam.Rot3.Expmap(eps)))
         assert pim is not None
         g = flexure_gain(phi, inp.regressor[k0:k1], T, pim, start)
-        return Interval(pim, g, m * T, total, residual)
+        iv = Interval(pim, g, m * T, total, residual)
+        if inp.frame != "flat":
+            n = inp.nominal[k0]
+            jac = frame_jacobians(float(n[0]), float(n[2]), n[3:6])
+            iv.frame = frame_bias_gain(quat_to_dcm(inp.nominal[k0:k1, 6:10]), jac)
+        return iv
+
+
+def frame_jacobians(
+    lat: float, h: float, v: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    r"""How the navigation frame's rate and the mechanization's force change with the state.
+
+    The mechanization turns the frame at ``w_in = w_ie + w_en`` and adds
+    ``a = -(2 w_ie + w_en) x v + g`` to the sensed force; an IMU factor with
+    GTSAM's Coriolis rate ``w = w_in`` held at the nominal state adds
+    ``-2 w x v + g_0``. Their first-order change with the state's departure
+    (``dr`` north-east-down metres, ``dv`` m/s) from the nominal is
+    ``d w_in = W_r dr + W_v dv`` and ``d a - d a_GTSAM = A_r dr + A_v dv``:
+    the transport-rate coupling of velocity into attitude (Schuler's), the
+    Coriolis and transport terms GTSAM's form leaves out
+    (``A_v = [w_en x] + [v x] W_v``), the latitude dependence of the Earth
+    and transport rates (with that of the radii) and the change of gravity
+    with height and latitude.
+
+    Parameters
+    ----------
+    lat, h : float
+        Geodetic latitude (rad) and height (m) of the nominal state.
+    v : ndarray, shape (3,)
+        Its NED velocity, m/s.
+
+    Returns
+    -------
+    W_r, W_v, A_r, A_v : ndarray, shape (3, 3)
+        rad/s per m, rad/s per m/s, m/s^2 per m, m/s^2 per m/s.
+    """
+    s, c = math.sin(lat), math.cos(lat)
+    w2 = 1.0 - E.E2 * s * s
+    R_E = E.A / math.sqrt(w2)
+    R_N = R_E * (1.0 - E.E2) / w2
+    dR_E = R_E * E.E2 * s * c / w2  # d/dlat
+    dR_N = 3.0 * R_N * E.E2 * s * c / w2
+    rn, re = R_N + h, R_E + h
+    vN, vE = float(v[0]), float(v[1])
+    t = s / c
+    w_ie = E.OMEGA_IE * np.array([c, 0.0, -s])
+    w_en = np.array([vE / re, -vN / rn, -vE * t / re])
+    W_v = np.zeros((3, 3))
+    W_v[0, 1] = 1.0 / re
+    W_v[1, 0] = -1.0 / rn
+    W_v[2, 1] = -t / re
+    # by latitude (per rad) and height (per m)
+    ie_lat = E.OMEGA_IE * np.array([-s, 0.0, -c])
+    e1_lat = -vE * dR_E / re**2
+    en_lat = np.array([e1_lat, vN * dR_N / rn**2, -e1_lat * t - (vE / re) / (c * c)])
+    en_h = np.array([-vE / re**2, vN / rn**2, vE * t / re**2])
+    # normal gravity (TR8350.2 eqs. 4-1, 4-3) and its partials by sin^2(lat) and h
+    s2 = s * s
+    g0 = E.GAMMA_E * (1.0 + E.K * s2) / math.sqrt(1.0 - E.E2 * s2)
+    dg0 = E.GAMMA_E * (
+        E.K / math.sqrt(1.0 - E.E2 * s2) + 0.5 * E.E2 * (1.0 + E.K * s2) / (1.0 - E.E2 * s2) ** 1.5
+    )
+    c1 = 2.0 / E.A * (1.0 + E.F + E.M - 2.0 * E.F * s2)
+    P = 1.0 - c1 * h + 3.0 * h * h / E.A**2
+    g_lat = (dg0 * P + g0 * 4.0 * E.F * h / E.A) * 2.0 * s * c
+    g_h = g0 * (-c1 + 6.0 * h / E.A**2)
+    # per north-east-down metre: d lat = dr_N / (R_N + h), d h = -dr_D
+    W_r = np.zeros((3, 3))
+    W_r[:, 0] = (ie_lat + en_lat) / rn
+    W_r[:, 2] = -en_h
+    en_r = np.zeros((3, 3))
+    en_r[:, 0] = en_lat / rn
+    en_r[:, 2] = -en_h
+    ie_r = np.zeros((3, 3))
+    ie_r[:, 0] = ie_lat / rn
+    Sv = skew(np.asarray(v, dtype=float))
+    A_r = Sv @ (2.0 * ie_r + en_r)
+    A_r[2, 0] += g_lat / rn
+    A_r[2, 2] -= g_h
+    A_v = skew(w_en) + Sv @ W_v
+    del w_ie
+    return W_r, W_v, A_r, A_v
+
+
+def frame_bias_gain(
+    C: FloatArray, jac: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+) -> FloatArray:
+    r"""Effective bias per departure of an interval's start from the nominal, (6, 6).
+
+    A change ``d w`` of the frame rate over an interval turns the attitude as
+    a gyro bias ``(mean C)^-1 d w`` does, a change ``d a`` of the force moves
+    the velocity as an accelerometer bias ``-(mean C)^-1 d a`` (``C`` the
+    body attitude at each step), so that an IMU factor whose effective bias
+    holds ``H [dr; dv]`` follows the mechanization from a departed state to
+    first order. Rows in GTSAM's order ``[accelerometer; gyro]``, columns
+    ``[dr (NED m); dv (m/s)]``.
+
+    Parameters
+    ----------
+    C : ndarray, shape (m, 3, 3)
+        ``C_nb`` at the interval's steps.
+    jac : tuple of ndarray
+        :func:`frame_jacobians` at the interval's start.
+    """
+    W_r, W_v, A_r, A_v = jac
+    Mi = np.linalg.inv(C.mean(axis=0))
+    H = np.empty((6, 6))
+    H[0:3, 0:3], H[0:3, 3:6] = -Mi @ A_r, -Mi @ A_v
+    H[3:6, 0:3], H[3:6, 3:6] = Mi @ W_r, Mi @ W_v
+    return H
+
+
+_AUX = [int(gtsam.symbol("w", i)) for i in range(16)]
+"""Auxiliary keys of :func:`linear_factor`, eliminated before it returns."""
+
+AUX_SIGMA = 1e-4
+"""1-sigma of the auxiliary links of :func:`linear_factor`, relative to the factor's own."""
+
+
+def linear_factor(terms: list[tuple[int, FloatArray]], sigma: FloatArray) -> gtsam.JacobianFactor:
+    """The linear factor ``sum_k A_k x_k ~ N(0, diag sigma^2)`` over any number of keys.
+
+    GTSAM's Python ``JacobianFactor`` takes at most three keys. A longer sum
+    is written as a chain through auxiliary variables ``w`` (``A_1 x_1 + A_2
+    x_2 - w_1``, ``w_1 + A_3 x_3 - w_2``, ..., ``w_(n-2) + A_n x_n``), the
+    links with a sigma ``AUX_SIGMA`` times ``sigma`` and the last with what
+    makes the sum of variances ``sigma^2``; eliminating the ``w`` (QR) leaves
+    exactly the wanted factor over the ``x``.
+    """
+    n = len(terms)
+    b = np.zeros(sigma.size)
+    if n == 1:
+        return gtsam.JacobianFactor(
+            terms[0][0], terms[0][1], b, gtsam.noiseModel.Diagonal.Sigmas(sigma)
+        )
+    if n == 2:
+        (k1, A1), (k2, A2) = terms
+        return gtsam.JacobianFactor(k1, A1, k2, A2, b, gtsam.noiseModel.Diagonal.Sigmas(sigma))
+    if n == 3:
+        (k1, A1), (k2, A2), (k3, A3) = terms
+        return gtsam.JacobianFactor(
+            k1, A1, k2, A2, k3, A3, b, gtsam.noiseModel.Diagonal.Sigmas(sigma)
+        )
+    eye = -np.eye(sigma.size)
+    link = gtsam.noiseModel.Diagonal.Sigmas(AUX_SIGMA * sigma)
+    w = _AUX[: n - 2]
+    gfg = gtsam.GaussianFactorGraph()
+    gfg.add(
+        gtsam.JacobianFactor(terms[0][0], terms[0][1], terms[1][0], terms[1][1], w[0], eye, b, link)
+    )
+    for j in range(1, n - 2):
+        gfg.add(
+            gtsam.JacobianFactor(
+                w[j - 1], -eye, terms[j + 1][0], terms[j + 1][1], w[j], eye, b, link
+            )
+        )
+    last = np.sqrt(sigma**2 * (1.0 - (n - 2) * AUX_SIGMA**2))
+    gfg.add(
+        gtsam.JacobianFactor(
+            w[-1], -eye, terms[-1][0], terms[-1][1], b, gtsam.noiseModel.Diagonal.Sigmas(last)
+        )
+    )
+    order = gtsam.Ordering()
+    for k in w:
+        order.push_back(k)
+    _, rest = gfg.eliminatePartialSequential(order, gtsam.EliminateQR)
+    return gtsam.JacobianFactor(rest)
