@@ -17,6 +17,11 @@ What has to hold:
   airframe that carries the antenna. Measured on this run: 0.35 arcsec of
   attitude, 2.1e-4 m/s, 1.1 mm; bounded below at 1 arcsec, 1 mm/s, 3 mm;
 - nothing invented: every sensor estimate within 1.5 of its sigma of zero.
+
+With millimetre GNSS the state never departs far from the nominal path, so
+this flight does not exercise how the frame rate and gravity change with
+that departure (the Schuler and gravity-gradient couplings); those are held
+to the mechanization in ``tests/test_smoother_frame.py``.
 """
 
 from __future__ import annotations
