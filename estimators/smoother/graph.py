@@ -107,10 +107,12 @@ def flexure_key(e: int, segment: int = FLEXURE_SEGMENT) -> int:
     sits in the root clique with the newest keyframe), and its update time
     grew with the length of the graph, about 50 times over an hour of flight;
     with a copy per keyframe, every keyframe carries 21 variables instead of
-    15 and each update costs twice the plain graph's. The fixed-lag smoother
-    keeps one copy (``segment`` at least the number of keyframes): its
-    marginalization eliminates with Cholesky, which takes the tight link
-    between two copies for an indeterminate system.
+    15 and each update costs twice the plain graph's. The copies serve iSAM2
+    only; batch and the fixed-lag smoother keep one vector (``segment`` at
+    least the number of keyframes): the fixed-lag marginalization eliminates
+    with Cholesky, which takes the tight link between two copies for an
+    indeterminate system, and a covariance that holds two copies needs twice
+    the dynamic range.
     """
     return int(gtsam.symbol("f", e // segment))
 
@@ -546,8 +548,10 @@ AUX_SIGMA = 1e-4
 """1-sigma of the auxiliary links of :func:`linear_factor`, relative to the factor's own."""
 
 
-def linear_factor(terms: list[tuple[int, FloatArray]], sigma: FloatArray) -> gtsam.JacobianFactor:
-    """The linear factor ``sum_k A_k x_k ~ N(0, diag sigma^2)`` over any number of keys.
+def linear_factor(
+    terms: list[tuple[int, FloatArray]], sigma: FloatArray, b: FloatArray | None = None
+) -> gtsam.JacobianFactor:
+    """The linear factor ``sum_k A_k x_k - b ~ N(0, diag sigma^2)`` over any number of keys.
 
     GTSAM's Python ``JacobianFactor`` takes at most three keys. A longer sum
     is written as a chain through auxiliary variables ``w`` (``A_1 x_1 + A_2
@@ -557,7 +561,8 @@ def linear_factor(terms: list[tuple[int, FloatArray]], sigma: FloatArray) -> gts
     exactly the wanted factor over the ``x``.
     """
     n = len(terms)
-    b = np.zeros(sigma.size)
+    b = np.zeros(sigma.size) if b is None else np.asarray(b, dtype=float)
+    zero = np.zeros(sigma.size)
     if n == 1:
         return gtsam.JacobianFactor(
             terms[0][0], terms[0][1], b, gtsam.noiseModel.Diagonal.Sigmas(sigma)
@@ -575,12 +580,14 @@ def linear_factor(terms: list[tuple[int, FloatArray]], sigma: FloatArray) -> gts
     w = _AUX[: n - 2]
     gfg = gtsam.GaussianFactorGraph()
     gfg.add(
-        gtsam.JacobianFactor(terms[0][0], terms[0][1], terms[1][0], terms[1][1], w[0], eye, b, link)
+        gtsam.JacobianFactor(
+            terms[0][0], terms[0][1], terms[1][0], terms[1][1], w[0], eye, zero, link
+        )
     )
     for j in range(1, n - 2):
         gfg.add(
             gtsam.JacobianFactor(
-                w[j - 1], -eye, terms[j + 1][0], terms[j + 1][1], w[j], eye, b, link
+                w[j - 1], -eye, terms[j + 1][0], terms[j + 1][1], w[j], eye, zero, link
             )
         )
     last = np.sqrt(sigma**2 * (1.0 - (n - 2) * AUX_SIGMA**2))

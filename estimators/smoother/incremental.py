@@ -52,25 +52,42 @@ keyframe's own few)."""
 RELINEARIZE_SKIP = 10
 """Updates between two relinearization checks."""
 
+RELINEARIZE_ROTATION_FIXED_LAG = 0.1
+"""The fixed-lag smoother's threshold for every variable: its covariances are those at its
+linearization point, which must follow the estimate."""
 
-def _thresholds() -> gtsam.ISAM2ThresholdMap:
-    """Relinearization threshold per variable type (pose, velocity, bias, flexure)."""
+
+def _thresholds(static_size: int) -> gtsam.ISAM2ThresholdMap:
+    """Relinearization threshold per variable type (pose, velocity, bias, static vector)."""
     m = gtsam.ISAM2ThresholdMap()
     lin = RELINEARIZE_LINEAR
     m.insert(("x", np.array([RELINEARIZE_ROTATION] * 3 + [lin] * 3)))
     m.insert(("v", np.full(3, lin)))
     m.insert(("b", np.full(6, lin)))
-    m.insert(("f", np.full(6, lin)))
+    if static_size:
+        m.insert(("f", np.full(static_size, lin)))
     return m
 
 
-def _params(full_backsubstitution: bool) -> gtsam.ISAM2Params:
+def _static_size(stages: list[tuple[gtsam.NonlinearFactorGraph, gtsam.Values]]) -> int:
+    """Size of the static vector ``F`` (0 when the graph has none)."""
+    first = stages[0][1] if stages else gtsam.Values()
+    return int(first.atVector(F).size) if first.exists(F) else 0
+
+
+def _params(full_backsubstitution: bool, static_size: int) -> gtsam.ISAM2Params:
     p = gtsam.ISAM2Params()
     p.setFactorization("QR")
-    p.setRelinearizeThreshold(_thresholds())
-    # the relinearization check visits every variable: at every update its cost grows with
-    # the graph; the attitudes it looks for move far slower than one keyframe
-    p.relinearizeSkip = RELINEARIZE_SKIP
+    if full_backsubstitution:
+        # the fixed-lag smoother: every estimate it reports is read with its covariance at
+        # that update, so everything is relinearized (GTSAM's threshold, at every update)
+        p.setRelinearizeThreshold(RELINEARIZE_ROTATION_FIXED_LAG)
+        p.relinearizeSkip = 1
+    else:
+        p.setRelinearizeThreshold(_thresholds(static_size))
+        # the relinearization check visits every variable: at every update its cost grows
+        # with the graph; the attitudes it looks for move far slower than one keyframe
+        p.relinearizeSkip = RELINEARIZE_SKIP
     if full_backsubstitution:
         # GTSAM's default wildfire threshold (1e-3) leaves the biases and flexure
         # coefficients, whose steps are far smaller, at stale values in each estimate
@@ -101,7 +118,7 @@ def run_isam2(
     """
     # partial back-substitution while feeding (its cost does not grow with the graph), one
     # full back-substitution for the estimate at the end
-    isam = gtsam.ISAM2(_params(full_backsubstitution=False))
+    isam = gtsam.ISAM2(_params(False, _static_size(stages)))
     times, cpu = [], []
     for e, (graph, values) in enumerate(stages):
         t, c = time.perf_counter(), time.process_time()
@@ -145,7 +162,7 @@ def run_fixed_lag(
     keyframes still in the window at the end are reported by the last update.
     """
     # every reported estimate must be current: full back-substitution (over the window only)
-    smoother = gtsam.IncrementalFixedLagSmoother(lag, _params(full_backsubstitution=True))
+    smoother = gtsam.IncrementalFixedLagSmoother(lag, _params(True, _static_size(stages)))
     K = len(stages)
     last_error = float("nan")
     out = LaggedEstimates()
