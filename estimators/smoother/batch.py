@@ -149,6 +149,10 @@ class _Builder:
         self.K = inp.keyframes.size
         # keyframes per copy of the static vector (graph.flexure_key): copies for iSAM2 only
         self.segment = FLEXURE_SEGMENT if config.smoother.mode == "incremental" else self.K
+        # the frame terms of the bias factors (_frame_terms); not in the fixed-lag smoother, whose
+        # Cholesky marginalization of them gave attitude sigmas below batch's (by 1.6% on
+        # tests/test_smoother.py's data)
+        self.frame_coupled = inp.frame != "flat" and config.smoother.mode != "fixed-lag"
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
@@ -274,7 +278,7 @@ class _Builder:
         from the tangents of ``X(e + 1)`` (translation in body axes:
         ``dr = C dt``) and ``V(e + 1)``; none on a flat frame.
         """
-        if self.inp.frame == "flat":
+        if not self.frame_coupled:
             return []
         frame = self.intervals[e].frame
         H = left * frame if isinstance(left, float) else left @ frame
@@ -284,7 +288,7 @@ class _Builder:
 
     def frame_departure(self, e: int, sol: gtsam.Values) -> FloatArray:
         """``H_e [dr; dv]`` at a solution (``_frame_terms``), (6,)."""
-        if self.inp.frame == "flat":
+        if not self.frame_coupled:
             return np.zeros(6)
         ch = self.chart
         dr = np.asarray(sol.atPose3(X(e + 1)).translation()) - ch.p[e + 1]
@@ -406,7 +410,7 @@ def _error_jacobian(b: _Builder, interval: int, C: FloatArray) -> FloatArray:
     J[L.slice("position"), 3:6] = C
     J[L.slice("velocity"), 6:9] = np.eye(3)
     J[L.sensors, 9:] = b.sensors.sensor_jacobian(b.G(interval))
-    if b.inp.frame != "flat":
+    if b.frame_coupled:
         # the moving part is B - G S - H [dr; dv] of the interval's end (_Builder._frame_terms),
         # taken here with the keyframe's own departure (they differ by far less than it)
         H = b.intervals[interval].frame
