@@ -144,13 +144,8 @@ def test_incremental_modes_end_at_the_batch_beta(runs: dict[str, Any], mode: str
         assert np.any(r.epoch_sigma[:-200, att] > 1.2 * g.epoch_sigma[:-200, att])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="with the 45 default states iSAM2 (relinearization threshold 0.1, three settling "
-    "updates) ends above the batch optimum: error 3800 against 2397 on this run, beta still "
-    "within 0.1 sigma of batch",
-)
 def test_incremental_reaches_the_batch_optimum(runs: dict[str, Any]) -> None:
+    """iSAM2's final error is batch's (to 1e-4): attitudes relinearized past 1e-3 rad."""
     g: EskfResult = runs["gtsam"]
     r: EskfResult = runs["incremental"]
     assert r.counts["lm_final_error"] <= g.counts["lm_final_error"] * (1 + 1e-4)
