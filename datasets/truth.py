@@ -127,6 +127,18 @@ class Increments(NamedTuple):
     dv: FloatArray
     dphi: FloatArray
     """Integral of the products ``f_i w_i`` over each interval (the flexure regressor)."""
+    dww: FloatArray
+    """Integral of ``w_i w_j`` over each interval, shape (n, 6): xx, yy, zz, xy, xz, yz,
+    rad^2/s (the accelerometers' centripetal size effect)."""
+    dff: FloatArray
+    """Integral of ``f_i f_j`` over each interval, shape (n, 6): xx, yy, zz, xy, xz, yz,
+    (m/s^2)^2 s (the accelerometers' vibration rectification and cross-coupling)."""
+    dw: FloatArray
+    """Change of the body rate across each interval, rad/s (the tangential size effect)."""
+
+    def moments(self) -> dict[str, FloatArray]:
+        """``dw``, ``dww`` and ``dff`` by name, as :meth:`ImuCorruptor.apply` takes them."""
+        return {"dw": self.dw, "dww": self.dww, "dff": self.dff}
 
 
 @dataclass(frozen=True)
@@ -324,10 +336,18 @@ class TruthTrajectory:
         """
         t_end = np.asarray(t_end, dtype=float)
         n = t_end.shape[0]
+        if n > 0:
+            # the first edge as the previous chunk's last (k h on the sample grid)
+            first = round(t_end[0] / h) - 1
+            edge = first * h if abs(first * h - (t_end[0] - h)) <= 1e-9 * h else t_end[0] - h
+            w_ends = self.body_rate(np.concatenate([[edge], t_end]))
+            dw = np.diff(w_ends, axis=0)
+        else:
+            dw = np.zeros((0, 3))
         if self.vibration and compiled and n > 0:
             out = self._increments_compiled(t_end, h, nodes, pieces)
             if out is not None:
-                return out
+                return Increments(*out, dw)
         x, weights = _gauss_legendre(nodes)
         hp = h / pieces
         offsets = (hp * (np.arange(pieces)[:, None] + 0.5 * (x + 1.0))).ravel()
@@ -339,16 +359,35 @@ class TruthTrajectory:
         w = w_ib_b.reshape(n, m, 3)
         f = f_ib_b.reshape(n, m, 3)
         wt = np.tile(0.5 * hp * weights, pieces)
+        ww = np.concatenate([w * w, w[..., [0, 0, 1]] * w[..., [1, 2, 2]]], axis=2)
+        ff = np.concatenate([f * f, f[..., [0, 0, 1]] * f[..., [1, 2, 2]]], axis=2)
         return Increments(
             np.einsum("j,njk->nk", wt, w),
             np.einsum("j,njk->nk", wt, f),
             np.einsum("j,njk->nk", wt, f * w),
+            np.einsum("j,njk->nk", wt, ww),
+            np.einsum("j,njk->nk", wt, ff),
+            dw,
         )
+
+    def body_rate(self, t: FloatArray) -> FloatArray:
+        """Body rate ``w_ib_b`` of the block at ``t``, rad/s, shape (n, 3).
+
+        The array form of the node arithmetic (vehicle terms interpolated as in
+        :meth:`increments`), so that its differences across samples match the
+        sums of the quadrature.
+        """
+        t = np.asarray(t, dtype=float)
+        slow = self._slow_interpolated(t)
+        vib = self.block_motion(t) if self.vibration else None
+        return self._measured(slow, vib)[0]
 
     def _increments_compiled(
         self, t_end: FloatArray, h: float, nodes: int, pieces: int
-    ) -> Increments | None:
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
         """The same sums by :mod:`flexobs.datasets._kernels`; None where it does not apply.
+
+        Returns ``dtheta``, ``dv``, ``dphi``, ``dww`` and ``dff`` (:class:`Increments`).
 
         Nodes are placed by their global index (knot interval ``m`` from
         ``t = 0``, position ``u`` within it: ``t = (m + u) dt``), so a node's
@@ -422,7 +461,7 @@ class TruthTrajectory:
                 axis=1,
             )
         )
-        out = np.empty((3, n, 3))
+        out = np.empty((7, n, 3))
         _kernels.increments_kernel(
             n,
             pieces,
@@ -436,7 +475,8 @@ class TruthTrajectory:
             extra,
             out,
         )
-        return Increments(out[0], out[1], out[2])
+        cat = np.concatenate
+        return out[0], out[1], out[2], cat([out[3], out[4]], axis=1), cat([out[5], out[6]], axis=1)
 
     def _slow_interpolated(self, t: FloatArray) -> SlowTerms:
         H = SLOW_STEP
@@ -444,9 +484,12 @@ class TruthTrajectory:
         j1 = int(np.floor(t.max() / H)) + 2
         grid = H * np.arange(j0, j1 + 1, dtype=float)
         values = np.concatenate(self._slow(grid)[0], axis=1)  # (g, 15)
-        pos = t / H - j0
-        j = np.clip(np.floor(pos).astype(np.intp), 1, grid.size - 3)
-        u = pos - j
+        # the place within the grid interval from t alone, so that a time gets the same
+        # weights in any chunk
+        pos = t / H
+        whole = np.floor(pos)
+        u = pos - whole
+        j = np.clip(whole.astype(np.intp) - j0, 1, grid.size - 3)
         # cubic Lagrange weights on the points j-1, j, j+1, j+2
         wts = (
             -u * (u - 1) * (u - 2) / 6,

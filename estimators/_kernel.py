@@ -51,7 +51,7 @@ from flexobs.models.earth import K as _K
 from flexobs.models.earth import M as _M
 
 # layout vector: start of each sensor block in the full state, -1 when absent
-L_BG, L_BA, L_BETA, L_SG, L_SA, L_G, L_MG, L_MA, L_XG, L_XA = range(10)
+L_BG, L_BA, L_BETA, L_SG, L_SA, L_G, L_MG, L_MA, L_XG, L_XA, L_K2, L_KC = range(12)
 # noise vector
 N_ARW2, N_VRW2, N_GAP_RATE2, N_GAP_ACCEL2, N_H = range(5)
 # beta_<acceleration axis i><sensing axis j> in BETA_NAMES order
@@ -160,6 +160,26 @@ def _gravity(lat: float, h: float) -> tuple[float, float]:
 
 
 @numba.njit(cache=True)
+def _cholesky(P: np.ndarray, L: np.ndarray) -> bool:
+    """Lower Cholesky factor of ``P`` into ``L``; False (``L`` unusable) if not definite."""
+    n = P.shape[0]
+    for j in range(n):
+        s = P[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = P[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return True
+
+
+@numba.njit(cache=True)
 def advance_stretch(
     flat: bool,
     gravity_flat: float,
@@ -198,8 +218,10 @@ def advance_stretch(
         (:class:`flexobs.estimators.state.NavVector`).
     phi, dv_b, dp_b : ndarray, shape (m, 3)
         Compensated navigation increments (``dp_b`` in metres).
-    reg : ndarray, shape (m, 3)
-        Flexure regressors ``Phi_i = integral of f_i w_i`` per interval, (m/s^2) rad.
+    reg : ndarray, shape (m, 9)
+        Flexure regressors ``Phi_i = integral of f_i w_i`` per interval, (m/s^2) rad,
+        then the rectification regressors ``Psi_j = integral of f_j^2`` and the
+        integrals of ``f_j f_p`` (``p`` accelerometer ``j``'s pendulum axis), (m/s^2)^2 s.
     gap : ndarray, shape (m,)
         Number of IMU samples of each interval that bridge a gap.
     noise : ndarray, shape (5,)
@@ -213,7 +235,8 @@ def advance_stretch(
     layout : ndarray of int, shape (10,)
         Start index of gyro bias, accel bias, beta, gyro and accel scale
         factor, gyro g-sensitivity, gyro and accel misalignment and the
-        Gauss-Markov parts of the gyro and accel biases, -1 when not carried.
+        Gauss-Markov parts of the gyro and accel biases and the accelerometers'
+        ``K2`` and cross-coupling, -1 when not carried.
     X, Y, dacc : ndarray, shapes (9, 9), (9, ns), (ns,)
         In/out: the accumulated transition ``[[X, Y], [0, diag(dacc)]]``.
     Qnn, Qns, qss : ndarray, shapes (9, 9), (9, ns), (ns,)
@@ -260,13 +283,18 @@ def advance_stretch(
     Xn = np.empty((9, 9))
     Yn = np.empty((9, ns))
     rowP = np.empty(9 + ns)
+    Zt = np.empty((ns, 9))
+    Mt = np.empty((9, 9))
     cdp = np.empty(3)
     usum = np.empty(3)
     i_bg, i_ba, i_beta = layout[L_BG] - 9, layout[L_BA] - 9, layout[L_BETA] - 9
     i_sg, i_sa, i_G = layout[L_SG] - 9, layout[L_SA] - 9, layout[L_G] - 9
     i_mg, i_ma = layout[L_MG] - 9, layout[L_MA] - 9
     i_xg, i_xa = layout[L_XG] - 9, layout[L_XA] - 9
+    i_k2, i_kc = layout[L_K2] - 9, layout[L_KC] - 9
     h_imu = noise[N_H]
+    Lc = np.zeros((9 + ns, 9 + ns))
+    factored = _cholesky(P0, Lc)
 
     for k in range(m):
         # --- the strapdown step, as Mechanization.step -----------------------------------
@@ -458,6 +486,17 @@ def advance_stretch(
                     if i_xa >= 0:
                         Bmat[3 + r, i_xa + c] = s1 * T
                         Bmat[6 + r, i_xa + c] = -C[r, c] * 0.5 * T * T
+        for i_r, col in ((i_k2, 3), (i_kc, 6)):
+            if i_r < 0:
+                continue
+            # K2 (cross-coupling) acts like a bias that is Psi_j / T over the interval
+            for r in range(3):
+                for c in range(3):
+                    s1 = 0.0
+                    for j in range(3):
+                        s1 += Mv[r, j] * Jl[j, c]
+                    Bmat[3 + r, i_r + c] = s1 * reg[k, col + c]
+                    Bmat[6 + r, i_r + c] = -C[r, c] * 0.5 * T * reg[k, col + c]
         if i_sa >= 0:
             # the scale factor acts on each sample in its own axes, integrated as the body
             # turns (C J_l)
@@ -482,42 +521,51 @@ def advance_stretch(
                     Bmat[6 + r, i_ma + b] = -C[r, jj] * dp_b[k, ii]
 
         # --- accumulate: Phi <- Phi_k Phi,  Q <- Phi_k Q Phi_k' + Q_k ----------------------
+        # products with A as sums of rows scaled by A's entries (a contiguous loop, which
+        # the compiler vectorizes; A is half zeros, skipped)
         for r in range(9):
             for c in range(9):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += Amat[r, j] * X[j, c]
-                Xn[r, c] = s1
+                Xn[r, c] = 0.0
+                T1[r, c] = 0.0
             for c in range(ns):
-                s1 = Bmat[r, c] * dacc[c]
-                for j in range(9):
-                    s1 += Amat[r, j] * Y[j, c]
-                Yn[r, c] = s1
+                Yn[r, c] = Bmat[r, c] * dacc[c]
+                U[r, c] = 0.0
+            for j in range(9):
+                a = Amat[r, j]
+                if a == 0.0:
+                    continue
+                for c in range(9):
+                    Xn[r, c] += a * X[j, c]
+                    T1[r, c] += a * Qnn[j, c]
+                for c in range(ns):
+                    Yn[r, c] += a * Y[j, c]
+                    U[r, c] += a * Qns[j, c]
         X[:, :] = Xn
         Y[:, :] = Yn
+        # Qnn <- A Qnn A' + U B' + B U' + B diag(qss) B' = A Qnn A' + M + M', M = Z B' with
+        # Z = U + B diag(qss) / 2 (as transposes, so that the loops run along rows); B is
+        # more than half zeros, skipped
         for r in range(9):
-            for c in range(9):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += Amat[r, j] * Qnn[j, c]
-                T1[r, c] = s1
             for c in range(ns):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += Amat[r, j] * Qns[j, c]
-                U[r, c] = s1
                 V[r, c] = Bmat[r, c] * qss[c]
-        for r in range(9):
+                Zt[c, r] = U[r, c] + 0.5 * V[r, c]
             for c in range(9):
+                Mt[r, c] = 0.0
+        for c in range(9):
+            for j in range(ns):
+                b = Bmat[c, j]
+                if b == 0.0:
+                    continue
+                for r in range(9):
+                    Mt[c, r] += b * Zt[j, r]
+        for r in range(9):
+            for c in range(r, 9):
                 s1 = 0.0
                 for j in range(9):
                     s1 += T1[r, j] * Amat[c, j]
-                for j in range(ns):
-                    s1 += U[r, j] * Bmat[c, j] + Bmat[r, j] * U[c, j] + V[r, j] * Bmat[c, j]
-                Xn[r, c] = s1
-        for r in range(9):
-            for c in range(9):
-                Qnn[r, c] = Xn[r, c]
+                s1 += Mt[c, r] + Mt[r, c]
+                Qnn[r, c] = s1
+                Qnn[c, r] = s1
             for c in range(ns):
                 Qns[r, c] = (U[r, c] + V[r, c]) * decay[c]
         for c in range(ns):
@@ -539,19 +587,31 @@ def advance_stretch(
             Qnn[6 + a, 6 + a] += noise[N_VRW2] * T * T * T / 3.0
 
         # --- 1-sigma of the navigation errors: diag(Phi P0 Phi' + Q) ------------------------
+        # row i of Phi = [X_i, Y_i]; with P0 = L L' the variance is |g_i L|^2, half the work
+        # of g_i P0 g_i'. Both as sums of rows of L (or P0) scaled by g_ij: contiguous
+        # loops without a chain of dependent additions, which the compiler vectorizes
         n = 9 + ns
         for i in range(9):
             for c in range(n):
-                s1 = 0.0
-                for j in range(9):
-                    s1 += X[i, j] * P0[j, c]
-                for j in range(ns):
-                    s1 += Y[i, j] * P0[9 + j, c]
-                rowP[c] = s1
+                rowP[c] = 0.0
+            for j in range(n):
+                g = X[i, j] if j < 9 else Y[i, j - 9]
+                if g == 0.0:
+                    continue
+                if factored:
+                    for c in range(j + 1):
+                        rowP[c] += g * Lc[j, c]
+                else:
+                    for c in range(n):
+                        rowP[c] += g * P0[j, c]
             s1 = 0.0
-            for j in range(9):
-                s1 += rowP[j] * X[i, j]
-            for j in range(ns):
-                s1 += rowP[9 + j] * Y[i, j]
+            if factored:
+                for c in range(n):
+                    s1 += rowP[c] * rowP[c]
+            else:
+                for j in range(9):
+                    s1 += rowP[j] * X[i, j]
+                for j in range(ns):
+                    s1 += rowP[9 + j] * Y[i, j]
             var = s1 + Qnn[i, i]
             out_sigma[k, i] = math.sqrt(var) if var > 0.0 else -1.0

@@ -10,13 +10,26 @@ Measurement model of one IMU sample (``h`` the sample interval):
 .. math::
     \Delta\theta_m &= (I + \mathrm{diag}\,s_g + M_g)(\Delta\theta + \Delta\Phi\,B)
       + (b_g + x_g) h + G\,\Delta v \\
-    \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,\Delta v + (b_a + x_a) h
+    \Delta v_m &= (I + \mathrm{diag}\,s_a + M_a)\,(\Delta v + \Delta v_r
+      + K_2 \circ \Delta\Psi + K_c \circ \Delta\Psi_p) + (b_a + x_a) h
 
 with ``Delta Phi_i = integral of f_i w_i`` over the sample, ``B[i, j] =
 beta_ij`` (eqs. 25-26, ``docs/physics.md``) and the misalignments ``M[j, i]``
 (zero diagonal: the part of body axis ``i`` that sensor ``j`` senses); ``b``
 are the turn-on biases and ``x`` their first-order Gauss-Markov parts where
-carried. The kHz stage (:func:`compensate`, which every estimator reaches
+carried. ``Delta v_r`` is the size effect: accelerometer ``j`` at lever arm
+``r_j`` senses ``e_j . (w_dot x r_j + w x (w x r_j))`` besides the specific
+force of the navigation reference point. The lever arms are the unit's
+design values, stated by the data set's sensor model and not estimated; the
+stage removes the effect with the measured rates, ``dw x r_j`` with ``dw``
+the change of the rate across the sample (the rates at its ends extrapolated
+from the sample means, :func:`size_effect`) and ``W r_j - tr(W) r_j`` with
+``W = Delta theta Delta theta^T / h``.
+``K2`` is each accelerometer's vibration rectification (``Delta Psi_j``
+the integral of ``f_j^2`` over the sample, formed as ``Delta v_j^2 / h``),
+and ``K_c`` its cross-coupling with its pendulum axis ``p`` (z, x, y for the
+x, y, z accelerometer), on ``Delta Psi_p``, formed as ``Delta v_j Delta v_p / h``.
+The kHz stage (:func:`compensate`, which every estimator reaches
 through the front end's :class:`~flexobs.estimators.problem.KhzStage`) inverts
 it with the current estimates, sample by sample, and forms ``Delta Phi`` from
 the measured samples as ``Delta v_m * Delta theta_m / h`` per axis: the mean of
@@ -28,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +63,8 @@ _BETA_ROWS, _BETA_COLS = (
 
 _OFF_ROWS, _OFF_COLS = (np.array(x) for x in zip(*OFF_DIAGONAL, strict=True))
 _MATRIX_BLOCKS = ("gyro_misalignment", "accel_misalignment")
+PENDULUM: Final = (2, 0, 1)
+"""Pendulum axis of the x, y, z accelerometer: z, x, y (the truth model's convention)."""
 
 
 def _z3() -> FloatArray:
@@ -76,6 +92,8 @@ class SensorEstimates:
     gyro_misalignment: FloatArray = field(default_factory=_z33)
     accel_scale_factor: FloatArray = field(default_factory=_z3)
     accel_misalignment: FloatArray = field(default_factory=_z33)
+    accel_g2_sensitivity: FloatArray = field(default_factory=_z3)
+    accel_cross_coupling: FloatArray = field(default_factory=_z3)
     gyro_g_sensitivity: FloatArray = field(default_factory=_z33)
 
     def copy(self) -> SensorEstimates:
@@ -146,8 +164,13 @@ class Compensated:
     """Compensated increments per interval (``dp_b`` in metres)."""
     regressor: FloatArray
     """``Phi_i`` per interval, shape (m, 3), (m/s^2) rad."""
+    rectification: FloatArray
+    """``Psi_j = integral of f_j^2 dt``, then the integrals of ``f_j f_p``, per interval,
+    shape (m, 6), (m/s^2)^2 s."""
     last: tuple[FloatArray, FloatArray]
     """The last compensated sample, for the next run's previous-sample terms."""
+    before_last: FloatArray | None = None
+    """The compensated gyro sample before it (the size effect's rate extrapolation)."""
 
 
 def compensate(
@@ -158,6 +181,8 @@ def compensate(
     samples: int,
     previous: tuple[FloatArray, FloatArray] | None,
     algorithm: str,
+    lever_arms: FloatArray | None = None,
+    before: FloatArray | None = None,
 ) -> Compensated:
     """Apply the estimates to raw samples and form the navigation-rate increments.
 
@@ -174,6 +199,12 @@ def compensate(
         The compensated sample before ``dtheta[0]``.
     algorithm : str
         Coning and sculling algorithm (:func:`navigation_increments`).
+    lever_arms : ndarray, shape (3, 3), optional
+        Row ``j``: lever arm of accelerometer ``j`` from the navigation
+        reference point, m (default zero: no size effect).
+    before : ndarray, shape (3,), optional
+        The compensated gyro sample before ``previous`` (the size effect's rate
+        extrapolation; None: as ``previous``).
 
     Returns
     -------
@@ -183,9 +214,67 @@ def compensate(
     d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
     d = d @ est.gyro_gain_inverse().T - dphi @ est.beta
     u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ est.accel_gain_inverse().T
+    dpsi = np.hstack([u * u, u * u[:, list(PENDULUM)]]) / h
+    u = u - (dpsi[:, :3] * est.accel_g2_sensitivity + dpsi[:, 3:] * est.accel_cross_coupling)
+    if lever_arms is not None and np.any(lever_arms != 0.0):
+        u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous, before)
     inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
     m = d.shape[0] // samples
     reg = dphi.reshape(m, samples, 3).sum(axis=1)
+    psi = dpsi.reshape(m, samples, 6).sum(axis=1)
     return Compensated(
-        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h), reg, (d[-1].copy(), u[-1].copy())
+        NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h),
+        reg,
+        psi,
+        (d[-1].copy(), u[-1].copy()),
+        d[-2].copy() if d.shape[0] > 1 else (None if previous is None else previous[0].copy()),
     )
+
+
+def size_effect(
+    d: FloatArray,
+    h: float,
+    lever_arms: FloatArray,
+    previous: tuple[FloatArray, FloatArray] | None = None,
+    before: FloatArray | None = None,
+) -> FloatArray:
+    """Velocity the accelerometers' lever arms add to each sample, from the rates, m/s.
+
+    Accelerometer ``j`` senses, along its axis ``e_j``, ``w_dot x r_j + w x (w x
+    r_j)`` beyond the specific force of the reference point. Over a sample that
+    is ``e_j . (dw x r_j + W r_j - tr(W) r_j)``, with ``W = d d^T / h`` and ``dw``
+    the change of the rate across the sample, the rates at the sample's ends
+    extrapolated from the sample means ``wbar`` (``w(t_k) = (3 wbar_k -
+    wbar_{k-1}) / 2``): ``dw = (3 wbar_k - 4 wbar_{k-1} + wbar_{k-2}) / 2``, exact
+    for a rate linear in time and without the half-sample delay of the plain
+    difference of means.
+
+    Parameters
+    ----------
+    d : ndarray, shape (n, 3)
+        Compensated angle increments, rad.
+    h : float
+        Sample interval, s.
+    lever_arms : ndarray, shape (3, 3)
+        Row ``j``: lever arm of accelerometer ``j``, m.
+    previous : (dtheta, dv) or None
+        The compensated sample before ``d[0]`` (None: the rate is taken as
+        steady into the first sample).
+    before : ndarray, shape (3,), optional
+        The compensated gyro sample before that (None: as ``previous``).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+    """
+    w = d / h
+    w1 = w[:1] if previous is None else previous[0][None, :] / h
+    w2 = w1 if before is None else before[None, :] / h
+    x = np.vstack([w2, w1, w])
+    dw = 0.5 * (3.0 * x[2:] - 4.0 * x[1:-1] + x[:-2])
+    axes = np.arange(3)
+    # row j of the cross product is dw x r_j; accelerometer j senses its component j
+    tangential = np.cross(dw[:, None, :], lever_arms[None])[:, axes, axes]
+    wr = np.einsum("ni,ji->nj", w, lever_arms)
+    centripetal = (w * wr - np.einsum("ni,ni->n", w, w)[:, None] * np.diag(lever_arms)) * h
+    return np.asarray(tangential + centripetal, dtype=np.float64)

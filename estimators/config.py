@@ -44,6 +44,9 @@ class FilterSection(_Model):
     epoch_interval_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
     states: tuple[str, ...] | None = None
     """Optional state blocks; ``None``: :func:`default_states` for the data set's grade."""
+    size_effect: bool = True
+    """Compensate the accelerometers' size effect with the lever arms the data set's
+    sensor model states (none stated: nothing to compensate)."""
 
     @field_validator("coning")
     @classmethod
@@ -85,7 +88,11 @@ class NoiseSection(_Model):
     gyro_misalignment_arcsec: NonNeg | None = None
     accel_scale_factor_ppm: NonNeg | None = None
     accel_misalignment_arcsec: NonNeg | None = None
+    accel_g2_sensitivity_micro_g_per_g2: NonNeg | None = None
+    accel_cross_coupling_micro_g_per_g2: NonNeg | None = None
     gyro_g_sensitivity_deg_per_hr_per_g: NonNeg | None = None
+    gyro_quantization_arcsec: NonNeg | None = None
+    """Angle of one gyro output pulse (the truth rounds the running sum to pulses)."""
     static_estimate: Literal["inflate", "replace", "off"] = "inflate"
     """Noise measured on a static stretch of the log: where the grade is optimistic
     (``inflate``), in place of the grade (``replace``), or not at all (``off``)."""
@@ -239,6 +246,11 @@ class FilterModel:
     correlation_time : ndarray, shape (layout.sensor_size,)
         Correlation time of each sensor state, s: finite for the Gauss-Markov
         blocks, infinite for constants and random walks.
+    attitude_output_variance : float
+        Variance of the bounded attitude error of the gyros' pulse quantization,
+        rad^2 per axis: ``q^2 / 12`` for a pulse of ``q`` rad (``docs/estimation.md``,
+        "Every error of the grade"). Not a state: the attitude output's error on top
+        of the state's.
     """
 
     layout: StateLayout
@@ -247,6 +259,7 @@ class FilterModel:
     prior_sigma: Any
     random_walk: Any
     correlation_time: Any
+    attitude_output_variance: float = 0.0
 
     def decay(self, dt: float) -> FloatArray:
         """Transition of each sensor state over ``dt`` s, shape (layout.sensor_size,)."""
@@ -324,6 +337,16 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
         "accel_misalignment": _pick(
             n.accel_misalignment_arcsec, accel.misalignment_sigma, units.ARCSEC
         ),
+        "accel_g2_sensitivity": _pick(
+            n.accel_g2_sensitivity_micro_g_per_g2,
+            accel.g2_sensitivity_sigma,
+            units.MICRO_G / units.G0**2,
+        ),
+        "accel_cross_coupling": _pick(
+            n.accel_cross_coupling_micro_g_per_g2,
+            accel.cross_coupling_sigma,
+            units.MICRO_G / units.G0**2,
+        ),
         "gyro_g_sensitivity": _pick(
             n.gyro_g_sensitivity_deg_per_hr_per_g,
             gyro.g_sensitivity_sigma,
@@ -358,4 +381,5 @@ def resolve_model(config: EskfConfig, stated: SensorModel) -> FilterModel:
             "[noise] or drop the state block",
             field=name,
         )
-    return FilterModel(layout, arw, vrw, prior, np.array(rw), np.array(tau))
+    pulse = _pick(n.gyro_quantization_arcsec, gyro.quantization, units.ARCSEC)
+    return FilterModel(layout, arw, vrw, prior, np.array(rw), np.array(tau), pulse * pulse / 12.0)
