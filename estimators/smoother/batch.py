@@ -149,10 +149,14 @@ class _Builder:
         self.K = inp.keyframes.size
         # keyframes per copy of the static vector (graph.flexure_key): copies for iSAM2 only
         self.segment = FLEXURE_SEGMENT if config.smoother.mode == "incremental" else self.K
-        # the frame terms of the bias factors (_frame_terms); not in the fixed-lag smoother, whose
-        # Cholesky marginalization of them gave attitude sigmas below batch's (by 1.6% on
-        # tests/test_smoother.py's data)
-        self.frame_coupled = inp.frame != "flat" and config.smoother.mode != "fixed-lag"
+        # the frame terms of the bias factors (_frame_terms), with smoother.frame_couplings; not in
+        # the fixed-lag smoother, whose Cholesky marginalization of them gave attitude sigmas
+        # below batch's (by 1.6% on tests/test_smoother.py's data)
+        self.frame_coupled = (
+            config.smoother.frame_couplings
+            and inp.frame != "flat"
+            and config.smoother.mode != "fixed-lag"
+        )
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
