@@ -50,11 +50,17 @@ from flexobs.estimators.config import EskfConfig, resolve_model
 from flexobs.estimators.measurements import vibration_variance
 from flexobs.estimators.problem import Aiding, DataSource
 from flexobs.estimators.smoother.graph import (
+    CHAIN_SIGMA,
+    FLEXURE_SEGMENT,
     Chart,
     F,
     Interval,
     Preintegrator,
     earth_model,
+    flexure_copy_ends,
+    flexure_copy_starts,
+    flexure_key,
+    linear_factor,
     make_chart,
     mechanize,
 )
@@ -141,6 +147,16 @@ class _Builder:
             config.gaps.accel_sigma_m_per_s2,
         )
         self.K = inp.keyframes.size
+        # keyframes per copy of the static vector (graph.flexure_key): copies for iSAM2 only
+        self.segment = FLEXURE_SEGMENT if config.smoother.mode == "incremental" else self.K
+        # the frame terms of the bias factors (_frame_terms), with smoother.frame_couplings; not in
+        # the fixed-lag smoother, whose Cholesky marginalization of them gave attitude sigmas
+        # below batch's (by 1.6% on tests/test_smoother.py's data)
+        self.frame_coupled = (
+            config.smoother.frame_couplings
+            and inp.frame != "flat"
+            and config.smoother.mode != "fixed-lag"
+        )
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
@@ -213,6 +229,12 @@ class _Builder:
         for e in range(self.K):
             self._insert(e, X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
             self._insert(e, V(e), ch.v[e])
+            # the frame terms of the bias factors are linear about the nominal (_frame_terms)
+            zero.insert(X(e), gtsam.Pose3(gtsam.Rot3(ch.C[e]), ch.p[e]))
+            zero.insert(V(e), ch.v[e])
+            if self.has_static and flexure_copy_starts(e, self.segment):
+                self._insert(e, flexure_key(e, self.segment), S0)
+                zero.insert(flexure_key(e, self.segment), np.zeros(self.sensors.p))
             if e < self.K - 1:
                 x = self.sensors.split(self._residual_params(int(inp.keyframes[e])))[0]
                 eff = x + self.G(e) @ S0
@@ -253,36 +275,62 @@ class _Builder:
         sigma: FloatArray,
         b: FloatArray | None = None,
     ) -> None:
-        """A linear factor ``sum A_k x_k - b ~ N(0, diag sigma^2)`` about the zero point."""
-        b = np.zeros(sigma.size) if b is None else b
-        model = gtsam.noiseModel.Diagonal.Sigmas(sigma)
-        if len(keys) == 1:
-            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], b, model)
-        elif len(keys) == 2:
-            jf = gtsam.JacobianFactor(keys[0][0], keys[0][1], keys[1][0], keys[1][1], b, model)
-        else:
-            (k1, A1), (k2, A2), (k3, A3) = keys
-            jf = gtsam.JacobianFactor(k1, A1, k2, A2, k3, A3, b, model)
-        self._add(stage, gtsam.LinearContainerFactor(jf, self.zero))
+        """A linear factor ``sum A_k x_k - b ~ N(0, diag sigma^2)`` about the nominal point."""
+        self._add(stage, gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero))
+
+    def _frame_terms(self, e: int, left: FloatArray | float = 1.0) -> list[tuple[int, FloatArray]]:
+        """``left`` times the frame part ``H_e [dr; dv]`` of interval ``e``'s effective bias.
+
+        ``dr`` (north-east-down, the chart's axes) and ``dv`` are the departure
+        from the nominal of the interval's end, keyframe ``e + 1`` (over one
+        interval it changes by far less than itself; the end keeps every
+        factor of a stage on the keyframes its causal covariances still hold),
+        from the tangents of ``X(e + 1)`` (translation in body axes:
+        ``dr = C dt``) and ``V(e + 1)``; none on a flat frame.
+        """
+        if not self.frame_coupled:
+            return []
+        frame = self.intervals[e].frame
+        H = left * frame if isinstance(left, float) else left @ frame
+        AX = np.zeros((6, 6))
+        AX[:, 3:6] = H[:, 0:3] @ self.chart.C[e + 1]
+        return [(X(e + 1), AX), (V(e + 1), H[:, 3:6])]
+
+    def frame_departure(self, e: int, sol: gtsam.Values) -> FloatArray:
+        """``H_e [dr; dv]`` at a solution (``_frame_terms``), (6,)."""
+        if not self.frame_coupled:
+            return np.zeros(6)
+        ch = self.chart
+        dr = np.asarray(sol.atPose3(X(e + 1)).translation()) - ch.p[e + 1]
+        dv = sol.atVector(V(e + 1)) - ch.v[e + 1]
+        out: FloatArray = self.intervals[e].frame @ np.concatenate([dr, dv])
+        return out
 
     def _bias_factors(self) -> None:
         """The prior of the biases' moving part and its transitions (``sensors`` module)."""
         I6 = np.eye(6)
         sm = self.sensors
         E = len(self.intervals)
+        # the moving part is B - G S - H [dr; dv] (graph.frame_bias_gain, _frame_terms)
+        static0 = [(F, -self.G(0))] if self.has_static else []
+        self._linear(1, [(B(0), I6), *static0, *self._frame_terms(0, -1.0)], sm.sigma_moving)
         if self.has_static:
-            self._linear(1, [(B(0), I6), (F, -self.G(0))], sm.sigma_moving)
-        else:
-            self._linear(1, [(B(0), I6)], sm.sigma_moving)
+            step = CHAIN_SIGMA * sm.sigma_static
+            eye = np.eye(sm.p)
+            for e in range(1, self.K):
+                if flexure_copy_starts(e, self.segment):
+                    now, before = flexure_key(e, self.segment), flexure_key(e - 1, self.segment)
+                    self._linear(e, [(now, eye), (before, -eye)], step)
         for e in range(E - 1):
             dt = 0.5 * (self.intervals[e].dt + self.intervals[e + 1].dt)
             a, sig, c = sm.transition(dt)
             A = np.diag(a)
+            walk = [(B(e + 1), I6), (B(e), -A)]
             if self.has_static:
                 dG = self.G(e + 1) - A @ self.G(e)
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -A), (F, -dG)], sig, c)
-            else:
-                self._linear(e + 2, [(B(e + 1), I6), (B(e), -A)], sig, c)
+                walk.append((flexure_key(e + 1, self.segment), -dG))
+            walk += self._frame_terms(e + 1, -1.0) + self._frame_terms(e, A)
+            self._linear(e + 2, walk, sig, c)
 
     # --- aiding ----------------------------------------------------------------------------
     def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -372,6 +420,13 @@ def _error_jacobian(b: _Builder, interval: int, C: FloatArray) -> FloatArray:
     J[L.slice("position"), 3:6] = C
     J[L.slice("velocity"), 6:9] = np.eye(3)
     J[L.sensors, 9:] = b.sensors.sensor_jacobian(b.G(interval))
+    if b.frame_coupled:
+        # the moving part is B - G S - H [dr; dv] of the interval's end (_Builder._frame_terms),
+        # taken here with the keyframe's own departure (they differ by far less than it)
+        H = b.intervals[interval].frame
+        rows = L.sensors.start + b.sensors.moving
+        J[rows, 3:6] = -H[:, 0:3] @ C
+        J[rows, 6:9] = -H[:, 3:6]
     return J
 
 
@@ -502,7 +557,8 @@ def _result(
         S = lagged.beta[e] if lagged is not None and b.has_static else S_end
         bias = sol.atConstantBias(B(min(e, K - 2)))
         eff = np.concatenate([bias.accelerometer(), bias.gyroscope()])
-        params[e] = fixed + sm.join(eff - b.G(min(e, K - 2)) @ S, S)
+        moving = eff - b.G(min(e, K - 2)) @ S - b.frame_departure(min(e, K - 2), sol)
+        params[e] = fixed + sm.join(moving, S)
     # --- marginals ---------------------------------------------------------------------------
     # the prior: the filter's initial covariance (the graph's priors are the same)
     P0 = np.zeros((n, n))
@@ -625,6 +681,10 @@ def _marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArray) -> 
         if e < K - 1:
             keys.append(B(e))
             dims[B(e)] = 6
+        f = flexure_key(e, b.segment)
+        if b.has_static and flexure_copy_ends(e, K, b.segment) and f != F:
+            keys.append(f)
+            dims[f] = p
         order += keys
         groups.append(_keyframe_keys(b, e, min(e, K - 2)))
     if b.has_static:
@@ -644,9 +704,13 @@ def _causal_marginals(b: _Builder, sol: gtsam.Values, C: FloatArray, P: FloatArr
     """Each keyframe's covariance given the data up to it, at the solution ``sol``."""
 
     def frontier(e: int) -> list[int]:
-        return (
+        keys = (
             _keyframe_keys(b, e, e - 1) if e > 0 else [X(0), V(0)] + ([F] if b.has_static else [])
         )
+        # the static vector through the copy that later stages use (graph.flexure_key): the
+        # copies are one vector to a millionth of its prior, and two of them in one frontier
+        # would take its QR factor beyond double precision
+        return [flexure_key(e, b.segment) if k == F else k for k in keys]
 
     def joint(e: int, cov: FloatArray) -> None:
         J = _error_jacobian(b, e - 1, C[e])
@@ -670,11 +734,15 @@ def _carry(
     q = dcm_to_quat(C)
     for e in range(b.K - 1):
         k0, k1 = int(inp.keyframes[e]), int(inp.keyframes[e + 1])
+        # the mechanization has the frame rates of the state itself: the frame part of the
+        # effective bias stays out
         bias = sol.atConstantBias(B(e))
+        frame = b.frame_departure(e, sol)
+        b_a, b_g = bias.accelerometer() - frame[0:3], bias.gyroscope() - frame[3:6]
         sl = slice(k0, k1)
-        phi = inp.phi[sl] - bias.gyroscope() * inp.T
-        dv = inp.dv_b[sl] - bias.accelerometer() * inp.T
-        dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * bias.accelerometer()
+        phi = inp.phi[sl] - b_g * inp.T
+        dv = inp.dv_b[sl] - b_a * inp.T
+        dp = inp.dp_b[sl] - 0.5 * inp.T * inp.T * b_a
         start = np.concatenate([pos[e], vel[e], q[e]])
         previous = vel[e] - (inp.nominal[k0, 3:6] - inp.nominal[k0 - 1, 3:6]) if k0 > 0 else None
         out[k0:k1] = mechanize(inp, start, previous, phi, dv, dp)
