@@ -2,19 +2,19 @@
 
 ``flexobs simulate flight-vibration`` (the scenario's seed, 3: 40 minutes at
 2 kHz, every error of the navigation grade on) and ``flexobs estimate`` with no
-configuration (the grade's default states, 45). Every estimated sensor
+configuration (the grade's default states, 51). Every estimated sensor
 parameter must end within 3 of its own sigmas of the truth, and the RMS
 attitude error about each navigation axis within a factor 2 of the mean
 1-sigma the filter reports for it (either way: a filter whose sigmas are half or
 twice its errors is not one to read observability from).
 
-For an honest filter each of the 36 parameters ends beyond 3 sigma with
-probability 0.27 %, one of them with about 9 %; one seed is one draw, which is
+For an honest filter each of the 42 parameters ends beyond 3 sigma with
+probability 0.27 %, one of them with about 11 %; one seed is one draw, which is
 why the seed is fixed here and the statistical gate runs over many
 (``tests/test_eskf_consistency.py``, ``make bench SUITES=consistency``).
-Measured with this seed: the largest final error 2.36 sigma (``accel_bias_x``),
-RMS attitude errors 3.58, 3.30 and 16.1 arcsec against mean sigmas of 3.83, 3.78
-and 22.1 (ratios 0.93, 0.87, 0.73; the sigmas hold the 0.43 arcsec of gyro pulse
+Measured with this seed: the largest final error 2.39 sigma (``accel_bias_x``),
+RMS attitude errors 4.17, 3.42 and 29.4 arcsec against mean sigmas of 3.96, 3.94
+and 24.4 (ratios 1.05, 0.87, 1.21; the sigmas hold the 0.43 arcsec of gyro pulse
 quantization).
 """
 
@@ -42,12 +42,12 @@ def test_flight_vibration_defaults_parameters_within_3_sigma_attitude_sigmas_hon
     assert main(["estimate", str(data), "-o", str(result), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["status"] == "ok", summary["reason"]
-    assert len(summary["states"]) == 45
+    assert len(summary["states"]) == 51
     params = summary["parameters"]
-    assert len(params) == 36 and all("true" in p for p in params.values())
+    assert len(params) == 42 and all("true" in p for p in params.values())
     z = {k: (p["value"] - p["true"]) / p["sigma"] for k, p in params.items()}
     assert all(abs(v) < 3.0 for v in z.values()), {k: v for k, v in z.items() if abs(v) >= 3}
-    assert summary["metrics"]["parameter_errors_within_3_sigma"] == 36
+    assert summary["metrics"]["parameter_errors_within_3_sigma"] == 42
     r = read_result(result)
     err = r.errors["nav"]["attitude"]  # (m, 3) rad, truth minus estimate, navigation axes
     sigma = r.nav["sigma"][:, 0:3]
