@@ -238,7 +238,9 @@ def parse_windows(text: str) -> list[tuple[float, float]]:
     return out
 
 
-def _with(config: EskfConfig, states: list[str], outages: list[tuple[float, float]]) -> EskfConfig:
+def with_states(
+    config: EskfConfig, states: list[str], outages: list[tuple[float, float]]
+) -> EskfConfig:
     data = config.model_dump(mode="python")
     data["filter"]["states"] = list(states)
     known = [tuple(w) for w in data["aiding"]["outages_s"]]
@@ -459,12 +461,14 @@ def analyse_drift(
                 file=path,
                 field="/truth_parameters",
             )
-        t_nav, phi, t_end = _regressors(src, _with(base, [], windows), max(b for _, b in windows))
+        t_nav, phi, t_end = _regressors(
+            src, with_states(base, [], windows), max(b for _, b in windows)
+        )
         h = 1.0 / info.imu_rate_hz
         oracle_initial = None
         if "oracle" in runs:
             assert beta is not None
-            cfg = _with(base, [], windows)
+            cfg = with_states(base, [], windows)
             nav_timing(info, cfg)  # the rates fit
             init = initial_state(src, cfg, h)
             B = np.zeros((3, 3))
@@ -482,7 +486,7 @@ def analyse_drift(
         if log is not None:
             log(f"drift: running the {name} filter")
         states = flexure_states if name == "flexure" else plain_states
-        cfg = _with(base, states, inside)
+        cfg = with_states(base, states, inside)
         estimates[name] = estimate(
             path, cfg, smooth=smooth, initial=oracle_initial if name == "oracle" else None
         )

@@ -159,6 +159,8 @@ def test_covariance_by_block(result: flexobs.Result) -> None:
         "gyro_misalignment",
         "accel_scale_factor",
         "accel_misalignment",
+        "accel_g2_sensitivity",
+        "accel_cross_coupling",
     ]
     p = result.parameters
     for block, names in (("beta", list(SHAKER_BETA)), ("gyro_bias", ["gyro_bias_x"])):

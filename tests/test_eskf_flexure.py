@@ -79,6 +79,8 @@ gyro_scale_factor_ppm = 0.0
 gyro_misalignment_arcsec = 0.0
 accel_scale_factor_ppm = 0.0
 accel_misalignment_arcsec = 0.0
+accel_g2_sensitivity_micro_g_per_g2 = 0.0
+accel_cross_coupling_micro_g_per_g2 = 0.0
 quantization = false
 
 [imu.flexure_arcsec_per_g]

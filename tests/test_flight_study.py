@@ -1,8 +1,9 @@
 """The main job's flight study over the whole mission: what it must show, and the report says it.
 
 The ``flight-vibration-outage`` mission (40 min, seed 3) with the plain, flexure and
-oracle filters (15, 21 and 15 states with the true beta, RTS) and the GTSAM batch
-smoother with the six beta. The flight phases change the rectified products, so the data
+oracle filters (the grade's default states without beta, the default with the six beta,
+and the first with the true beta; RTS) and the GTSAM batch smoother with the flexure
+filter's states. The flight phases change the rectified products, so the data
 make some coefficients observable and leave others near their prior. The bounds below are
 those of this study (seed 3, prior 1 arcsec/g): ``beta_xy`` and ``beta_yx``, which the
 horizontal gyros see through ``f_x w_x`` and ``f_y w_y`` and the well-observed tilt, reach
@@ -84,8 +85,10 @@ def test_the_summary_and_the_page_hold_the_result_files_numbers(
     flex = read_result(folder / "result-flexure.h5")
     plain = read_result(folder / "result-plain.h5")
     oracle = read_result(folder / "result-oracle.h5")
-    assert len(plain.state_names) == len(oracle.state_names) == 15
-    assert len(flex.state_names) == 21
+    # the grade's default (51 states) for the flexure filter, without the six beta otherwise
+    assert len(plain.state_names) == len(oracle.state_names) == 45
+    assert len(flex.state_names) == 51
+    assert [n for n in flex.state_names if not n.startswith("beta_")] == plain.state_names
     assert plain.attrs["status"] == flex.attrs["status"] == oracle.attrs["status"] == "ok"
     truth = flex.attrs["truth_parameters"]
     table = _summary(folder)

@@ -38,6 +38,8 @@ ALL = (
     "gyro_misalignment",
     "accel_scale_factor",
     "accel_misalignment",
+    "accel_g2_sensitivity",
+    "accel_cross_coupling",
     "gyro_g_sensitivity",
 )
 
@@ -106,8 +108,11 @@ def test_sensor_gain_matches_the_numerical_derivative() -> None:
     smap = SensorMap(sm, np.zeros(sm.layout.sensor_size))
     phi, dv, reg = _interval(seed=82)
     pim = _pim(phi, dv)
-    G = smap.gain(phi, dv, reg, pim, START)
-    Mg, Ma = smap.rows(phi, dv, reg)
+    # the accelerometers' rectification regressors: f_i^2 and f_i f_p per step, (m, 6)
+    f = dv / T
+    rect = np.column_stack([f**2, f * f[:, [2, 0, 1]]]) * T
+    G = smap.gain(phi, dv, reg, pim, START, rectification=rect)
+    Mg, Ma = smap.rows(phi, dv, reg, rect)
     R0, v0 = _predicted(pim, np.zeros(6))
     R_ex, v_ex = _exact(phi, dv)
     by_increments = np.zeros((6, smap.p))
@@ -142,7 +147,7 @@ def test_sensor_gain_matches_the_numerical_derivative() -> None:
                 by_bias[rows, cols], ref, rtol=0, atol=1e-6 * np.abs(ref).max(), err_msg=name
             )
             checked += cols.size
-    assert checked == 6 + 3 + 6 + 9 + 3 + 6
+    assert checked == 6 + 3 + 6 + 9 + 3 + 6 + 3 + 3
     # the plain mean of the excess rates (a constant-rate approximation) would not pass
     mean = Mg.sum(axis=0) / (STEPS * T)
     cols = smap.columns("gyro_scale_factor")

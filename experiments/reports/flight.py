@@ -129,10 +129,11 @@ def report_flight_study(study: FlightStudy, folder: Path) -> Path:
         "flight-vibration mission with flight-phase random vibration through the isolator, "
         "GNSS position and velocity at 1 Hz with GNSS outages, a navigation-grade RLG IMU "
         "with all its errors. Three error-state Kalman filters with RTS smoothing: "
-        "<em>plain</em> (15 states), <em>flexure</em> (21 states, the six beta added) and "
-        "<em>oracle</em> (15 states, the gyros compensated with the true beta)"
+        "<em>plain</em> (the grade's default states without beta), <em>flexure</em> (the "
+        "default, with the six beta) and "
+        "<em>oracle</em> (the plain filter's states, the gyros compensated with the true beta)"
         + (
-            ", and the GTSAM batch smoother with the same 21 states"
+            ", and the GTSAM batch smoother with the flexure filter's states"
             if study.smoother is not None
             else ""
         )

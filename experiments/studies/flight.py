@@ -8,12 +8,13 @@ GNSS outages) and answer the project's question on it:
   coefficient's and each combination's sigma ratio and class, and the flight
   phase that removed most of its variance;
 - *how much drift remains*: the drift analysis of :mod:`flexobs.experiments.drift`
-  over the GNSS outages: the plain filter (15 states), the flexure filter (21
-  states, the six beta) and the oracle (15 states, the true beta fixed), each
+  over the GNSS outages: the plain filter (the grade's default states without
+  beta), the flexure filter (the default, with the six beta) and the oracle (the
+  plain filter's states, the true beta fixed), each
   with RTS smoothing, with the flexure part of each drift from the sensed
   regressors and the residual the flexure filter predicts;
 - *the second opinion*: the GTSAM batch smoother on the same data set with the
-  same six beta, side by side with the filter: beta with sigma, attitude error,
+  flexure filter's states, side by side with the filter: beta with sigma, attitude error,
   the residual flexure drift its calibration would leave over the outages.
 
 The report is :mod:`flexobs.experiments.reports.flight`.
@@ -32,7 +33,14 @@ import numpy as np
 from flexobs.datasets import scenario as sc
 from flexobs.datasets import simulate as sm
 from flexobs.estimators.config import load_config
-from flexobs.experiments.drift import DriftStudy, analyse_drift, predicted_covariance, run_beta
+from flexobs.experiments.drift import (
+    DriftStudy,
+    analyse_drift,
+    predicted_covariance,
+    run_beta,
+    run_states,
+    with_states,
+)
 from flexobs.experiments.estimate import Estimate, estimate
 from flexobs.experiments.results import read_result, write_result
 from flexobs.models import units
@@ -40,12 +48,12 @@ from flexobs.models.flexure import BETA_NAMES
 
 SCENARIO = "flight-vibration-outage"
 
-FILTERS = {"plain": [], "flexure": ["beta"], "oracle": []}
-"""The filters compared: the classical 15 states; 21 with the six beta; 15 with the true beta
-compensated (the oracle)."""
+FILTERS = ("plain", "flexure", "oracle")
+"""The filters compared: the grade's default states without beta; the default with the six
+beta; the plain filter's states with the true beta compensated (the oracle)."""
 
 SMOOTHER = "gtsam"
-"""The second estimator: the GTSAM batch smoother with the six beta (21 states)."""
+"""The second estimator: the GTSAM batch smoother with the flexure filter's states."""
 
 
 @dataclass
@@ -165,7 +173,7 @@ def run_flight_study(
     sm.run(sim, data)
     steps["simulation"] = time.perf_counter() - start
     windows = [(a, b) for a, b in _outages(text) if b <= sim.duration]
-    config = load_config(None, {"filter.states": FILTERS["flexure"]})
+    config = load_config(None)
     log("estimating with the plain, flexure and oracle filters (ESKF + RTS)")
     t = time.perf_counter()
     drift: DriftStudy | None = None
@@ -173,16 +181,20 @@ def run_flight_study(
         drift = analyse_drift(data, config, outages=windows, smooth=True)
         runs = drift.runs
     else:  # a flight cut before its first outage: no drift to measure, no oracle needed
+        from flexobs.datasets.h5io import open_dataset
+
+        with open_dataset(data) as src:
+            flexure_states, plain_states = run_states(config, src.info.sensor_model)
         runs = {
-            name: estimate(data, load_config(None, {"filter.states": FILTERS[name]}), smooth=True)
-            for name in ("plain", "flexure")
+            name: estimate(data, with_states(config, states, []), smooth=True)
+            for name, states in (("plain", plain_states), ("flexure", flexure_states))
         }
     steps["filters"] = time.perf_counter() - t
     for name, est in runs.items():
         write_result(folder / f"result-{name}.h5", est.file)
     gtsam_run = None
     if smoother and _has_gtsam():
-        log("estimating with the GTSAM batch smoother (21 states)")
+        log("estimating with the GTSAM batch smoother (the flexure filter's states)")
         t = time.perf_counter()
         gtsam_run = estimate(data, config, method=SMOOTHER)
         steps["smoother"] = time.perf_counter() - t
