@@ -158,7 +158,7 @@ def test_sensor_states_map_onto_moving_parts_and_the_static_vector() -> None:
     """``B = x + G S``: the states read back from ``(B, S)`` through the Jacobian and by hand."""
     sm = _model(ALL)
     L = sm.layout
-    assert L.size == 9 + 6 + 6 + 6 + 3 + 6 + 3 + 6 + 9
+    assert L.size == 9 + 6 + 6 + 6 + 3 + 6 + 3 + 6 + 3 + 3 + 9
     smap = SensorMap(sm, np.zeros(L.sensor_size))
     # the turn-on constants join S, the Gauss-Markov parts move
     assert smap.p == L.sensor_size - 6
