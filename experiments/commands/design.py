@@ -9,18 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from flexobs.experiments.commands import Subparsers, UsageError, add_set_option
-
-AXES = (
-    "manoeuvre",
-    "switching",
-    "mount",
-    "modes",
-    "phase",
-    "dwell",
-    "dominant-axis",
-    "side-mount",
-    "calibration",
-)
+from flexobs.experiments.studies.design import AXES
 
 
 def register(sub: Subparsers) -> None:
