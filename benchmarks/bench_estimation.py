@@ -53,6 +53,18 @@ print(json.dumps({"filter": filtered, "total": total, "peak_mib": peak, "status"
 """
 
 
+PREVIOUS_DEFAULT = (
+    "gyro_bias_gm",
+    "accel_bias_gm",
+    "beta",
+    "gyro_scale_factor",
+    "gyro_misalignment",
+    "accel_scale_factor",
+    "accel_misalignment",
+)
+"""The grade's default before the accelerometers' rectification blocks (45 states)."""
+
+
 def _median(runs: list[dict[str, float]]) -> dict[str, float]:
     runs = sorted(runs, key=lambda r: r["total"])
     return runs[len(runs) // 2]
@@ -114,9 +126,16 @@ def run() -> list[Figure]:
         run_python(_DATA, "1.0", path)
         start_load = os.getloadavg()[0]
         m = _round_robin(
-            path, {"plain": ([], None), "beta": (["beta"], None), "grade": (None, None)}, 3
+            path,
+            {
+                "plain": ([], None),
+                "beta": (["beta"], None),
+                "grade": (None, None),
+                "previous": (list(PREVIOUS_DEFAULT), None),
+            },
+            3,
         )
-        plain, flexure, grade = m["plain"], m["beta"], m["grade"]
+        plain, flexure, grade, previous = m["plain"], m["beta"], m["grade"], m["previous"]
         load = (
             f"load average {start_load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end "
             f"on {os.cpu_count()} cores"
@@ -133,6 +152,16 @@ def run() -> list[Figure]:
             f"target < 20 s; filter alone {grade['filter']:.1f} s; runs taking turns, {load}",
         ),
         Figure("  peak resident memory", grade["peak_mib"], "MiB", note="target < 2048 MiB"),
+        Figure(
+            f"  the same, {grade['states']} states against {previous['states']}",
+            grade["total"],
+            "s",
+            f"{previous['states']} states",
+            grade["total"] / previous["total"],
+            "the cost of the accelerometers' rectification blocks (accel_g2_sensitivity, "
+            f"accel_cross_coupling); {previous['states']} states took {previous['total']:.1f} s, "
+            f"filter alone {previous['filter']:.1f} s",
+        ),
         Figure(
             "one hour at 2 kHz, ESKF + RTS, 21 states (with beta)",
             flexure["total"],

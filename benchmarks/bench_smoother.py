@@ -96,7 +96,8 @@ def run() -> list[Figure]:
         run_python(_DATA, "1.0", path)
         plain, flex = _pair(path, "batch", 3)
         inc_plain, inc = _pair(path, "incremental", 1)
-    loads = [plain["load"], flex["load"], inc_plain["load"], inc["load"]]
+        lag_plain, lag = _pair(path, "fixed-lag", 1)
+    loads = [r["load"] for r in (plain, flex, inc_plain, inc, lag_plain, lag)]
     load = f"load average {min(loads):.1f} to {max(loads):.1f} on {os.cpu_count()} cores"
     return [
         Figure(
@@ -155,5 +156,28 @@ def run() -> list[Figure]:
             "s",
             "plain 15-state graph",
             _ratio(inc["cpu"], inc_plain["cpu"]),
+        ),
+        Figure(
+            "  fixed-lag update per keyframe, median CPU (with beta)",
+            lag["update_ms_cpu_median"],
+            "ms",
+            "plain 15-state graph",
+            _ratio(lag["update_ms_cpu_median"], lag_plain["update_ms_cpu_median"]),
+            "the smoother's default lag (smoother.lag_s)",
+        ),
+        Figure(
+            "  fixed-lag update per keyframe, maximum CPU (with beta)",
+            lag["update_ms_cpu_max"],
+            "ms",
+            "plain 15-state graph",
+            _ratio(lag["update_ms_cpu_max"], lag_plain["update_ms_cpu_max"]),
+        ),
+        Figure(
+            "  fixed-lag whole run, end to end, CPU (with beta)",
+            lag["cpu"],
+            "s",
+            "plain 15-state graph",
+            _ratio(lag["cpu"], lag_plain["cpu"]),
+            "the covariance of every keyframe as it leaves the window included",
         ),
     ]

@@ -45,7 +45,7 @@ data = flexobs.simulate(
     overrides={"imu.rate_hz": 1000.0} if QUICK else None,
 )
 # the state both carry: navigation, biases and beta, to keep the walk-through short (with
-# filter.states left out both carry the grade's default, 45 states on this grade)
+# filter.states left out both carry the grade's default, 51 states on this grade)
 config = flexobs.configuration(overrides={"filter.states": ["beta"]})
 eskf = flexobs.estimate(data, "eskf", smooth=True, config=config)
 gtsam = flexobs.estimate(data, "gtsam", config=config)
