@@ -67,11 +67,21 @@ class NavPoint:
 
 
 def vibration_variance(v_n: FloatArray) -> FloatArray:
-    """Variance of the velocities of a stretch about a quadratic in time, (3,), (m/s)^2.
+    r"""Mean square of the velocities of a stretch about a quadratic in time, (3,), (m/s)^2.
 
     The instrument block's vibration velocity about the airframe's smooth
     motion, which an antenna on the airframe does not see; zero for fewer than
     8 navigation steps (``v_n`` shape (m, 3)).
+
+    The residuals' sum of squares is divided by ``m``, not ``m - 3``: for a
+    stationary velocity of covariance ``Sigma`` over the stretch it has the
+    expectation ``tr((I - P) Sigma)`` (``P`` the projection on the quadratics),
+    which is ``(m - 3) sigma^2`` only for samples uncorrelated from one step to
+    the next. The block's vibration lies at tens of Hz (the isolator's modes,
+    the base input above 10 Hz), far above what a quadratic over the stretch
+    follows, and its samples at the navigation rate are correlated: the fit
+    takes ``tr(P Sigma)`` = 0.1-0.26 % of ``m sigma^2`` on the flight, where
+    ``m / (m - 3)`` would add 3 % (``m`` = 100) to the variance.
     """
     m = v_n.shape[0]
     if m < 8:
@@ -79,7 +89,7 @@ def vibration_variance(v_n: FloatArray) -> FloatArray:
     s = np.linspace(-1.0, 1.0, m)
     V = np.vander(s, 3)
     coef, *_ = np.linalg.lstsq(V, v_n, rcond=None)
-    out: FloatArray = np.mean((v_n - V @ coef) ** 2, axis=0) * m / (m - 3)
+    out: FloatArray = np.mean((v_n - V @ coef) ** 2, axis=0)
     return out
 
 
