@@ -125,26 +125,28 @@ def test_gnss_velocity_nis_with_the_state_known_is_three(
 
 @pytest.mark.slow
 def test_zero_velocity_nis_at_rest_is_that_of_the_noise_drawn(tmp_path: Path) -> None:
-    """Six seeded runs (seeds 0-5) of the first 60 s of ``shaker-sine-dwell`` (at rest,
-    1 kHz, every error of the grade on). The innovation is the simulated noise ``n``
-    minus the prior velocity error ``e`` (independent of ``n``), so a filter whose
-    ``S = P + R`` is right has ``E[NIS | n] = sum_i (n_i^2 + P_ii) / S_ii`` (``S`` nearly
-    diagonal at rest). Its mean NIS follows the draws (here 2.70 to 3.55 per run);
-    its difference from that expectation is the filter's own: measured -0.02 over the
-    360 updates, where a prior variance short by the 4 % of ``S`` that the whole
-    shaker's 3.129 would need gives +0.13. Bound 0.08, about 2.5 times the standard
-    deviation of the difference (0.78 per update, from ``4 n^T S^-1 P S^-1 n``, over
-    the 360)."""
+    """Sixteen seeded runs (seeds 0-15) of the first 60 s of ``shaker-sine-dwell`` (at
+    rest, 1 kHz, every error of the grade on), 60 updates each. The innovation is the
+    simulated noise ``n`` minus the prior velocity error ``e``, independent of ``n``, so
+    a filter whose ``S = P + R`` is right has ``E[NIS | n] = sum_i (n_i^2 + P_ii) / S_ii``
+    (``S`` nearly diagonal at rest; ``P`` is 5.2 % of ``S``). The mean NIS of a run
+    follows its draws (2.66 to 3.53 here); its difference from that expectation is the
+    filter's own: measured +0.005 over the 960 updates (+0.034 over seeds 0-5), its
+    standard deviation 0.096 per run of 60 (0.75 per update, as ``4 n^T S^-1 P S^-1 n``
+    gives), 0.024 over the sixteen. Bound 0.075, three of those; a prior variance short
+    by the 4.3 % of ``S`` that would explain the whole shaker's 3.129 gives +0.13."""
     scn, text = sc.load("shaker-sine-dwell", {"imu.rate_hz": 1000.0})
     nis, expected, drawn = [], [], []
-    for seed in range(6):
+    for seed in range(16):
         path = tmp_path / f"rest-{seed}.h5"
         sm.run(sm.prepare(scn, text, seed=seed, duration=60.0), path)
         with open_dataset(path) as src:
             z, truth = src.zero_velocity, src.truth
             assert z is not None and z.velocity is not None and truth is not None
             r = run_eskf(src, load_config(None))
-            n = z.velocity - truth.velocity_n[np.searchsorted(truth.t, z.t)]
+            k = np.searchsorted(truth.t, z.t)
+            assert np.array_equal(truth.t[k], z.t)
+            n = z.velocity - truth.velocity_n[k]
             R = np.square(z.sigma)[:, None]
         assert r.ok, r.reason
         log = r.innovations["zero_velocity"]
@@ -154,4 +156,4 @@ def test_zero_velocity_nis_at_rest_is_that_of_the_noise_drawn(tmp_path: Path) ->
         expected.append(np.sum((n**2 + S - R) / S, axis=1))
         drawn.append(np.sum(n**2 / R, axis=1))
     d = np.concatenate(nis) - np.concatenate(expected)
-    assert abs(float(d.mean())) < 0.08, (d.mean(), np.mean(nis), np.mean(drawn))
+    assert abs(float(d.mean())) < 0.075, (d.mean(), np.mean(nis), np.mean(drawn))
