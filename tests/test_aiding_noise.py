@@ -12,7 +12,7 @@ expectation in closed form for a band process, and on the flight's own truth the
 estimate against the vibration's mean square and the NIS that a filter whose
 state were known exactly would have.
 
-Zero velocity on the shaker: the stream's own noise (1 mm/s) is 95 % of the
+Zero velocity on the shaker: the stream's own noise (1 mm/s) is 94.8 % of the
 innovation variance at rest, so the mean NIS of a few runs follows the noise
 drawn. Checked here: the filter's NIS against its expectation given those draws.
 """
