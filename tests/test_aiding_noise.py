@@ -118,7 +118,9 @@ def test_gnss_velocity_nis_with_the_state_known_is_three(
     it). Measured 3.0009; the ``m / (m - 3)`` estimate gives 2.979, the 50-flight
     campaign's 2.986 with the filter's variance added."""
     estimate, mean_square = flight_vibration
-    s2 = np.square(sc.load("flight-vibration")[0].gnss.velocity_sigma_m_per_s)  # type: ignore[union-attr]
+    gnss = sc.load("flight-vibration")[0].gnss
+    assert gnss is not None
+    s2 = np.square(gnss.velocity_sigma_m_per_s)
     nis = float(np.mean(np.sum((s2 + mean_square) / (s2 + estimate), axis=1)))
     assert nis == pytest.approx(3.0, abs=0.005)
 
