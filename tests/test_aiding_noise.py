@@ -113,10 +113,10 @@ def test_gnss_velocity_nis_with_the_state_known_is_three(
 ) -> None:
     """The velocity innovation of a filter that knew its state exactly is the GNSS
     noise plus the vibration: its expected NIS ``sum_i (s_i^2 + <v_i^2>) / (s_i^2 + V_i)``
-    over the scenario's 1-sigma ``s`` (0.05, 0.05, 0.1 m/s). Without the filter's own
-    variance in ``S`` this is where the vibration weighs most (a known state only dilutes
-    it). Measured 3.0009; the ``m / (m - 3)`` estimate gives 2.979, the 50-flight
-    campaign's 2.986 with the filter's variance added."""
+    over the scenario's 1-sigma ``s`` (0.05, 0.05, 0.1 m/s). With no variance of the
+    filter's own the vibration weighs most; that variance, in the innovation and in ``S``
+    alike, only dilutes it. Measured 3.0009; the ``m / (m - 3)`` estimate gives 2.979
+    (the 50-flight campaign measured 2.986, the filter's variance added)."""
     estimate, mean_square = flight_vibration
     gnss = sc.load("flight-vibration")[0].gnss
     assert gnss is not None
