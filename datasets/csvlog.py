@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from flexobs.atomic import write_text_atomic
 from flexobs.datasets.data import FloatArray, GnssStream
@@ -54,7 +55,7 @@ class LogShape:
     dense_windows_s: Sequence[tuple[float, float]] = ()
 
 
-def kept_gnss(t: FloatArray, shape: LogShape) -> FloatArray:
+def kept_gnss(t: FloatArray, shape: LogShape) -> NDArray[np.bool_]:
     """Which GNSS times ``t`` (s, shape (m,)) the logs keep, as a boolean mask (m,)."""
     keep = np.ones(t.shape, dtype=bool)
     if shape.gnss_interval_s > 0.0:
@@ -100,7 +101,7 @@ def write_logs(
         write_text_atomic(gnss_csv, _gnss_table(g, src.info.frame, kept_gnss(g.t, shape)))
 
 
-def _gnss_table(g: GnssStream, frame: str, keep: FloatArray) -> str:
+def _gnss_table(g: GnssStream, frame: str, keep: NDArray[np.bool_]) -> str:
     if frame == "wgs84":
         names = "lat,lon,alt"
         pos = np.column_stack(
