@@ -52,6 +52,7 @@ __all__ = [
     "demo",
     "design",
     "drift",
+    "drift_campaign",
     "estimate",
     "import_log",
     "import_options",
@@ -1309,13 +1310,19 @@ def demo(
 # --- many runs: Monte Carlo campaigns and batch estimation ----------------------------------
 
 
+def _whole(name: str, value: Any, least: int) -> None:
+    """Refuse ``value`` unless it is an int (not a bool) of at least ``least``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise FlexobsError(f"{name} must be a whole number of at least {least}, not {value!r}")
+
+
 def _cluster(workers: int | None, scheduler: str | None, timeout_s: float | None) -> Any:
     from flexobs.experiments.montecarlo import Cluster
 
     if workers is not None and scheduler is not None:
         raise FlexobsError("give workers or scheduler, not both")
-    if workers is not None and (isinstance(workers, bool) or workers < 1):
-        raise FlexobsError(f"workers must be a whole number of at least 1, not {workers!r}")
+    if workers is not None:
+        _whole("workers", workers, 1)
     if timeout_s is None:
         return Cluster(workers=workers, scheduler=scheduler)
     if not timeout_s > 0:
@@ -1683,4 +1690,119 @@ def drift(
     df = pd.DataFrame(drift_rows(study))
     df.attrs["report"] = drift_json(study)
     df.attrs["text"] = drift_text(study)
+    return df
+
+
+def drift_campaign(
+    scenario: str | os.PathLike[str],
+    folder: str | os.PathLike[str] | None = None,
+    *,
+    seeds: int,
+    seed: int | None = None,
+    workers: int | None = None,
+    outages: list[tuple[float, float]] | None = None,
+    duration_s: float | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    filters: tuple[str, ...] = ("plain", "flexure", "oracle"),
+    progress: bool = False,
+) -> pd.DataFrame:
+    """The residual drift over many seeds against the predicted spread, as ``flexobs drift
+    SCENARIO --seeds N`` reports it (``docs/drift.md``, "Over many seeds").
+
+    Each seed draws its true beta from the filter's prior, simulates the scenario, runs
+    the filters on the Monte Carlo engine and records, per free-inertial window, the
+    flexure filter's residual ``J (beta_true - beta_hat)`` and its predicted covariance
+    ``J P_beta J^T``, and every filter's measured drift.
+
+    Parameters
+    ----------
+    scenario : str or path
+        A built-in scenario name or a scenario file.
+    folder : path, optional
+        Where each seed's record is committed (``runs/``, ``manifest.json``; a campaign
+        interrupted there resumes) and ``drift.json`` is written; default: a temporary
+        folder, removed afterwards.
+    seeds : int
+        Number of seeds (at least 2).
+    seed : int, optional
+        The campaign seed every run's streams derive from (default: the scenario's).
+    workers : int, optional
+        Local worker processes (default: one per core).
+    outages : list of (start, end), optional
+        The free-inertial windows, s; default: the scenario's GNSS outages.
+    duration_s : float, optional
+        Simulate only the first ``duration_s`` seconds.
+    overrides : mapping, optional
+        Filter configuration keys (dotted); ``noise.beta_arcsec_per_g`` is also the sigma
+        of the true beta's draw.
+    filters : tuple of str
+        The filters each seed runs: the flexure filter and any of ``plain``, ``oracle``.
+    progress : bool
+        A progress bar on stderr.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per window and navigation axis (N, E, D): ``window``, ``start_s``,
+        ``end_s``, ``axis``, ``runs`` (completed seeds), ``observed_sigma_deg_per_hr``
+        and ``predicted_sigma_deg_per_hr`` (RMS over the seeds of the residual and of its
+        predicted sigma), ``variance_ratio`` (their mean squared ratio) with its two-sided
+        99% band ``ratio_low``, ``ratio_high`` and ``in_band``, and the RMS over the
+        seeds of each filter's measured drift, ``rms_drift_{filter}_deg_per_hr``, and of
+        the uncorrected flexure drift, ``rms_uncorrected_deg_per_hr``.
+        ``df.attrs["report"]`` holds the object of ``--json`` (with each window's
+        Mahalanobis mean and band, and the failed seeds) and ``df.attrs["text"]`` its text.
+
+    Raises
+    ------
+    FlexobsError
+        An unknown scenario, fewer than 2 seeds, a bad seed, worker count, window,
+        duration or configuration key, or a folder that holds another campaign.
+    """
+    import pandas as pd
+
+    from flexobs.atomic import write_text_atomic
+    from flexobs.datasets import scenario as sc
+    from flexobs.experiments.drift import (
+        campaign_json,
+        campaign_rows,
+        campaign_text,
+        drift_montecarlo,
+    )
+
+    _whole("seeds", seeds, 2)
+    if workers is not None:
+        _whole("workers", workers, 1)
+    if seed is not None:
+        _whole("seed", seed, 0)
+    if duration_s is not None and not duration_s > 0:
+        raise FlexobsError(f"duration_s must be positive, not {duration_s!r}")
+    scn, _ = sc.load(os.fspath(scenario))
+    configuration(None, overrides)  # the keys are checked before any seed runs
+    with contextlib.ExitStack() as stack:
+        if folder is None:
+            where = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-drift-")))
+        else:
+            where = Path(folder)
+        with _engine_errors():
+            done = drift_montecarlo(
+                os.fspath(scenario),
+                where,
+                runs=seeds,
+                seed=scn.seed if seed is None else seed,
+                outages=outages,
+                duration=duration_s,
+                overrides=overrides,
+                workers=workers,
+                progress=progress,
+                filters=filters,
+            )
+        report = campaign_json(done)
+        if folder is not None:
+            import json
+
+            write_text_atomic(where / "drift.json", json.dumps(report, indent=2) + "\n")
+    df = pd.DataFrame(campaign_rows(done))
+    df.attrs["report"] = report
+    df.attrs["text"] = campaign_text(done)
     return df

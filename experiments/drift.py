@@ -622,18 +622,22 @@ class DriftJob:
     duration_s: float | None
     beta_sigma_arcsec_per_g: float
     overrides: dict[str, Any]
+    runs: tuple[str, ...] = ("flexure",)
 
 
 def drift_run(job: DriftJob) -> dict[str, Any]:
-    """Simulate one seed with beta drawn from the prior, run the flexure filter, measure.
+    """Simulate one seed with beta drawn from the prior, run the filters, measure.
 
     The true beta of the run is drawn from ``N(0, sigma^2)`` per coefficient (the
     filter's prior, so that its covariance states the spread of its error over runs);
     its seed and the data set's seed come from the campaign seed (``SeedSequence``,
-    :func:`flexobs.experiments.montecarlo.run.run_sequence`). Returns the engine's record:
-    per window the residual flexure drift rate ``J (beta_true - beta_hat)`` (rad/s) and
-    its predicted covariance ``J P_beta J^T`` (rad^2/s^2). Failures are recorded, not
-    raised.
+    :func:`flexobs.experiments.montecarlo.run.run_sequence`). The filters are
+    ``job.runs`` (:data:`RUNS`; the flexure filter always among them). Returns the
+    engine's record: per window the residual flexure drift rate ``J (beta_true -
+    beta_hat)`` (rad/s) of the flexure filter and its predicted covariance ``J P_beta
+    J^T`` (rad^2/s^2), the measured drift rate of every filter (``drift``, by run) and
+    the flexure drift with no correction (``uncorrected``), rad/s. Failures are
+    recorded, not raised.
     """
     import tempfile
 
@@ -657,13 +661,14 @@ def drift_run(job: DriftJob) -> dict[str, Any]:
         with tempfile.TemporaryDirectory(prefix="flexobs-drift-") as tmp:
             data = Path(tmp) / f"{job.key}.h5"
             sm.run(sim, data)
-            study = analyse_drift(data, config, outages=job.outages, runs=("flexure",))
+            study = analyse_drift(data, config, outages=job.outages, runs=job.runs)
     except Exception as exc:  # a seed that fails is recorded with its reason
         record.update(status="failed", reason=one_line(exc))
         return record
-    est = study.runs["flexure"]
-    if est.result.status != "ok":
-        record.update(status="failed", reason=f"flexure filter: {est.result.reason}")
+    for name, est in study.runs.items():
+        if est.result.status != "ok":
+            record.update(status="failed", reason=f"{name} filter: {est.result.reason}")
+            break
     for w in study.windows:
         record["windows"].append(
             {
@@ -671,6 +676,8 @@ def drift_run(job: DriftJob) -> dict[str, Any]:
                 "end_s": w.end,
                 "residual": w.flexure["flexure"].tolist(),
                 "predicted": w.predicted["flexure"].tolist(),
+                "drift": {n: r.tolist() for n, r in w.rate.items()},
+                "uncorrected": None if w.uncorrected is None else w.uncorrected.tolist(),
             }
         )
     return record
@@ -683,6 +690,14 @@ class DriftCampaign:
     folder: Path
     records: dict[str, dict[str, Any]]
     consistency: list[dict[str, Any]]
+    scenario: str = ""
+    seed: int = 0
+    runs: tuple[str, ...] = ("flexure",)
+
+    @property
+    def failed(self) -> dict[str, str]:
+        """The seeds that failed: ``{key: reason}``."""
+        return {k: r.get("reason", "") for k, r in self.records.items() if r["status"] != "ok"}
 
 
 def drift_montecarlo(
@@ -696,6 +711,7 @@ def drift_montecarlo(
     overrides: Mapping[str, Any] | None = None,
     workers: int | None = None,
     progress: bool = False,
+    filters: Sequence[str] = ("flexure",),
 ) -> DriftCampaign:
     """Residual drift over many seeds on the Monte Carlo engine, and its consistency.
 
@@ -718,6 +734,10 @@ def drift_montecarlo(
         sigma the true beta is drawn with.
     workers : int, optional
         Local worker processes (default: one per core).
+    filters : sequence of str
+        The filters each seed runs (of :data:`RUNS`): the flexure filter, whose residual
+        is checked, and optionally the plain filter and the oracle, whose measured drift
+        is recorded beside it.
 
     Returns
     -------
@@ -731,6 +751,13 @@ def drift_montecarlo(
 
     if runs < 2:
         raise DataError("a drift campaign needs at least 2 runs", field="runs")
+    chosen = tuple(n for n in RUNS if n in filters)
+    unknown = [n for n in filters if n not in RUNS]
+    if unknown or "flexure" not in chosen:
+        raise DataError(
+            f"the filters of a drift campaign are the flexure filter and some of "
+            f"{', '.join(n for n in RUNS if n != 'flexure')}, not {', '.join(filters)}"
+        )
     _, text = sc.load(scenario)
     config = load_config(None, dict(overrides or {}))
     sigma = config.noise.beta_arcsec_per_g
@@ -742,6 +769,7 @@ def drift_montecarlo(
         "outages": windows,
         "duration_s": duration,
         "overrides": over,
+        "filters": list(chosen),
     }
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
     store = Store(Path(folder), "flexobs-drift-campaign", digest)
@@ -749,13 +777,17 @@ def drift_montecarlo(
     tasks = [
         Task(
             f"run{k:04d}",
-            DriftJob(f"run{k:04d}", k, seed, text, scenario, windows, duration, sigma, over),
+            DriftJob(
+                f"run{k:04d}", k, seed, text, scenario, windows, duration, sigma, over, chosen
+            ),
             {"run": k},
         )
         for k in range(runs)
     ]
     done = execute(tasks, drift_run, store, Cluster(workers=workers), progress=progress)
-    return DriftCampaign(Path(folder), done.records, residual_consistency(done.records))
+    return DriftCampaign(
+        Path(folder), done.records, residual_consistency(done.records), scenario, seed, chosen
+    )
 
 
 def residual_consistency(
@@ -775,34 +807,39 @@ def residual_consistency(
     list of dict
         Per window: ``start_s``, ``end_s``, ``runs``, ``ratio`` (3,) per axis with
         ``ratio_band``, ``mahalanobis`` with ``dof`` and ``mahalanobis_band``, and
-        ``observed_sigma`` / ``predicted_sigma`` (3,) in deg/hr (RMS over the runs).
+        ``observed_sigma`` / ``predicted_sigma`` (3,) in deg/hr (RMS over the runs),
+        ``rms_drift`` (by filter, (3,)): the RMS over the runs of each filter's measured
+        drift rate per axis, and ``rms_uncorrected`` (3,): that of ``J beta_true``,
+        deg/hr.
     """
     from flexobs.experiments.montecarlo.stats import band
 
-    by_window: dict[tuple[float, float], list[tuple[FloatArray, FloatArray]]] = {}
+    by_window: dict[tuple[float, float], list[Mapping[str, Any]]] = {}
     for _, rec in sorted(records.items()):  # in key order: the same sums from any worker order
         if rec.get("status") != "ok":
             continue
         for w in rec.get("windows", []):
-            key = (float(w["start_s"]), float(w["end_s"]))
-            by_window.setdefault(key, []).append(
-                (np.asarray(w["residual"], dtype=float), np.asarray(w["predicted"], dtype=float))
-            )
+            by_window.setdefault((float(w["start_s"]), float(w["end_s"])), []).append(w)
     out = []
     for (a, b), items in sorted(by_window.items()):
         n = len(items)
-        r = np.array([x for x, _ in items])
-        S = np.array([p for _, p in items])
+        r = np.array([w["residual"] for w in items], dtype=float)
+        S = np.array([w["predicted"] for w in items], dtype=float)
         var = np.diagonal(S, axis1=1, axis2=2)
         ratio = np.mean(r**2 / var, axis=0)
         ranks, maha = [], []
-        for x, P in items:
+        for x, P in zip(r, S, strict=True):
             w_, V = np.linalg.eigh(P)
             keep = w_ > 1e-9 * max(float(w_[-1]), 1e-300)
             y = V[:, keep].T @ x
             maha.append(float(np.sum(y**2 / w_[keep])))
             ranks.append(int(np.count_nonzero(keep)))
         dof = round(float(np.mean(ranks)))
+        drifts: dict[str, list[FloatArray]] = {}
+        for w in items:
+            for run, rate in (w.get("drift") or {}).items():
+                drifts.setdefault(run, []).append(np.asarray(rate, dtype=float))
+        uncorrected = [np.asarray(w["uncorrected"], float) for w in items if w.get("uncorrected")]
         out.append(
             {
                 "start_s": a,
@@ -815,6 +852,122 @@ def residual_consistency(
                 "mahalanobis_band": list(band(n, dof, level)),
                 "observed_sigma": (np.sqrt(np.mean(r**2, axis=0)) / units.DEG_PER_HR).tolist(),
                 "predicted_sigma": (np.sqrt(np.mean(var, axis=0)) / units.DEG_PER_HR).tolist(),
+                "rms_drift": {
+                    run: (_rms(np.array(v)) / units.DEG_PER_HR).tolist()
+                    for run, v in drifts.items()
+                    if len(v) == n
+                },
+                "rms_uncorrected": (_rms(np.array(uncorrected)) / units.DEG_PER_HR).tolist()
+                if len(uncorrected) == n
+                else None,
             }
         )
     return out
+
+
+def _rms(x: FloatArray) -> FloatArray:
+    """RMS over the first axis, (3,)."""
+    return np.asarray(np.sqrt(np.mean(x**2, axis=0)), dtype=np.float64)
+
+
+# --- many seeds: tables ---------------------------------------------------------------------
+
+
+def campaign_json(campaign: DriftCampaign) -> dict[str, Any]:
+    """The campaign as one JSON-ready object (``flexobs drift --seeds N --json``), deg/hr.
+
+    ``scenario``, ``seed`` (the campaign's), ``seeds`` (run), ``completed``, ``failed``
+    (each with its key, data-set seed and reason), ``filters``, ``level`` (of every band),
+    ``unit``, ``axes`` and ``windows``: :func:`residual_consistency` of each window.
+    """
+    recs = campaign.records
+    return {
+        "scenario": campaign.scenario,
+        "seed": campaign.seed,
+        "seeds": len(recs),
+        "completed": sum(1 for r in recs.values() if r["status"] == "ok"),
+        "failed": [
+            {"key": k, "seed": r.get("seed"), "reason": r.get("reason", "")}
+            for k, r in sorted(recs.items())
+            if r["status"] != "ok"
+        ],
+        "filters": list(campaign.runs),
+        "level": CONSISTENCY_LEVEL,
+        "unit": "deg/hr",
+        "axes": list(AXES),
+        "windows": campaign.consistency,
+    }
+
+
+def campaign_rows(campaign: DriftCampaign) -> list[dict[str, Any]]:
+    """One row per window and navigation axis of :func:`residual_consistency`.
+
+    Columns: ``window``, ``start_s``, ``end_s``, ``axis``, ``runs`` (completed seeds),
+    ``observed_sigma_deg_per_hr`` and ``predicted_sigma_deg_per_hr`` (RMS over the seeds
+    of the flexure filter's residual and of its predicted sigma), ``variance_ratio``
+    (``mean r^2 / (J P J^T)``) with its band ``ratio_low``, ``ratio_high`` and
+    ``in_band``, and ``rms_drift_{filter}_deg_per_hr`` (each filter's measured drift,
+    RMS over the seeds) and ``rms_uncorrected_deg_per_hr``.
+    """
+    rows = []
+    nan = float("nan")
+    for i, w in enumerate(campaign.consistency):
+        lo, hi = w["ratio_band"]
+        for k, axis in enumerate(AXES):
+            row = {
+                "window": i,
+                "start_s": w["start_s"],
+                "end_s": w["end_s"],
+                "axis": axis,
+                "runs": w["runs"],
+                "observed_sigma_deg_per_hr": w["observed_sigma"][k],
+                "predicted_sigma_deg_per_hr": w["predicted_sigma"][k],
+                "variance_ratio": w["ratio"][k],
+                "ratio_low": lo,
+                "ratio_high": hi,
+                "in_band": bool(lo <= w["ratio"][k] <= hi),
+            }
+            for run in campaign.runs:
+                v = w["rms_drift"].get(run)
+                row[f"rms_drift_{run}_deg_per_hr"] = nan if v is None else v[k]
+            u = w["rms_uncorrected"]
+            row["rms_uncorrected_deg_per_hr"] = nan if u is None else u[k]
+            rows.append(row)
+    return rows
+
+
+def campaign_text(campaign: DriftCampaign) -> str:
+    """The campaign as plain text for the terminal."""
+    doc = campaign_json(campaign)
+    lines = [
+        f"{doc['scenario']}: residual flexure drift over {doc['completed']} of {doc['seeds']} "
+        f"seeds (campaign seed {doc['seed']}), deg/hr, north/east/down; "
+        f"bands {100 * CONSISTENCY_LEVEL:g}% two-sided"
+    ]
+
+    def fmt(v: Sequence[float] | None, spec: str = "+9.5f") -> str:
+        return "-" if v is None else " ".join(f"{x:{spec}}" for x in v)
+
+    for w in campaign.consistency:
+        lo, hi = w["ratio_band"]
+        mlo, mhi = w["mahalanobis_band"]
+        lines.append(f"window {w['start_s']:.1f}-{w['end_s']:.1f} s ({w['runs']} seeds)")
+        lines.append(f"  {'':28s} {'N':>9s} {'E':>9s} {'D':>9s}")
+        lines.append(f"  {'residual, observed sigma':28s} {fmt(w['observed_sigma'], '9.5f')}")
+        lines.append(f"  {'residual, predicted sigma':28s} {fmt(w['predicted_sigma'], '9.5f')}")
+        lines.append(
+            f"  {'observed / predicted var.':28s} {fmt(w['ratio'], '9.2f')}"
+            f"   band {lo:.2f}-{hi:.2f}"
+        )
+        lines.append(
+            f"  Mahalanobis mean {w['mahalanobis']:.2f} for {w['dof']} degrees of freedom, "
+            f"band {mlo:.2f}-{mhi:.2f}"
+        )
+        if w["rms_uncorrected"] is not None:
+            lines.append(f"  {'RMS flexure, uncorrected':28s} {fmt(w['rms_uncorrected'], '9.5f')}")
+        for run in campaign.runs:
+            v = w["rms_drift"].get(run)
+            lines.append(f"  {'RMS drift, ' + run:28s} {fmt(v, '9.5f')}")
+    for f in doc["failed"]:
+        lines.append(f"failed: {f['key']} (seed {f['seed']}): {f['reason']}")
+    return "\n".join(lines)

@@ -46,6 +46,7 @@ _API = {
     "demo": "flexobs.experiments.api",
     "campaign": "flexobs.experiments.api",
     "drift": "flexobs.experiments.api",
+    "drift_campaign": "flexobs.experiments.api",
     "design": "flexobs.experiments.api",
 }
 
@@ -67,6 +68,7 @@ if TYPE_CHECKING:
     from flexobs.experiments.api import demo as demo
     from flexobs.experiments.api import design as design
     from flexobs.experiments.api import drift as drift
+    from flexobs.experiments.api import drift_campaign as drift_campaign
     from flexobs.experiments.api import estimate as estimate
     from flexobs.experiments.api import import_log as import_log
     from flexobs.experiments.api import import_options as import_options

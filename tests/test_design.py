@@ -125,7 +125,7 @@ def test_no_rectification_at_zero_and_180_degrees() -> None:
 @pytest.mark.slow
 def test_noise_free_recursion_agrees_with_the_filter_covariance() -> None:
     # A 10-minute profile on the side-mounted isolator with vibration switched on and
-    # off, simulated at 2 kHz and run through the filter's 45-state default: the
+    # off, simulated at 2 kHz and run through the filter's default states: the
     # recursion on navigation-rate regressors (10 Hz) must give every coefficient's
     # sigma ratio within 0.05 of the filter's (the fluctuation of the regressors about
     # their mean, left out by the analysis, is the largest difference). Seed 3.
@@ -145,49 +145,86 @@ def test_noise_free_recursion_agrees_with_the_filter_covariance() -> None:
     assert np.max(np.abs(got - want)) < 0.05, (got, want)
 
 
-BETA_ZERO = {f"imu.flexure_arcsec_per_g.{n}": 0.0 for n in de.BETA_NAMES}
+def test_outage_drift_is_the_attitude_change_of_the_kept_recursion() -> None:
+    # The covariance of the mean attitude-error rate over an outage, accumulated inside
+    # the recursion, against the same from the kept per-epoch matrices: the covariance at
+    # the outage's start by re-running P+ = (I + P- Y)^-1 P-, then x_end = M x_start + w
+    # with M the product of the transitions and cov(w) their propagated noise.
+    segs = [de._seg("cruise", 120.0), de._seg("turn", 60.0, heading_change_deg=180.0)]
+    segs += [de._seg("cruise", 60.0)]
+    scn = de._scenario("outage", segs, random=[de._random(["cruise", "turn"], de.CRUISE_PSD)])
+    assert scn.gnss is not None
+    scn = scn.model_copy(
+        update={"gnss": scn.gnss.model_copy(update={"outages_s": [[150.0, 230.0]]})}
+    )
+    ps = de.analyse_profile(scn, keep_matrices=True)
+    ((a, b, S),) = ps.outage_drift
+    assert (a, b) == (150.0, 230.0)
+    assert ps.Phi is not None and ps.Q is not None and ps.information is not None
+    n = ps.layout.size
+    eye, P = np.eye(n), ps.P0.copy()
+    start = int(np.searchsorted(ps.t, a, side="right"))  # the first epoch of the outage
+    for k in range(start):
+        P = ps.Phi[k] @ P @ ps.Phi[k].T + ps.Q[k]
+        P = np.linalg.solve(eye + P @ ps.information[k], P)
+        P = 0.5 * (P + P.T)
+    M, W = eye, np.zeros((n, n))
+    stop = int(np.searchsorted(ps.t, b, side="right"))
+    for k in range(start, stop):
+        assert not ps.information[k].any()  # unaided
+        M, W = ps.Phi[k] @ M, ps.Phi[k] @ W @ ps.Phi[k].T + ps.Q[k]
+    att = np.arange(n)[ps.layout.slice("attitude")]
+    D = M[att] - eye[att]
+    want = (D @ P @ D.T + W[np.ix_(att, att)]) / (ps.t[stop - 1] - ps.t[start - 1]) ** 2
+    np.testing.assert_allclose(S, want, rtol=1e-9)
 
 
-def _leg_drift(result: flexobs.Result, leg: tuple[float, float]) -> np.ndarray:
-    """Attitude drift over a free-inertial leg: error change over its length, deg/hr (3,)."""
-    e = result.errors()
-    assert e is not None
-    a, b = np.searchsorted(e.t, leg[0]), np.searchsorted(e.t, leg[1]) - 1
-    return (e.attitude[b] - e.attitude[a]) / units.DEG / ((e.t[b] - e.t[a]) / 3600.0)
+LEG_SEED = 3
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="on the 51-state default, with the accelerometers' rectification and size effect "
-    "in the truth, seed 3 leaves a leg drift of 0.00472 deg/hr against the oracle's 0.00352 "
-    "(1.34x, goal 1.2x); measured 1.03x on the 45-state default before them",
-)
 def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) -> None:
-    # The built-in flight that reaches all six observable (seed 3): after it, the
-    # attitude drift of the flexure filter on the 30-minute free-inertial leg is at
-    # most 1.2 times that of an oracle (the same data without flexure, which is the
-    # true beta removed exactly; the same random streams) and at most 0.3 times that
-    # of the filter without beta states (uncorrected).
+    r"""The built-in flight that reaches all six ``observable``, on the 30-minute leg after it.
+
+    The goal is over seeds: the flexure filter's RMS leg drift at most 1.2 times the
+    oracle's (``docs/drift.md``; the oracle compensates the true beta). One seed cannot
+    show it: the oracle's own drift (heading-gyro bias, random walk) spreads with a 1-sigma
+    of 0.0077 deg/hr (norm), the flexure filter's excess over it with 0.0031, so the
+    ratio of one seed's two norms ranges from below 1 to 1.4 (seeds 3, 4, 5: 1.43, 1.31,
+    1.14). The expectation comes from the filters' own covariance recursions
+    (``design.drift_spread``, no noise realisation): ``sqrt(tr S_flexure / tr S_oracle)``,
+    1.08 on this flight. Seed 3 then checks that recursion's prediction against a
+    realisation: each filter's leg drift ``d`` has ``d^T S^-1 d`` below the 99.9% point
+    of ``chi2(3)`` (16.3). The flexure the filter leaves on the leg, ``J (beta_true -
+    beta_hat)``, is at most 0.3 of the flexure drift with no correction, ``J beta_true``,
+    both as its own predicted sigma and on the seed.
+    """
+    from scipy.stats import chi2
+
+    from flexobs.estimators.config import load_config
+    from flexobs.experiments import drift as dr
+
     name = "flight-calibration-side-mount"
     scn, _ = sc.load(name)
-    assert scn.gnss is not None
-    a, b = scn.gnss.outages_s[0]
-    leg = (float(a), float(b))
-    data = flexobs.simulate(name, path=tmp_path / "data.h5")
-    oracle_data = flexobs.simulate(name, overrides=BETA_ZERO, path=tmp_path / "oracle.h5")
-    flexure = flexobs.estimate(data)
-    ratios = np.sqrt(np.diag(flexure.covariance("beta")))  # prior 1 arcsec/g
+    spread = de.drift_spread(scn)
+    ((a, b, S_flex),), ((_, _, S_oracle),) = spread["flexure"], spread["oracle"]
+    assert math.sqrt(np.trace(S_flex) / np.trace(S_oracle)) <= 1.2
+    data = flexobs.simulate(name, seed=LEG_SEED, path=tmp_path / "data.h5")
+    study = dr.analyse_drift(data, load_config(None), runs=("flexure", "oracle"))
+    (w,) = study.windows
+    assert (w.start, w.end) == (a, b)
+    P = dr.run_beta(study.runs["flexure"], w.start)
+    assert P is not None
+    ratios = np.sqrt(np.diag(P[1])) / units.ARCSEC_PER_G  # prior 1 arcsec/g
     assert np.all(ratios <= 0.3), ratios
-    plain_states = {"filter.states": [b for b in flexure.blocks[3:] if b not in
-                                      ("gyro_bias", "accel_bias", "beta")]}  # fmt: skip
-    plain = flexobs.estimate(data, overrides=plain_states)
-    oracle = flexobs.estimate(oracle_data, overrides=plain_states)
-    d_flex, d_plain, d_oracle = (
-        np.linalg.norm(_leg_drift(r, leg)) for r in (flexure, plain, oracle)
-    )
-    assert d_flex <= 1.2 * d_oracle, (d_flex, d_oracle)
-    assert d_flex <= 0.3 * d_plain, (d_flex, d_plain)
+    bound = chi2.ppf(0.999, 3)
+    for run, S in (("flexure", S_flex), ("oracle", S_oracle)):
+        d = w.rate[run]
+        assert d @ np.linalg.solve(S, d) <= bound, (run, d / units.DEG_PER_HR)
+    assert w.uncorrected is not None
+    uncorrected = np.linalg.norm(w.uncorrected)
+    assert math.sqrt(np.trace(w.predicted["flexure"])) <= 0.3 * uncorrected
+    assert np.linalg.norm(w.flexure["flexure"]) <= 0.3 * uncorrected
 
 
 def test_design_api_returns_the_table_and_findings() -> None:

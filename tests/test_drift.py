@@ -232,6 +232,111 @@ def test_bad_input_is_one_line(lab: Path, capsys: pytest.CaptureFixture[str]) ->
         flexobs.drift(lab, outages=[(60.0, 70.0)])
 
 
+CAMPAIGN_WINDOW = (28.0, 33.0)
+"""A 5-s window under vibration on all axes, the data simulated to 34 s only: cheap."""
+
+
+@pytest.fixture(scope="module")
+def lab_scenario(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("campaign") / "lab.toml"
+    path.write_text(LAB)
+    return path
+
+
+def test_the_campaign_command_reports_the_spread_of_its_seeds(
+    lab_scenario: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``flexobs drift SCENARIO --seeds 2``: the report's numbers from its committed records.
+
+    The observed sigma is the RMS of the two seeds' residuals, the predicted the RMS of
+    their predicted sigmas, the variance ratio the mean of ``r^2 / (J P J^T)_kk``, its
+    band the 99% interval of ``chi2(2) / 2`` (``scipy``), each recomputed here from the
+    records the engine wrote; ``flexobs.drift_campaign`` on the same folder resumes with
+    nothing left to run and returns the same numbers as a table.
+    """
+    from scipy.stats import chi2
+
+    out = tmp_path / "campaign"
+    a, b = CAMPAIGN_WINDOW
+    argv = ["drift", str(lab_scenario), "--seeds", "2", "--workers", "1", "--duration", "34"]
+    argv += ["--outages", f"{a:g}:{b:g}", "--json", "-o", str(out)]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert json.loads((out / "drift.json").read_text()) == doc
+    assert (doc["scenario"], doc["seed"], doc["seeds"], doc["completed"]) == (
+        str(lab_scenario),
+        5,  # the scenario's own seed
+        2,
+        2,
+    )
+    assert doc["failed"] == [] and doc["filters"] == ["plain", "flexure", "oracle"]
+    files = sorted((out / "runs").glob("run*.json"))
+    records = [json.loads(p.read_text())["record"] for p in files]
+    assert len(records) == 2 and len({r["seed"] for r in records}) == 2
+    (w,) = doc["windows"]
+    assert (w["start_s"], w["end_s"], w["runs"]) == (a, b, 2)
+    rec = [r["windows"][0] for r in records]
+    r = np.array([x["residual"] for x in rec])
+    S = np.array([np.diag(x["predicted"]) for x in rec])
+    deg_hr = units.DEG_PER_HR
+    np.testing.assert_allclose(w["observed_sigma"], np.sqrt(np.mean(r**2, 0)) / deg_hr, rtol=1e-12)
+    np.testing.assert_allclose(w["predicted_sigma"], np.sqrt(np.mean(S, 0)) / deg_hr, rtol=1e-12)
+    np.testing.assert_allclose(w["ratio"], np.mean(r**2 / S, 0), rtol=1e-12)
+    np.testing.assert_allclose(w["ratio_band"], chi2.ppf([0.005, 0.995], 2) / 2, rtol=1e-12)
+    for run in doc["filters"]:
+        d = np.array([x["drift"][run] for x in rec])
+        np.testing.assert_allclose(w["rms_drift"][run], np.sqrt(np.mean(d**2, 0)) / deg_hr)
+    # the plain filter keeps all of flexure: its drift is the uncorrected flexure part and
+    # more; the oracle's is the smallest
+    assert np.linalg.norm(w["rms_drift"]["plain"]) > np.linalg.norm(w["rms_drift"]["oracle"])
+    table = flexobs.drift_campaign(
+        lab_scenario, out, seeds=2, outages=[CAMPAIGN_WINDOW], duration_s=34.0, workers=1
+    )
+    assert table.attrs["report"] == doc
+    assert list(table["axis"]) == ["N", "E", "D"]
+    np.testing.assert_allclose(table["variance_ratio"], w["ratio"], rtol=1e-12)
+    np.testing.assert_allclose(table["rms_drift_flexure_deg_per_hr"], w["rms_drift"]["flexure"])
+    assert list(table["in_band"]) == [
+        lo <= x <= hi for x in w["ratio"] for lo, hi in [w["ratio_band"]]
+    ]
+    assert "observed / predicted var." in table.attrs["text"]
+
+
+def test_the_campaign_refuses_bad_input_in_one_line(
+    lab_scenario: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cases = [
+        (["--seeds", "1"], "--seeds: must be at least 2, not 1"),
+        (["--seeds", "2", "--seed", "-3"], "--seed: must be at least 0, not -3"),
+        (["--seeds", "2", "--workers", "0"], "--workers: must be at least 1, not 0"),
+        (["--seeds", "2", "--duration", "0"], "--duration: must be positive, not 0"),
+        (["--seed", "4"], "--seed: only with --seeds"),
+        (["--seeds", "2", "--config", "a.toml"], "--config: not with --seeds"),
+    ]
+    for extra, message in cases:
+        assert main(["drift", str(lab_scenario), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], (extra, err)
+    # an unknown scenario and an unknown configuration key: one line, before any seed runs
+    assert main(["drift", "no-such-scenario", "--seeds", "2", "-o", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no built-in scenario 'no-such-scenario'" in err[0]
+    assert main(["drift", str(lab_scenario), "--seeds", "2", "--set", "noise.nope=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "noise.nope" in err[0]
+    assert not (tmp_path / "x").exists()
+    for bad in (
+        {"seeds": 1},
+        {"seeds": True},
+        {"seeds": 2, "workers": 0},
+        {"seeds": 2, "seed": -1},
+    ):
+        with pytest.raises(flexobs.FlexobsError, match="must be a whole number"):
+            flexobs.drift_campaign(lab_scenario, **bad)
+    with pytest.raises(flexobs.FlexobsError, match="flexure filter"):
+        flexobs.drift_campaign(lab_scenario, seeds=2, filters=("plain",))
+
+
 RUNS = 20
 SEED = 7
 
@@ -251,20 +356,30 @@ def test_predicted_residual_matches_the_observed_spread(tmp_path: Path) -> None:
     """
     scenario = tmp_path / "lab.toml"
     scenario.write_text(LAB)
-    campaign = dr.drift_montecarlo(
-        str(scenario), tmp_path / "mc", runs=RUNS, seed=SEED, outages=WINDOWS, workers=2
+    table = flexobs.drift_campaign(
+        scenario,
+        tmp_path / "mc",
+        seeds=RUNS,
+        seed=SEED,
+        outages=WINDOWS,
+        workers=2,
+        filters=("flexure",),
     )
-    assert [r["status"] for r in campaign.records.values()] == ["ok"] * RUNS
-    assert len(campaign.consistency) == len(WINDOWS)
-    for w in campaign.consistency:
+    doc = table.attrs["report"]
+    assert (doc["completed"], doc["failed"]) == (RUNS, [])
+    assert len(doc["windows"]) == len(WINDOWS)
+    assert table["in_band"].all(), table
+    for w in doc["windows"]:
         assert w["runs"] == RUNS and w["dof"] == 3
-        lo, hi = w["ratio_band"]
-        for axis, ratio in zip("NED", w["ratio"], strict=True):
-            assert lo <= ratio <= hi, f"{w['start_s']}-{w['end_s']} s {axis}: {ratio:.2f}"
         lo, hi = w["mahalanobis_band"]
         assert lo <= w["mahalanobis"] <= hi, w
     # the engine committed every run and the seeds are the recorded campaign's
     again = dr.drift_montecarlo(
-        str(scenario), tmp_path / "mc", runs=RUNS, seed=SEED, outages=WINDOWS, workers=1
+        str(scenario),
+        tmp_path / "mc",
+        runs=RUNS,
+        seed=SEED,
+        outages=WINDOWS,
+        workers=1,
     )
-    assert again.consistency == campaign.consistency
+    assert again.consistency == doc["windows"]

@@ -18,7 +18,7 @@ is computed without simulating the kHz data and without a noise realisation
   (:func:`flexobs.estimators.propagation.propagate_stretch`, the compiled loop
   the ESKF runs) are evaluated along the truth, re-anchored to it at every
   epoch, with the filter model the configuration and the scenario's grade
-  give (the 45-state default for a navigation-grade unit);
+  give (the grade's default states, 51 for a navigation-grade unit);
 - the covariance recursion ``P+ = (I + P- Y)^-1 P-`` takes the information
   ``Y = sum H^T R^-1 H`` of the GNSS position and velocity fixes (the
   filter's measurement models, with the lever arm), none in outages.
@@ -100,6 +100,10 @@ class ProfileSystem:
     Phi, Q, information : ndarray, shape (K, n, n), or None
         The per-epoch transition, process noise and measurement information
         (kept on request, for Gramians and tests).
+    outage_drift : list of (float, float, ndarray (3, 3))
+        Per GNSS outage ``(start, end, S)``: the covariance ``S`` of the filter's mean
+        attitude-error rate over it (north, east, down, (rad/s)^2), what its own model
+        says the free-inertial drift spreads by over realisations (:func:`drift_spread`).
     """
 
     t: FloatArray
@@ -112,6 +116,7 @@ class ProfileSystem:
     Phi: FloatArray | None = None
     Q: FloatArray | None = None
     information: FloatArray | None = None
+    outage_drift: list[tuple[float, float, FloatArray]] = field(default_factory=list)
 
     @property
     def beta(self) -> list[int]:
@@ -228,7 +233,7 @@ def analyse_profile(
     scn : Scenario
         The profile.
     config : EskfConfig, optional
-        Filter configuration (default: the defaults, 45 states for navigation grade).
+        Filter configuration (default: the defaults, 51 states for navigation grade).
     step_hz : float
         Navigation rate of the linearisation, Hz.
     epoch_s : float
@@ -293,8 +298,19 @@ def analyse_profile(
     )
     eye = np.eye(n)
     nav = np.zeros(NAV_SIZE)
+    att = np.arange(n)[L.slice("attitude")]
+    drift: list[tuple[float, float, FloatArray]] = []
+    leg: tuple[float, float, float, FloatArray, FloatArray, FloatArray] | None = None
     for k in range(K):
         j = node[k]
+        t0 = float(t_grid[j])
+        if leg is None:
+            # an outage starts in this epoch: from here the error evolves unaided, x_end =
+            # M x_start + w, so the attitude change has covariance D P D^T + cov(w)_att
+            for a, b in outages:
+                if a <= t0 < b and t0 + per * T > a:
+                    leg = (float(a), float(b), t0, eye.copy(), np.zeros((n, n)), P.copy())
+                    break
         nav[NAV.position] = pos[j]
         nav[NAV.velocity] = vel[j]
         nav[NAV.quaternion] = quats[int(j)]
@@ -323,6 +339,15 @@ def analyse_profile(
         Y = np.zeros((n, n))
         e = node[k + 1]
         te = t_grid[e]
+        if leg is not None:
+            a, b, ts, M, Pn, Ps = leg
+            M, Pn = st.Phi @ M, st.Phi @ Pn @ st.Phi.T + st.Q
+            leg = (a, b, ts, M, Pn, Ps)
+            if te >= b - 1e-9:
+                D = M[att] - eye[att]
+                S = (D @ Ps @ D.T + Pn[np.ix_(att, att)]) / (te - ts) ** 2
+                drift.append((a, b, 0.5 * (S + S.T)))
+                leg = None
         if gnss is not None and (k + 1) % gnss_every == 0 and not _outage(te, outages):
             a_n = (vel[e] - vel[e - 2]) / T
             w_nb = w_b[e] - C[e].T @ w_in[e]
@@ -350,7 +375,42 @@ def analyse_profile(
         Phi=None if keep is None else keep[0],
         Q=None if keep is None else keep[1],
         information=None if keep is None else keep[2],
+        outage_drift=drift,
     )
+
+
+ORACLE_BETA_SIGMA_ARCSEC_PER_G: Final = 1e-6
+"""The beta prior of :func:`oracle_config`: a millionth of the default, beta known."""
+
+
+def oracle_config(config: EskfConfig | None = None) -> EskfConfig:
+    """``config`` with beta known (:data:`ORACLE_BETA_SIGMA_ARCSEC_PER_G`): the oracle.
+
+    A filter whose beta prior is negligible does not move beta and learns the other
+    states as a filter without beta states on data compensated with the true beta does,
+    so its covariance recursion is the oracle's of ``docs/drift.md``.
+    """
+    data = (config or EskfConfig()).model_dump(mode="python")
+    data["noise"]["beta_arcsec_per_g"] = ORACLE_BETA_SIGMA_ARCSEC_PER_G
+    return EskfConfig.model_validate(data)
+
+
+def drift_spread(
+    scn: sc.Scenario, config: EskfConfig | None = None, *, step_hz: float = 10.0
+) -> dict[str, list[tuple[float, float, FloatArray]]]:
+    """The predicted spread of the free-inertial drift of the flexure filter and the oracle.
+
+    Per GNSS outage of the scenario, the covariance of the mean attitude-error rate over
+    it (north, east, down, (rad/s)^2) from each one's noise-free covariance recursion
+    (:attr:`ProfileSystem.outage_drift`): ``flexure`` with beta estimated from its prior,
+    ``oracle`` with beta known (:func:`oracle_config`). Its trace is the mean squared norm
+    of the drift over realisations, so ``sqrt(tr S_flexure / tr S_oracle)`` is the ratio
+    of the two filters' RMS drift over seeds that a consistent filter reaches.
+    """
+    out = {}
+    for name, cfg in (("flexure", config), ("oracle", oracle_config(config))):
+        out[name] = analyse_profile(scn, config=cfg, step_hz=step_hz).outage_drift
+    return out
 
 
 # --- what a profile teaches ---------------------------------------------------------------------
