@@ -101,7 +101,8 @@ class ProfileSystem:
         The per-epoch transition, process noise and measurement information
         (kept on request, for Gramians and tests).
     outage_drift : list of (float, float, ndarray (3, 3))
-        Per GNSS outage ``(start, end, S)``: the covariance ``S`` of the filter's mean
+        Per GNSS outage that ends within the profile, ``(start, end, S)``: measured from
+        the first epoch that starts inside it, the covariance ``S`` of the filter's mean
         attitude-error rate over it (north, east, down, (rad/s)^2), what its own model
         says the free-inertial drift spreads by over realisations (:func:`drift_spread`).
     """
@@ -305,10 +306,11 @@ def analyse_profile(
         j = node[k]
         t0 = float(t_grid[j])
         if leg is None:
-            # an outage starts in this epoch: from here the error evolves unaided, x_end =
-            # M x_start + w, so the attitude change has covariance D P D^T + cov(w)_att
+            # the first epoch that starts inside an outage: from here the error evolves
+            # unaided, x_end = M x_start + w, so the attitude change has covariance
+            # D P D^T + cov(w)_att with D = M_att - I_att
             for a, b in outages:
-                if a <= t0 < b and t0 + per * T > a:
+                if a <= t0 < b:
                     leg = (float(a), float(b), t0, eye.copy(), np.zeros((n, n)), P.copy())
                     break
         nav[NAV.position] = pos[j]
