@@ -190,8 +190,8 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     oracle's (``docs/drift.md``; the oracle compensates the true beta). One seed cannot
     show it: the oracle's own drift (heading-gyro bias, random walk) spreads with a 1-sigma
     of 0.0077 deg/hr (norm), the flexure filter's excess over it with 0.0031, so the
-    ratio of one seed's two norms ranges from below 1 to 1.4 (seeds 3, 4, 5: 1.43, 1.31,
-    1.14). The expectation comes from the filters' own covariance recursions
+    ratio of one seed's two norms ranges from below 1 to 1.4 (seeds 3 to 7: 1.43, 1.31,
+    1.14, 0.94, 1.29). The expectation comes from the filters' own covariance recursions
     (``design.drift_spread``, no noise realisation): ``sqrt(tr S_flexure / tr S_oracle)``,
     1.08 on this flight. Seed 3 then checks that recursion's prediction against a
     realisation: each filter's leg drift ``d`` has ``d^T S^-1 d`` below the 99.9% point
