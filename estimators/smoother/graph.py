@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -563,41 +564,39 @@ def linear_factor(
     n = len(terms)
     b = np.zeros(sigma.size) if b is None else np.asarray(b, dtype=float)
     zero = np.zeros(sigma.size)
-    if n == 1:
-        return gtsam.JacobianFactor(
-            terms[0][0], terms[0][1], b, gtsam.noiseModel.Diagonal.Sigmas(sigma)
-        )
-    if n == 2:
-        (k1, A1), (k2, A2) = terms
-        return gtsam.JacobianFactor(k1, A1, k2, A2, b, gtsam.noiseModel.Diagonal.Sigmas(sigma))
-    if n == 3:
-        (k1, A1), (k2, A2), (k3, A3) = terms
-        return gtsam.JacobianFactor(
-            k1, A1, k2, A2, k3, A3, b, gtsam.noiseModel.Diagonal.Sigmas(sigma)
-        )
+    if n <= 3:
+        return _whitened(terms, b, sigma)
     eye = -np.eye(sigma.size)
-    link = gtsam.noiseModel.Diagonal.Sigmas(AUX_SIGMA * sigma)
+    link = AUX_SIGMA * sigma
     w = _AUX[: n - 2]
     gfg = gtsam.GaussianFactorGraph()
-    gfg.add(
-        gtsam.JacobianFactor(
-            terms[0][0], terms[0][1], terms[1][0], terms[1][1], w[0], eye, zero, link
-        )
-    )
+    gfg.add(_whitened([terms[0], terms[1], (w[0], eye)], zero, link))
     for j in range(1, n - 2):
-        gfg.add(
-            gtsam.JacobianFactor(
-                w[j - 1], -eye, terms[j + 1][0], terms[j + 1][1], w[j], eye, zero, link
-            )
-        )
+        gfg.add(_whitened([(w[j - 1], -eye), terms[j + 1], (w[j], eye)], zero, link))
     last = np.sqrt(sigma**2 * (1.0 - (n - 2) * AUX_SIGMA**2))
-    gfg.add(
-        gtsam.JacobianFactor(
-            w[-1], -eye, terms[-1][0], terms[-1][1], b, gtsam.noiseModel.Diagonal.Sigmas(last)
-        )
-    )
+    gfg.add(_whitened([(w[-1], -eye), terms[-1]], b, last))
     order = gtsam.Ordering()
     for k in w:
         order.push_back(k)
     _, rest = gfg.eliminatePartialSequential(order, gtsam.EliminateQR)
     return gtsam.JacobianFactor(rest)
+
+
+def _whitened(
+    terms: list[tuple[int, FloatArray]], b: FloatArray, sigma: FloatArray
+) -> gtsam.JacobianFactor:
+    """``sum_k A_k x_k - b ~ N(0, diag sigma^2)`` (at most three keys) with the rows whitened.
+
+    GTSAM's ``Diagonal.Sigmas`` turns a model with any sigma below 1e-8 into a
+    ``Constrained`` one, whose QR elimination is a weighted Gram-Schmidt on
+    the precisions ``1 / sigma^2``: with the bias transitions of the grade's
+    Gauss-Markov gyro bias (1e-10 rad/s per keyframe) it lost most of the
+    vertical channel's information (the marginal sigmas of vertical velocity
+    and position off by up to a factor of two against a dense QR of the same
+    graph). Whitened rows with a unit model are eliminated by Householder QR.
+    """
+    unit = gtsam.noiseModel.Unit.Create(sigma.size)
+    args: list[Any] = []
+    for k, A in terms:
+        args += [k, np.asarray(A, dtype=float) / sigma[:, None]]
+    return gtsam.JacobianFactor(*args, b / sigma, unit)
