@@ -39,8 +39,8 @@ from flexobs.experiments.cli import main
 from flexobs.experiments.results import read_result
 
 LAG_S = 10.0
-# the grade's default (45 states: Gauss-Markov bias parts, beta, scale factors and
-# misalignments of both triads), which both estimators carry
+# the grade's default (51 states: Gauss-Markov bias parts, beta, scale factors,
+# misalignments, g-sensitivity and rectification of both triads), which both estimators carry
 STATES: dict[str, Any] = {}
 
 
@@ -149,6 +149,21 @@ def test_incremental_reaches_the_batch_optimum(runs: dict[str, Any]) -> None:
     g: EskfResult = runs["gtsam"]
     r: EskfResult = runs["incremental"]
     assert r.counts["lm_final_error"] <= g.counts["lm_final_error"] * (1 + 1e-4)
+
+
+def test_incremental_covariances_are_batchs(runs: dict[str, Any]) -> None:
+    """iSAM2's result has the batch marginals and causal covariances: every state of the 51 at
+    every keyframe within 1e-5 (measured on 90 s of this case: 1.6e-7, the Gauss-Markov gyro
+    bias; the others within 3e-10). Both are computed from the whole graph at the solution;
+    iSAM2's copies of beta change the graph by a millionth of beta's prior sigma."""
+    g: EskfResult = runs["gtsam"]
+    r: EskfResult = runs["incremental"]
+    assert r.layout.size == 51
+    np.testing.assert_allclose(r.epoch_sigma, g.epoch_sigma, rtol=1e-5)
+    assert r.P_causal is not None and g.P_causal is not None
+    s_r = np.sqrt(np.diagonal(r.P_causal, axis1=1, axis2=2))
+    s_g = np.sqrt(np.diagonal(g.P_causal, axis1=1, axis2=2))
+    np.testing.assert_allclose(s_r, s_g, rtol=1e-5)
 
 
 class _Outliers:
