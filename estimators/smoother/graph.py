@@ -67,7 +67,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import gtsam
 import numpy as np
@@ -596,7 +595,10 @@ def _whitened(
     graph). Whitened rows with a unit model are eliminated by Householder QR.
     """
     unit = gtsam.noiseModel.Unit.Create(sigma.size)
-    args: list[Any] = []
-    for k, A in terms:
-        args += [k, np.asarray(A, dtype=float) / sigma[:, None]]
-    return gtsam.JacobianFactor(*args, b / sigma, unit)
+    w = [(k, np.asarray(A, dtype=float) / sigma[:, None]) for k, A in terms]
+    rhs = b / sigma
+    if len(w) == 1:
+        return gtsam.JacobianFactor(w[0][0], w[0][1], rhs, unit)
+    if len(w) == 2:
+        return gtsam.JacobianFactor(w[0][0], w[0][1], w[1][0], w[1][1], rhs, unit)
+    return gtsam.JacobianFactor(w[0][0], w[0][1], w[1][0], w[1][1], w[2][0], w[2][1], rhs, unit)
