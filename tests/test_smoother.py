@@ -107,9 +107,9 @@ def test_every_sensor_state_and_attitude_agree_with_eskf_rts(runs: dict[str, Any
 
 def test_causal_covariance_is_the_filters(runs: dict[str, Any]) -> None:
     """Each keyframe's covariance given the data up to it is the filter's at that epoch: the
-    same linear-Gaussian problem, filtered. Attitude, horizontal velocity and position and
-    every sensor state within 10% at every epoch (measured: 6.3%, the worst an accelerometer
-    scale factor at one epoch, the others within 3%); the prior at the first keyframe."""
+    same linear-Gaussian problem, filtered. Every state within 10% at every epoch (measured
+    on the first 90 s of this case: within 0.9%, the vertical velocity and position
+    included); the prior at the first keyframe."""
     e: EskfResult = runs["eskf"]
     g: EskfResult = runs["gtsam"]
     assert g.P_causal is not None and g.P0 is not None
@@ -117,8 +117,7 @@ def test_causal_covariance_is_the_filters(runs: dict[str, Any]) -> None:
     np.testing.assert_allclose(g.P_causal[0], e.P0)
     sig = np.sqrt(np.diagonal(g.P_causal[1:], axis1=1, axis2=2))
     L = e.layout
-    cols = [*range(0, 5), 6, 7, *range(9, L.size)]
-    np.testing.assert_allclose(sig[:, cols], e.epoch_sigma[:, cols], rtol=0.10)
+    np.testing.assert_allclose(sig, e.epoch_sigma, rtol=0.10)
     # the data after a keyframe only add information
     beta = L.slice("beta")
     assert np.all(sig[:, beta] >= g.epoch_sigma[1:, beta] * (1 - 1e-6))
@@ -131,6 +130,7 @@ def test_incremental_modes_end_at_the_batch_beta(runs: dict[str, Any], mode: str
     r: EskfResult = runs[mode]
     assert r.ok, r.reason
     assert r.counts["mode"] == mode
+    assert r.layout.size == 51  # the grade's default
     assert r.counts["update_ms_max"] >= r.counts["update_ms_median"] > 0.0
     sl = g.layout.slice("beta")
     p = slice(sl.start - 9, sl.stop - 9)

@@ -208,6 +208,12 @@ def run_fixed_lag(
 
 
 def _joint(isam: gtsam.ISAM2, keys: list[int]) -> FloatArray:
+    """Joint marginal covariance of ``keys`` from iSAM2's Bayes tree, in the order given.
+
+    A pass from the keys' cliques to the root, over the fixed-lag window only
+    (the window's length, not the run's, sets its cost); it agrees with a
+    batch smoother over the same data (``tests/test_smoother_fixed_lag.py``).
+    """
     kv = gtsam.KeyVector(keys)
     jm = isam.jointMarginalCovariance(kv)
     sizes = [jm.at(k, k).shape[0] for k in keys]
