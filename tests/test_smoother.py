@@ -39,8 +39,8 @@ from flexobs.experiments.cli import main
 from flexobs.experiments.results import read_result
 
 LAG_S = 10.0
-# the grade's default (45 states: Gauss-Markov bias parts, beta, scale factors and
-# misalignments of both triads), which both estimators carry
+# the grade's default (51 states: Gauss-Markov bias parts, beta, scale factors,
+# misalignments, g-sensitivity and rectification of both triads), which both estimators carry
 STATES: dict[str, Any] = {}
 
 
@@ -107,9 +107,9 @@ def test_every_sensor_state_and_attitude_agree_with_eskf_rts(runs: dict[str, Any
 
 def test_causal_covariance_is_the_filters(runs: dict[str, Any]) -> None:
     """Each keyframe's covariance given the data up to it is the filter's at that epoch: the
-    same linear-Gaussian problem, filtered. Attitude, horizontal velocity and position and
-    every sensor state within 10% at every epoch (measured: 6.3%, the worst an accelerometer
-    scale factor at one epoch, the others within 3%); the prior at the first keyframe."""
+    same linear-Gaussian problem, filtered. Every state within 10% at every epoch (measured
+    on the first 90 s of this case: within 0.9%, the vertical velocity and position
+    included); the prior at the first keyframe."""
     e: EskfResult = runs["eskf"]
     g: EskfResult = runs["gtsam"]
     assert g.P_causal is not None and g.P0 is not None
@@ -117,8 +117,7 @@ def test_causal_covariance_is_the_filters(runs: dict[str, Any]) -> None:
     np.testing.assert_allclose(g.P_causal[0], e.P0)
     sig = np.sqrt(np.diagonal(g.P_causal[1:], axis1=1, axis2=2))
     L = e.layout
-    cols = [*range(0, 5), 6, 7, *range(9, L.size)]
-    np.testing.assert_allclose(sig[:, cols], e.epoch_sigma[:, cols], rtol=0.10)
+    np.testing.assert_allclose(sig, e.epoch_sigma, rtol=0.10)
     # the data after a keyframe only add information
     beta = L.slice("beta")
     assert np.all(sig[:, beta] >= g.epoch_sigma[1:, beta] * (1 - 1e-6))
@@ -131,6 +130,7 @@ def test_incremental_modes_end_at_the_batch_beta(runs: dict[str, Any], mode: str
     r: EskfResult = runs[mode]
     assert r.ok, r.reason
     assert r.counts["mode"] == mode
+    assert r.layout.size == 51  # the grade's default
     assert r.counts["update_ms_max"] >= r.counts["update_ms_median"] > 0.0
     sl = g.layout.slice("beta")
     p = slice(sl.start - 9, sl.stop - 9)
@@ -149,6 +149,21 @@ def test_incremental_reaches_the_batch_optimum(runs: dict[str, Any]) -> None:
     g: EskfResult = runs["gtsam"]
     r: EskfResult = runs["incremental"]
     assert r.counts["lm_final_error"] <= g.counts["lm_final_error"] * (1 + 1e-4)
+
+
+def test_incremental_covariances_are_batchs(runs: dict[str, Any]) -> None:
+    """iSAM2's result has the batch marginals and causal covariances: every state of the 51 at
+    every keyframe within 1e-5 (measured on 90 s of this case: 1.6e-7, the Gauss-Markov gyro
+    bias; the others within 3e-10). Both are computed from the whole graph at the solution;
+    iSAM2's copies of beta change the graph by a millionth of beta's prior sigma."""
+    g: EskfResult = runs["gtsam"]
+    r: EskfResult = runs["incremental"]
+    assert r.layout.size == 51
+    np.testing.assert_allclose(r.epoch_sigma, g.epoch_sigma, rtol=1e-5)
+    assert r.P_causal is not None and g.P_causal is not None
+    s_r = np.sqrt(np.diagonal(r.P_causal, axis1=1, axis2=2))
+    s_g = np.sqrt(np.diagonal(g.P_causal, axis1=1, axis2=2))
+    np.testing.assert_allclose(s_r, s_g, rtol=1e-5)
 
 
 class _Outliers:
