@@ -202,11 +202,11 @@ class SmootherSection(_Model):
     """Huber kernel on every aiding factor, at the chi-square quantile of ``gating.probability``."""
     max_iterations: Annotated[int, Field(ge=1, le=10000)] = 100
     """Levenberg-Marquardt iterations before a batch run is reported as not converged."""
-    frame_couplings: bool = False
+    frame_couplings: bool = True
     """The WGS-84 departure terms of the IMU factors (Schuler, Coriolis and transport rate,
-    gravity gradient: ``docs/estimation.md``) in batch and incremental mode. Off by default:
-    on the 140-s shaker at 1 kHz they move ``beta_xy`` by 0.25 of its sigma away from the
-    ESKF + RTS estimate, beyond the 0.2 the two estimators are held to."""
+    gravity gradient: ``docs/estimation.md``) in batch and incremental mode (the fixed-lag
+    smoother runs without them). Off, the factors hold the frame rate and gravity of the
+    nominal path."""
 
 
 class EskfConfig(_Model):

@@ -76,6 +76,8 @@ def test_batch_smoother_converges(runs: dict[str, Any]) -> None:
     assert c["lm_final_error"] < c["lm_initial_error"]
     # at the nominal path the factors predict what the mechanization does
     assert c["max_frame_residual"] < 1e-9
+    # with the WGS-84 frame couplings (the default)
+    assert c["frame_couplings"] is True
 
 
 def test_beta_agrees_with_eskf_rts(runs: dict[str, Any]) -> None:
@@ -225,11 +227,16 @@ def test_default_states_are_the_grades_blocks_the_smoother_carries(
 def test_cli_gtsam_writes_the_filters_result(
     data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The WGS-84 shaker through ``flexobs estimate --method gtsam`` with the frame couplings
+    on (the default, set here all the same) to the result file: the filter's ``--json`` keys,
+    export, plot and ``flexobs observability`` read it."""
     out_g, out_e = tmp_path / "g.h5", tmp_path / "e.h5"
     states = ["--set", 'filter.states=["beta"]']
     argv = ["estimate", str(data), *states, "--method", "gtsam", "-o", str(out_g), "--json"]
-    assert main(argv) == 0
+    assert main([*argv, "--set", "smoother.frame_couplings=true"]) == 0
     s_g = json.loads(capsys.readouterr().out)
+    assert s_g["counts"]["frame_couplings"] is True
+    assert s_g["counts"]["max_frame_residual"] < 1e-9
     assert main(["estimate", str(data), *states, "--smooth", "-o", str(out_e), "--json"]) == 0
     s_e = json.loads(capsys.readouterr().out)
     assert s_g.keys() == s_e.keys()
@@ -246,6 +253,13 @@ def test_cli_gtsam_writes_the_filters_result(
     assert main(["export", str(out_g), "--csv", str(csv_path)]) == 0
     assert main(["plot", str(out_g), "-o", str(tmp_path / "g.png")]) == 0
     capsys.readouterr()
+    assert main(["observability", str(out_g), "--json"]) == 0
+    obs = json.loads(capsys.readouterr().out)
+    assert obs["source"] == "filtered"
+    assert len(obs["coefficients"]) == 6
+    # the dwell makes beta_xy and beta_xz observable (test_beta_agrees_with_eskf_rts)
+    assert sorted(c["class"] for c in obs["coefficients"].values()).count("observable") == 2
+    assert all(0.0 < c["ratio"] <= 1.0 + 1e-9 for c in obs["coefficients"].values())
     # --mode and --lag-s belong to the smoother
     assert main(["estimate", str(data), "--mode", "batch", "-o", str(tmp_path / "x.h5")]) == 2
     assert "apply to --method gtsam" in capsys.readouterr().err

@@ -159,6 +159,9 @@ class _Builder:
         )
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
+        # with the frame terms, the same graph without them: the batch solve starts there
+        # (solve_batch)
+        self.plain = gtsam.NonlinearFactorGraph() if self.frame_coupled else None
         self.values = gtsam.Values()
         # what becomes known at each keyframe, for the incremental modes
         self.stage_graphs = [gtsam.NonlinearFactorGraph() for _ in range(self.K)]
@@ -172,9 +175,13 @@ class _Builder:
             else None
         )
 
-    def _add(self, stage: int, factor: Any) -> None:
+    def _add(self, stage: int, factor: Any, plain: Any = True) -> None:
+        """Add ``factor`` to the graph; to the graph without frame terms ``plain`` instead
+        of it when that is a factor, or nothing when it is None."""
         self.graph.add(factor)
         self.stage_graphs[stage].add(factor)
+        if self.plain is not None and plain is not None:
+            self.plain.add(factor if plain is True else plain)
 
     def _insert(self, stage: int, key: int, value: Any) -> None:
         self.values.insert(key, value)
@@ -237,7 +244,8 @@ class _Builder:
                 zero.insert(flexure_key(e, self.segment), np.zeros(self.sensors.p))
             if e < self.K - 1:
                 x = self.sensors.split(self._residual_params(int(inp.keyframes[e])))[0]
-                eff = x + self.G(e) @ S0
+                # at the nominal the departure from the interval's path is its jump
+                eff = x + self.G(e) @ S0 + self._frame_terms(e)[1]
                 self._insert(e + 1, B(e), gtsam.imuBias.ConstantBias(eff[0:3], eff[3:6]))
                 zero.insert(B(e), gtsam.imuBias.ConstantBias())
         self.zero = zero
@@ -274,36 +282,77 @@ class _Builder:
         keys: list[tuple[int, FloatArray]],
         sigma: FloatArray,
         b: FloatArray | None = None,
+        frame: tuple[list[tuple[int, FloatArray]], FloatArray] | None = None,
     ) -> None:
-        """A linear factor ``sum A_k x_k - b ~ N(0, diag sigma^2)`` about the nominal point."""
-        self._add(stage, gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero))
+        """A linear factor ``sum A_k x_k - b ~ N(0, diag sigma^2)`` about the nominal point.
 
-    def _frame_terms(self, e: int, left: FloatArray | float = 1.0) -> list[tuple[int, FloatArray]]:
-        """``left`` times the frame part ``H_e [dr; dv]`` of interval ``e``'s effective bias.
+        ``frame``: frame terms and their constant (``_frame_terms``) added to the
+        sum; the graph without frame terms gets the factor without them.
+        """
+        if frame is None or not frame[0]:
+            self._add(stage, gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero))
+            return
+        terms, const = frame
+        b0 = np.zeros(sigma.size) if b is None else b
+        full = linear_factor(keys + terms, sigma, b0 - const)
+        self._add(
+            stage,
+            gtsam.LinearContainerFactor(full, self.zero),
+            gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero),
+        )
 
-        ``dr`` (north-east-down, the chart's axes) and ``dv`` are the departure
-        from the nominal of the interval's end, keyframe ``e + 1`` (over one
-        interval it changes by far less than itself; the end keeps every
-        factor of a stage on the keyframes its causal covariances still hold),
-        from the tangents of ``X(e + 1)`` (translation in body axes:
-        ``dr = C dt``) and ``V(e + 1)``; none on a flat frame.
+    def _frame_terms(
+        self, e: int, left: FloatArray | float = 1.0
+    ) -> tuple[list[tuple[int, FloatArray]], FloatArray]:
+        """``left`` times the frame part ``H_e d_e`` of interval ``e``'s effective bias.
+
+        ``d_e = [dr; dv]`` is the state's departure from the interval's nominal
+        path, the filter's mechanization from the nominal at keyframe ``e``
+        (what the interval's IMU factor is linearized about), taken at the
+        interval's end, keyframe ``e + 1`` (over one interval it changes by far
+        less than itself; the end keeps every factor of a stage on the keyframes
+        its causal covariances still hold). The nominal of keyframe ``e + 1`` is
+        the filter's state after its correction there, away from where the
+        interval's mechanization ends by that correction (``Interval.jump``), so
+        ``d_e = [C t; v] - nominal_(e + 1) + jump_e`` with ``t`` and ``v`` the
+        tangents of ``X(e + 1)`` (translation in body axes: ``dr = C t``) and
+        ``V(e + 1)``. Returns the terms over those keys and the constant
+        ``left H_e jump_e``; none on a flat frame.
         """
         if not self.frame_coupled:
-            return []
-        frame = self.intervals[e].frame
-        H = left * frame if isinstance(left, float) else left @ frame
+            return [], np.zeros(6)
+        iv = self.intervals[e]
+        H = left * iv.frame if isinstance(left, float) else left @ iv.frame
         AX = np.zeros((6, 6))
         AX[:, 3:6] = H[:, 0:3] @ self.chart.C[e + 1]
-        return [(X(e + 1), AX), (V(e + 1), H[:, 3:6])]
+        const: FloatArray = H @ iv.jump
+        return [(X(e + 1), AX), (V(e + 1), H[:, 3:6])], const
 
     def frame_departure(self, e: int, sol: gtsam.Values) -> FloatArray:
-        """``H_e [dr; dv]`` at a solution (``_frame_terms``), (6,)."""
+        """``H_e d_e`` at a solution (``_frame_terms``), (6,)."""
         if not self.frame_coupled:
             return np.zeros(6)
-        ch = self.chart
+        ch, iv = self.chart, self.intervals[e]
         dr = np.asarray(sol.atPose3(X(e + 1)).translation()) - ch.p[e + 1]
         dv = sol.atVector(V(e + 1)) - ch.v[e + 1]
-        out: FloatArray = self.intervals[e].frame @ np.concatenate([dr, dv])
+        out: FloatArray = iv.frame @ (np.concatenate([dr, dv]) + iv.jump)
+        return out
+
+    def with_frame_terms(self, sol: gtsam.Values) -> gtsam.Values:
+        """A solution of the graph without frame terms as one of the graph with them.
+
+        The effective biases take the frame part ``H_e d_e`` at the solution's
+        own departures (``_frame_terms``); everything else is kept, so that each
+        bias factor's moving part is what it was.
+        """
+        out = gtsam.Values(sol)
+        for e in range(len(self.intervals)):
+            d = self.frame_departure(e, sol)
+            eff = sol.atConstantBias(B(e))
+            out.update(
+                B(e),
+                gtsam.imuBias.ConstantBias(eff.accelerometer() + d[0:3], eff.gyroscope() + d[3:6]),
+            )
         return out
 
     def _bias_factors(self) -> None:
@@ -311,9 +360,9 @@ class _Builder:
         I6 = np.eye(6)
         sm = self.sensors
         E = len(self.intervals)
-        # the moving part is B - G S - H [dr; dv] (graph.frame_bias_gain, _frame_terms)
+        # the moving part is B - G S - H d (graph.frame_bias_gain, _frame_terms)
         static0 = [(F, -self.G(0))] if self.has_static else []
-        self._linear(1, [(B(0), I6), *static0, *self._frame_terms(0, -1.0)], sm.sigma_moving)
+        self._linear(1, [(B(0), I6), *static0], sm.sigma_moving, frame=self._frame_terms(0, -1.0))
         if self.has_static:
             step = CHAIN_SIGMA * sm.sigma_static
             eye = np.eye(sm.p)
@@ -329,8 +378,9 @@ class _Builder:
             if self.has_static:
                 dG = self.G(e + 1) - A @ self.G(e)
                 walk.append((flexure_key(e + 1, self.segment), -dG))
-            walk += self._frame_terms(e + 1, -1.0) + self._frame_terms(e, A)
-            self._linear(e + 2, walk, sig, c)
+            t_next, c_next = self._frame_terms(e + 1, -1.0)
+            t_this, c_this = self._frame_terms(e, A)
+            self._linear(e + 2, walk, sig, c, frame=(t_next + t_this, c_next + c_this))
 
     # --- aiding ----------------------------------------------------------------------------
     def _nav_point(self, e: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -379,9 +429,51 @@ class _Builder:
         self.aiding.append(_Factor(a.stream, a.t, fac, sig, e))
 
 
+def _solve_batch(b: _Builder, max_iterations: int) -> tuple[gtsam.Values, dict[str, Any], str]:
+    """Levenberg-Marquardt over the whole graph; with the frame terms, in two steps.
+
+    The frame terms put the keyframes' positions and velocities into the bias
+    factors, whose driving noise is far below every other sigma of the graph
+    (1e-10 rad/s per keyframe for a navigation-grade gyro's Gauss-Markov
+    part): on that graph the QR step loses the weakly held directions (the
+    tilt against the horizontal accelerometer biases at rest), and
+    Levenberg-Marquardt stops where no step lowers the error, away from the
+    optimum (``docs/estimation.md``, the smoother's frames). So the graph
+    without them is solved first, its solution carried over
+    (:meth:`_Builder.with_frame_terms`: to first order the optimum of the
+    graph with them, whose terms the effective biases then take up), and
+    Levenberg-Marquardt on the whole graph goes on from there, taking only
+    the steps that lower its error.
+    """
+    if b.plain is None:
+        return _optimize(b.graph, b.values, max_iterations)
+    first, info, reason = _optimize(b.plain, b.values, max_iterations)
+    if reason:
+        return first, info, reason
+    start = b.with_frame_terms(first)
+    sol, more, reason = _optimize(b.graph, start, max_iterations, moved=False)
+    e0 = float(b.graph.error(b.values))
+    info = {
+        "iterations": info["iterations"] + more["iterations"],
+        "initial_error": e0,
+        "final_error": more["final_error"],
+    }
+    if not reason and more["final_error"] > e0 * (1.0 + 1e-9):
+        reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {more['final_error']:.6g}"
+    return sol, info, reason
+
+
 def _optimize(
-    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int
+    graph: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    max_iterations: int,
+    moved: bool = True,
 ) -> tuple[gtsam.Values, dict[str, Any], str]:
+    """Levenberg-Marquardt (QR) from ``values``, and a reason if it failed.
+
+    ``moved``: whether a run with no step is a failure (not when ``values``
+    is already a solution being refined).
+    """
     params = gtsam.LevenbergMarquardtParams()
     params.setLinearSolverType("MULTIFRONTAL_QR")
     params.setMaxIterations(max_iterations)
@@ -402,7 +494,7 @@ def _optimize(
         )
     elif e1 > e0 * (1.0 + 1e-9):
         reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {e1:.6g}"
-    elif it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
+    elif moved and it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
         reason = f"Levenberg-Marquardt made no step from an initial error of {e0:.6g}"
     return result, info, reason
 
@@ -476,7 +568,7 @@ def run_smoother(
     lagged: LaggedEstimates | None = None
     try:
         if mode == "batch":
-            sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
+            sol, info, reason = _solve_batch(b, config.smoother.max_iterations)
         elif mode == "incremental":
             sol, info = run_isam2(stages)
             reason = _check_error(b.graph, b.values, sol, info)
@@ -625,6 +717,7 @@ def _result(
             max((np.abs(i.correction).max() for i in b.intervals), default=0.0)
         ),
         "max_frame_residual": float(max((i.residual for i in b.intervals), default=0.0)),
+        "frame_couplings": b.frame_coupled,
         "gate_probability": gate,
     }
     return eskf.EskfResult(

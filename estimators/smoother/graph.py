@@ -55,10 +55,11 @@ gravity change with the state's departure from the nominal (the Schuler
 coupling of velocity into attitude through the transport rate, the
 Coriolis and transport terms of the velocity, gravity's change with height
 and latitude) enters the effective bias as ``H_k [dr_k; dv_k]``
-(:func:`frame_bias_gain`), the departure of the interval's start: the
-physical bias is ``B_k - G_k beta - H_k [dr_k; dv_k]``, and the bias
-factors that carry it are linear factors over the keyframes' poses and
-velocities too (:func:`linear_factor`). Positions are in a chart: keyframe ``k`` sits at
+(:func:`frame_bias_gain`), the state's departure from the interval's
+nominal path (the mechanization from the nominal at its start) at the
+interval's end: the physical bias is ``B_k - G_k beta - H_k [dr_k; dv_k]``,
+and the bias factors that carry it are linear factors over the keyframes'
+poses and velocities too (:func:`linear_factor`). Positions are in a chart: keyframe ``k`` sits at
 ``p_k`` metres, its geodetic position is the nominal one displaced by
 ``p - p_nom_k`` north-east-down (``EarthModel.displace``).
 """
@@ -299,8 +300,12 @@ class Interval:
     residual: float
     """Largest remaining difference to the mechanization at the nominal (rad, m/s, m)."""
     frame: FloatArray = field(default_factory=lambda: np.zeros((6, 6)))
-    """Effective bias per departure ``[dr; dv]`` of the start from the nominal, (6, 6)
-    (:func:`frame_bias_gain`; zero on a flat frame)."""
+    """Effective bias per departure ``[dr; dv]`` of the state from the interval's nominal
+    path, (6, 6) (:func:`frame_bias_gain`; zero on a flat frame)."""
+    jump: FloatArray = field(default_factory=lambda: np.zeros(6))
+    """The next keyframe's nominal less where the mechanization from this interval's start
+    ends, ``[dr (NED m); dv (m/s)]``: the filter's correction at that epoch, by which the
+    nominal path jumps there (zero on a flat frame, where it is not needed)."""
 
 
 @dataclass
@@ -433,6 +438,7 @@ class Preintegrator:
             n = inp.nominal[k0]
             jac = frame_jacobians(float(n[0]), float(n[2]), n[3:6])
             iv.frame = frame_bias_gain(quat_to_dcm(inp.nominal[k0:k1, 6:10]), jac)
+            iv.jump = np.concatenate([ch.p[e + 1] - p_ex, ch.v[e + 1] - v_ex])
         return iv
 
 
@@ -516,7 +522,7 @@ def frame_jacobians(
 def frame_bias_gain(
     C: FloatArray, jac: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 ) -> FloatArray:
-    r"""Effective bias per departure of an interval's start from the nominal, (6, 6).
+    r"""Effective bias per departure of the state from an interval's nominal path, (6, 6).
 
     A change ``d w`` of the frame rate over an interval turns the attitude as
     a gyro bias ``(mean C)^-1 d w`` does, a change ``d a`` of the force moves
