@@ -14,8 +14,10 @@ What has to hold:
   over 10 min (``tests/test_truth_and_strapdown.py``);
 - the smoothed solution stays at the floor of the problem: the GNSS's
   millimetre and the motion of the isolated instrument block against the
-  airframe that carries the antenna. Measured on this run: 0.35 arcsec of
-  attitude, 2.1e-4 m/s, 1.1 mm; bounded below at 1 arcsec, 1 mm/s, 3 mm;
+  airframe that carries the antenna. Measured on this run with the WGS-84
+  frame couplings (the default): 0.345 arcsec of attitude, 2.1e-4 m/s,
+  1.1 mm, the navigation-rate solution 1.1 mm (the same figures as without
+  them); bounded below at 1 arcsec, 1 mm/s, 3 mm;
 - nothing invented: every sensor estimate within 1.5 of its sigma of zero.
 
 With millimetre GNSS the state never departs far from the nominal path, so
@@ -73,6 +75,7 @@ def test_noise_free_flight_stays_at_the_floor(tmp_path: Path) -> None:
     assert r.frame == "wgs84"
     assert r.epoch_t[-1] - r.epoch_t[0] > 39 * 60.0
     assert r.counts["max_frame_residual"] < 1e-9
+    assert r.counts["frame_couplings"] is True
     assert r.smoothed is not None
     s = r.smoothed
     e = ev.errors(r.frame, truth, s["t"], s["position"], s["v_n"], s["q_nb"])

@@ -77,6 +77,11 @@ FloatArray = NDArray[np.float64]
 SUPPORTED_BLOCKS = OPTIONAL
 """Optional state blocks the smoother carries (every block of the filter); others are refused."""
 
+POLISH_LAMBDA_MAX = 1e-3
+"""Largest Levenberg-Marquardt damping tried on the graph with the frame terms, started
+from the solution of the graph without them (:func:`_solve_batch`): at most three tries
+of a QR step (0.7 s of CPU on the 140-s shaker case, whose first solve takes 1.7 s)."""
+
 POSE_FREE_SIGMA = 1e5
 """1-sigma (m) of the position part of an attitude-only pose prior: no information."""
 
@@ -451,7 +456,7 @@ def _solve_batch(b: _Builder, max_iterations: int) -> tuple[gtsam.Values, dict[s
     if reason:
         return first, info, reason
     start = b.with_frame_terms(first)
-    sol, more, reason = _optimize(b.graph, start, max_iterations, moved=False)
+    sol, more, reason = _optimize(b.graph, start, max_iterations, lambda_max=POLISH_LAMBDA_MAX)
     e0 = float(b.graph.error(b.values))
     info = {
         "iterations": info["iterations"] + more["iterations"],
@@ -467,15 +472,18 @@ def _optimize(
     graph: gtsam.NonlinearFactorGraph,
     values: gtsam.Values,
     max_iterations: int,
-    moved: bool = True,
+    lambda_max: float | None = None,
 ) -> tuple[gtsam.Values, dict[str, Any], str]:
     """Levenberg-Marquardt (QR) from ``values``, and a reason if it failed.
 
-    ``moved``: whether a run with no step is a failure (not when ``values``
-    is already a solution being refined).
+    ``lambda_max``: the largest damping tried before a step counts as none,
+    for ``values`` that are already a solution being refined (then a run
+    without a step is no failure); GTSAM's default otherwise.
     """
     params = gtsam.LevenbergMarquardtParams()
     params.setLinearSolverType("MULTIFRONTAL_QR")
+    if lambda_max is not None:
+        params.setlambdaUpperBound(lambda_max)
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-10)
     params.setAbsoluteErrorTol(1e-12)
@@ -494,7 +502,7 @@ def _optimize(
         )
     elif e1 > e0 * (1.0 + 1e-9):
         reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {e1:.6g}"
-    elif moved and it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
+    elif lambda_max is None and it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
         reason = f"Levenberg-Marquardt made no step from an initial error of {e0:.6g}"
     return result, info, reason
 
