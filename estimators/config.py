@@ -204,9 +204,8 @@ class SmootherSection(_Model):
     """Levenberg-Marquardt iterations before a batch run is reported as not converged."""
     frame_couplings: bool = True
     """The WGS-84 departure terms of the IMU factors (Schuler, Coriolis and transport rate,
-    gravity gradient: ``docs/estimation.md``) in batch and incremental mode (the fixed-lag
-    smoother runs without them). Off, the factors hold the frame rate and gravity of the
-    nominal path."""
+    gravity gradient: ``docs/estimation.md``), in every mode. Off, the factors hold the frame
+    rate and gravity of the nominal path."""
 
 
 class EskfConfig(_Model):

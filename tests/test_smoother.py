@@ -14,9 +14,9 @@ about its own corrected solution and predicts the covariance with the
 transition of the whole stretch, the smoother relinearizes the whole path at
 its solution; the frame corrections of the smoother are evaluated on the
 filter's path (``docs/estimation.md``). The smoother runs with its WGS-84 frame
-couplings (the default): before batch mode solved the graph without them first,
-Levenberg-Marquardt stopped short of the optimum of the graph with them and
-``beta_xy`` ended 0.25 sigma from ESKF + RTS; now within 2e-4 sigma.
+couplings (the default): while its linear factors had GTSAM's constrained noise model
+(a sigma below 1e-8), Levenberg-Marquardt stopped short of the optimum of the graph
+with them and ``beta_xy`` ended 0.25 sigma from ESKF + RTS; now within 2e-4 sigma.
 """
 
 from __future__ import annotations

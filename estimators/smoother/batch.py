@@ -77,10 +77,6 @@ FloatArray = NDArray[np.float64]
 SUPPORTED_BLOCKS = OPTIONAL
 """Optional state blocks the smoother carries (every block of the filter); others are refused."""
 
-POLISH_LAMBDA_MAX = 1e-3
-"""Largest Levenberg-Marquardt damping tried on the graph with the frame terms, started
-from the solution of the graph without them (:func:`_solve_batch`): at most three tries
-of a QR step (0.7 s of CPU on the 140-s shaker case, whose first solve takes 1.7 s)."""
 
 POSE_FREE_SIGMA = 1e5
 """1-sigma (m) of the position part of an attitude-only pose prior: no information."""
@@ -154,19 +150,10 @@ class _Builder:
         self.K = inp.keyframes.size
         # keyframes per copy of the static vector (graph.flexure_key): copies for iSAM2 only
         self.segment = FLEXURE_SEGMENT if config.smoother.mode == "incremental" else self.K
-        # the frame terms of the bias factors (_frame_terms), with smoother.frame_couplings; not in
-        # the fixed-lag smoother, whose Cholesky marginalization of them gave attitude sigmas
-        # below batch's (by 1.6% on tests/test_smoother.py's data)
-        self.frame_coupled = (
-            config.smoother.frame_couplings
-            and inp.frame != "flat"
-            and config.smoother.mode != "fixed-lag"
-        )
+        # the frame terms of the bias factors (_frame_terms), with smoother.frame_couplings
+        self.frame_coupled = config.smoother.frame_couplings and inp.frame != "flat"
         self.intervals: list[Interval] = []
         self.graph = gtsam.NonlinearFactorGraph()
-        # with the frame terms, the same graph without them: the batch solve starts there
-        # (solve_batch)
-        self.plain = gtsam.NonlinearFactorGraph() if self.frame_coupled else None
         self.values = gtsam.Values()
         # what becomes known at each keyframe, for the incremental modes
         self.stage_graphs = [gtsam.NonlinearFactorGraph() for _ in range(self.K)]
@@ -180,13 +167,9 @@ class _Builder:
             else None
         )
 
-    def _add(self, stage: int, factor: Any, plain: Any = True) -> None:
-        """Add ``factor`` to the graph; to the graph without frame terms ``plain`` instead
-        of it when that is a factor, or nothing when it is None."""
+    def _add(self, stage: int, factor: Any) -> None:
         self.graph.add(factor)
         self.stage_graphs[stage].add(factor)
-        if self.plain is not None and plain is not None:
-            self.plain.add(factor if plain is True else plain)
 
     def _insert(self, stage: int, key: int, value: Any) -> None:
         self.values.insert(key, value)
@@ -292,19 +275,13 @@ class _Builder:
         """A linear factor ``sum A_k x_k - b ~ N(0, diag sigma^2)`` about the nominal point.
 
         ``frame``: frame terms and their constant (``_frame_terms``) added to the
-        sum; the graph without frame terms gets the factor without them.
+        sum.
         """
-        if frame is None or not frame[0]:
-            self._add(stage, gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero))
-            return
-        terms, const = frame
-        b0 = np.zeros(sigma.size) if b is None else b
-        full = linear_factor(keys + terms, sigma, b0 - const)
-        self._add(
-            stage,
-            gtsam.LinearContainerFactor(full, self.zero),
-            gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero),
-        )
+        if frame is not None and frame[0]:
+            terms, const = frame
+            keys = keys + terms
+            b = (np.zeros(sigma.size) if b is None else b) - const
+        self._add(stage, gtsam.LinearContainerFactor(linear_factor(keys, sigma, b), self.zero))
 
     def _frame_terms(
         self, e: int, left: FloatArray | float = 1.0
@@ -341,23 +318,6 @@ class _Builder:
         dr = np.asarray(sol.atPose3(X(e + 1)).translation()) - ch.p[e + 1]
         dv = sol.atVector(V(e + 1)) - ch.v[e + 1]
         out: FloatArray = iv.frame @ (np.concatenate([dr, dv]) + iv.jump)
-        return out
-
-    def with_frame_terms(self, sol: gtsam.Values) -> gtsam.Values:
-        """A solution of the graph without frame terms as one of the graph with them.
-
-        The effective biases take the frame part ``H_e d_e`` at the solution's
-        own departures (``_frame_terms``); everything else is kept, so that each
-        bias factor's moving part is what it was.
-        """
-        out = gtsam.Values(sol)
-        for e in range(len(self.intervals)):
-            d = self.frame_departure(e, sol)
-            eff = sol.atConstantBias(B(e))
-            out.update(
-                B(e),
-                gtsam.imuBias.ConstantBias(eff.accelerometer() + d[0:3], eff.gyroscope() + d[3:6]),
-            )
         return out
 
     def _bias_factors(self) -> None:
@@ -435,55 +395,16 @@ class _Builder:
 
 
 def _solve_batch(b: _Builder, max_iterations: int) -> tuple[gtsam.Values, dict[str, Any], str]:
-    """Levenberg-Marquardt over the whole graph; with the frame terms, in two steps.
-
-    The frame terms put the keyframes' positions and velocities into the bias
-    factors, whose driving noise is far below every other sigma of the graph
-    (1e-10 rad/s per keyframe for a navigation-grade gyro's Gauss-Markov
-    part): on that graph the QR step loses the weakly held directions (the
-    tilt against the horizontal accelerometer biases at rest), and
-    Levenberg-Marquardt stops where no step lowers the error, away from the
-    optimum (``docs/estimation.md``, the smoother's frames). So the graph
-    without them is solved first, its solution carried over
-    (:meth:`_Builder.with_frame_terms`: to first order the optimum of the
-    graph with them, whose terms the effective biases then take up), and
-    Levenberg-Marquardt on the whole graph goes on from there, taking only
-    the steps that lower its error.
-    """
-    if b.plain is None:
-        return _optimize(b.graph, b.values, max_iterations)
-    first, info, reason = _optimize(b.plain, b.values, max_iterations)
-    if reason:
-        return first, info, reason
-    start = b.with_frame_terms(first)
-    sol, more, reason = _optimize(b.graph, start, max_iterations, lambda_max=POLISH_LAMBDA_MAX)
-    e0 = float(b.graph.error(b.values))
-    info = {
-        "iterations": info["iterations"] + more["iterations"],
-        "initial_error": e0,
-        "final_error": more["final_error"],
-    }
-    if not reason and more["final_error"] > e0 * (1.0 + 1e-9):
-        reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {more['final_error']:.6g}"
-    return sol, info, reason
+    """Levenberg-Marquardt over the whole graph, the frame terms included."""
+    return _optimize(b.graph, b.values, max_iterations)
 
 
 def _optimize(
-    graph: gtsam.NonlinearFactorGraph,
-    values: gtsam.Values,
-    max_iterations: int,
-    lambda_max: float | None = None,
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int
 ) -> tuple[gtsam.Values, dict[str, Any], str]:
-    """Levenberg-Marquardt (QR) from ``values``, and a reason if it failed.
-
-    ``lambda_max``: the largest damping tried before a step counts as none,
-    for ``values`` that are already a solution being refined (then a run
-    without a step is no failure); GTSAM's default otherwise.
-    """
+    """Levenberg-Marquardt (QR) from ``values``, and a reason if it failed."""
     params = gtsam.LevenbergMarquardtParams()
     params.setLinearSolverType("MULTIFRONTAL_QR")
-    if lambda_max is not None:
-        params.setlambdaUpperBound(lambda_max)
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-10)
     params.setAbsoluteErrorTol(1e-12)
@@ -502,7 +423,7 @@ def _optimize(
         )
     elif e1 > e0 * (1.0 + 1e-9):
         reason = f"Levenberg-Marquardt raised the error from {e0:.6g} to {e1:.6g}"
-    elif lambda_max is None and it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
+    elif it == 0 and e0 > 1e-6 * max(1.0, float(graph.size())):
         reason = f"Levenberg-Marquardt made no step from an initial error of {e0:.6g}"
     return result, info, reason
 

@@ -271,17 +271,23 @@ def _run(
         truth, truth_parameters = src.truth, src.info.truth_parameters
     L = r.layout
     if r.ok and truth is not None and r.epoch_t.size:
-        idx = r.epoch_index - 1
-        e = ev.errors(r.frame, truth, r.epoch_t, r.nav_position[idx], r.nav_v[idx], r.nav_q[idx])
+        # the navigation-rate output starts one step after t0: a smoother's keyframe at t0
+        # (step 0) has no sample of it and is left out
+        kept = np.flatnonzero(r.epoch_index >= 1)
+        idx = r.epoch_index[kept] - 1
+        e = ev.errors(
+            r.frame, truth, r.epoch_t[kept], r.nav_position[idx], r.nav_v[idx], r.nav_q[idx]
+        )
         # bias states against the total bias the truth records at each epoch
         true = ev.true_parameters_at(L, truth_parameters, truth, e["t"])
         if true is None:
             return out
+        at = kept[e["index"]]
         err = np.concatenate(
-            [e["attitude"], e["velocity"], e["position"], true - r.epoch_params[e["index"]]],
+            [e["attitude"], e["velocity"], e["position"], true - r.epoch_params[at]],
             axis=1,
         )
-        P = r.P_post[e["index"]]
+        P = r.P_post[at]
         out.nees_t = e["t"]
         out.nees = ev.nees(err, P)
         out.nees_states = L.size
