@@ -36,6 +36,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from flexobs.models.strapdown import cross_components as _cross
+
 FloatArray = NDArray[np.float64]
 
 MAX_ANGLE: Final = 0.05
@@ -79,13 +81,6 @@ def _poly(c: FloatArray, r: int, u: float, deriv: int) -> float:
 
 ROW: Final = 1024
 """Nodes per block of :func:`increments_kernel` (its scratch, 21 rows of them, stays in cache)."""
-
-
-@numba.njit(cache=True, inline="always")
-def _cross(
-    a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
-) -> tuple[float, float, float]:
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @numba.njit(cache=True)

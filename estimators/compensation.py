@@ -43,6 +43,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Final
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -210,18 +211,24 @@ def compensate(
     -------
     Compensated
     """
-    dphi = dv * dtheta / h
-    d = dtheta - (est.gyro_bias + est.gyro_bias_gm) * h - dv @ est.gyro_g_sensitivity.T
-    d = d @ est.gyro_gain_inverse().T - dphi @ est.beta
-    u = (dv - (est.accel_bias + est.accel_bias_gm) * h) @ est.accel_gain_inverse().T
-    dpsi = np.hstack([u * u, u * u[:, list(PENDULUM)]]) / h
-    u = u - (dpsi[:, :3] * est.accel_g2_sensitivity + dpsi[:, 3:] * est.accel_cross_coupling)
+    d, u, reg, psi = _apply_estimates(
+        np.ascontiguousarray(dtheta, dtype=np.float64),
+        np.ascontiguousarray(dv, dtype=np.float64),
+        float(h),
+        samples,
+        est.gyro_bias + est.gyro_bias_gm,
+        np.ascontiguousarray(est.gyro_g_sensitivity, dtype=np.float64),
+        est.gyro_gain_inverse(),
+        np.ascontiguousarray(est.beta, dtype=np.float64),
+        est.accel_bias + est.accel_bias_gm,
+        est.accel_gain_inverse(),
+        np.asarray(est.accel_g2_sensitivity, dtype=np.float64),
+        np.asarray(est.accel_cross_coupling, dtype=np.float64),
+        np.array(PENDULUM, dtype=np.int64),
+    )
     if lever_arms is not None and np.any(lever_arms != 0.0):
         u = u - size_effect(d, h, np.asarray(lever_arms, dtype=float), previous, before)
     inc = navigation_increments(d, u, samples, previous, algorithm=algorithm)
-    m = d.shape[0] // samples
-    reg = dphi.reshape(m, samples, 3).sum(axis=1)
-    psi = dpsi.reshape(m, samples, 6).sum(axis=1)
     return Compensated(
         NavigationIncrements(inc.phi, inc.dv_b, inc.dp_b * h),
         reg,
@@ -229,6 +236,71 @@ def compensate(
         (d[-1].copy(), u[-1].copy()),
         d[-2].copy() if d.shape[0] > 1 else (None if previous is None else previous[0].copy()),
     )
+
+
+@numba.njit(cache=True)
+def _apply_estimates(
+    dtheta: FloatArray,
+    dv: FloatArray,
+    h: float,
+    samples: int,
+    gyro_bias: FloatArray,
+    G: FloatArray,
+    gyro_inverse: FloatArray,
+    B: FloatArray,
+    accel_bias: FloatArray,
+    accel_inverse: FloatArray,
+    k2: FloatArray,
+    kc: FloatArray,
+    pendulum: NDArray[np.int64],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The inverse measurement model of :func:`compensate`, sample by sample (compiled).
+
+    Returns the compensated ``d``, ``u`` (n, 3) (``u`` before the size effect) and
+    per navigation interval the sums of ``Delta Phi`` (m, 3) and ``Delta Psi``
+    (m, 6). Per sample: ``Delta Phi = Delta v_m * Delta theta_m / h``; ``d =
+    (I + S_g + M_g)^-1 (Delta theta_m - b_g h - G Delta v_m) - B^T Delta Phi``;
+    ``u = (I + S_a + M_a)^-1 (Delta v_m - b_a h)``, ``Delta Psi`` from it, then
+    ``u - K_2 Delta Psi_j - K_c Delta Psi_p``. One pass instead of a dozen
+    array calls on each run of samples.
+    """
+    n = dtheta.shape[0]
+    m = n // samples
+    d = np.empty((n, 3))
+    u = np.empty((n, 3))
+    reg = np.zeros((m, 3))
+    psi = np.zeros((m, 6))
+    x = np.empty(3)
+    y = np.empty(3)
+    phi = np.empty(3)
+    for k in range(n):
+        s = k // samples
+        for a in range(3):
+            phi[a] = dv[k, a] * dtheta[k, a] / h
+            reg[s, a] += phi[a]
+            x[a] = (
+                dtheta[k, a]
+                - gyro_bias[a] * h
+                - (dv[k, 0] * G[a, 0] + dv[k, 1] * G[a, 1] + dv[k, 2] * G[a, 2])
+            )
+            y[a] = dv[k, a] - accel_bias[a] * h
+        for a in range(3):
+            d[k, a] = (
+                x[0] * gyro_inverse[a, 0] + x[1] * gyro_inverse[a, 1] + x[2] * gyro_inverse[a, 2]
+            ) - (phi[0] * B[0, a] + phi[1] * B[1, a] + phi[2] * B[2, a])
+            u[k, a] = (
+                y[0] * accel_inverse[a, 0] + y[1] * accel_inverse[a, 1] + y[2] * accel_inverse[a, 2]
+            )
+        for a in range(3):
+            p = pendulum[a]
+            sq = u[k, a] * u[k, a] / h
+            cp = u[k, a] * u[k, p] / h
+            psi[s, a] += sq
+            psi[s, 3 + a] += cp
+            y[a] = u[k, a] - (sq * k2[a] + cp * kc[a])
+        for a in range(3):
+            u[k, a] = y[a]
+    return d, u, reg, psi
 
 
 def size_effect(
@@ -267,14 +339,46 @@ def size_effect(
     -------
     ndarray, shape (n, 3)
     """
-    w = d / h
-    w1 = w[:1] if previous is None else previous[0][None, :] / h
-    w2 = w1 if before is None else before[None, :] / h
-    x = np.vstack([w2, w1, w])
-    dw = 0.5 * (3.0 * x[2:] - 4.0 * x[1:-1] + x[:-2])
-    axes = np.arange(3)
-    # row j of the cross product is dw x r_j; accelerometer j senses its component j
-    tangential = np.cross(dw[:, None, :], lever_arms[None])[:, axes, axes]
-    wr = np.einsum("ni,ji->nj", w, lever_arms)
-    centripetal = (w * wr - np.einsum("ni,ni->n", w, w)[:, None] * np.diag(lever_arms)) * h
-    return np.asarray(tangential + centripetal, dtype=np.float64)
+    w1 = d[0] if previous is None else previous[0]
+    w2 = w1 if before is None else before
+    return _size_effect(
+        np.ascontiguousarray(d, dtype=np.float64),
+        float(h),
+        np.ascontiguousarray(lever_arms, dtype=np.float64),
+        np.asarray(w1, dtype=np.float64),
+        np.asarray(w2, dtype=np.float64),
+    )
+
+
+@numba.njit(cache=True)
+def _size_effect(
+    d: FloatArray, h: float, r: FloatArray, d1: FloatArray, d2: FloatArray
+) -> FloatArray:
+    """:func:`size_effect` sample by sample (compiled): ``d1``, ``d2`` the gyro samples
+    before ``d[0]``; the arithmetic of the array form, one sample at a time instead of
+    a dozen array calls (and a broadcast cross product) per run of samples."""
+    n = d.shape[0]
+    out = np.empty((n, 3))
+    # the rates of the two samples before the current one
+    a0, a1, a2 = d2[0] / h, d2[1] / h, d2[2] / h
+    b0, b1, b2 = d1[0] / h, d1[1] / h, d1[2] / h
+    for k in range(n):
+        w0, w1, w2 = d[k, 0] / h, d[k, 1] / h, d[k, 2] / h
+        g0 = 0.5 * (3.0 * w0 - 4.0 * b0 + a0)
+        g1 = 0.5 * (3.0 * w1 - 4.0 * b1 + a1)
+        g2 = 0.5 * (3.0 * w2 - 4.0 * b2 + a2)
+        ww = w0 * w0 + w1 * w1 + w2 * w2
+        # component j of dw x r_j, accelerometer j's axis
+        t0 = g1 * r[0, 2] - g2 * r[0, 1]
+        t1 = g2 * r[1, 0] - g0 * r[1, 2]
+        t2 = g0 * r[2, 1] - g1 * r[2, 0]
+        # e_j . (W r_j - tr(W) r_j) h
+        c0 = (w0 * (w0 * r[0, 0] + w1 * r[0, 1] + w2 * r[0, 2]) - ww * r[0, 0]) * h
+        c1 = (w1 * (w0 * r[1, 0] + w1 * r[1, 1] + w2 * r[1, 2]) - ww * r[1, 1]) * h
+        c2 = (w2 * (w0 * r[2, 0] + w1 * r[2, 1] + w2 * r[2, 2]) - ww * r[2, 2]) * h
+        out[k, 0] = t0 + c0
+        out[k, 1] = t1 + c1
+        out[k, 2] = t2 + c2
+        a0, a1, a2 = b0, b1, b2
+        b0, b1, b2 = w0, w1, w2
+    return out

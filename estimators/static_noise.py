@@ -58,6 +58,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Final
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -243,15 +244,11 @@ def static_runs(
     m = dtheta.shape[0] // n1
     if m < 3:
         return []
-    d3 = dtheta[: m * n1].reshape(m, n1, 3) / h
-    v3 = dv[: m * n1].reshape(m, n1, 3) / h
-    w, f = d3.mean(axis=1), v3.mean(axis=1)
-    # per-sample scatter about the window's mean: white noise plus vibration
-    rough = np.column_stack(
-        [
-            np.sqrt(np.mean(np.square(d3 - w[:, None, :]), axis=(1, 2))),
-            np.sqrt(np.mean(np.square(v3 - f[:, None, :]), axis=(1, 2))),
-        ]
+    w, f, rough = _window_statistics(
+        np.ascontiguousarray(dtheta[: m * n1], dtype=np.float64),
+        np.ascontiguousarray(dv[: m * n1], dtype=np.float64),
+        float(h),
+        n1,
     )
     found: list[tuple[int, int, float]] = []
     i = 0
@@ -278,6 +275,44 @@ def static_runs(
             found.append((a, b, float(np.mean(rough[a:b, 1]))))
         i = j
     return [(a * n1, b * n1, q) for a, b, q in found]
+
+
+@numba.njit(cache=True)
+def _window_statistics(
+    dtheta: FloatArray, dv: FloatArray, h: float, n1: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mean rate and specific force of each window of ``n1`` samples, shapes (m, 3), and
+    the per-sample scatter of each about its window's mean, rms over the axes, shape
+    (m, 2) (compiled).
+
+    The scatter is formed about the mean in a second pass over the window, as the
+    two-pass variance of the array form: one pass over the log instead of a dozen
+    temporaries of its size.
+    """
+    m = dtheta.shape[0] // n1
+    w = np.zeros((m, 3))
+    f = np.zeros((m, 3))
+    rough = np.empty((m, 2))
+    for i in range(m):
+        lo = i * n1
+        for k in range(lo, lo + n1):
+            for a in range(3):
+                w[i, a] += dtheta[k, a] / h
+                f[i, a] += dv[k, a] / h
+        for a in range(3):
+            w[i, a] /= n1
+            f[i, a] /= n1
+        sw = 0.0
+        sf = 0.0
+        for k in range(lo, lo + n1):
+            for a in range(3):
+                x = dtheta[k, a] / h - w[i, a]
+                y = dv[k, a] / h - f[i, a]
+                sw += x * x
+                sf += y * y
+        rough[i, 0] = np.sqrt(sw / (3 * n1))
+        rough[i, 1] = np.sqrt(sf / (3 * n1))
+    return w, f, rough
 
 
 def quietest(runs: list[tuple[int, int, float]]) -> tuple[int, int, float] | None:

@@ -34,6 +34,11 @@ SERIES_ANGLE: Final = 0.1
 """Angle in rad below which the coefficients of eqs. (7)-(9) use their series."""
 
 
+HALF_ANGLE_SERIES: Final = (0.5, -1 / 48, 1 / 3840, -1 / 645120, 1 / 185794560)
+"""Coefficients of ``phi^0, phi^2, ...`` in the series of ``sin(phi / 2) / phi``, the vector
+part of :func:`rotvec_to_quat`."""
+
+
 def _angle(phi: FloatArray) -> FloatArray:
     return np.sqrt(dot(phi, phi))
 
@@ -201,7 +206,7 @@ def rotvec_to_quat(phi: ArrayLike) -> FloatArray:
     half = _coefficient(
         angle,
         lambda x: np.sin(0.5 * x) / x,
-        (0.5, -1 / 48, 1 / 3840, -1 / 645120, 1 / 185794560),
+        HALF_ANGLE_SERIES,
     )
     out = np.empty((*phi.shape[:-1], 4))
     out[..., :3] = half[..., None] * phi

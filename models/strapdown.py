@@ -64,8 +64,10 @@ previous one) and the position advanced with the mean velocity.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import numba
 import numpy as np
@@ -74,6 +76,8 @@ from numpy.typing import ArrayLike, NDArray
 from flexobs.models.attitude import get_algorithm
 from flexobs.models.earth import EarthModel
 from flexobs.models.rotations import (
+    HALF_ANGLE_SERIES,
+    SERIES_ANGLE,
     cross,
     quat_multiply,
     quat_to_dcm,
@@ -95,11 +99,19 @@ class NavigationIncrements(NamedTuple):
     """Integral over the interval of the running ``dv_b``, m (trapezoid per sample)."""
 
 
-def _sample(blocks: FloatArray, i: int, before: FloatArray) -> FloatArray:
-    """Sample ``i`` of every sub-interval, shape (k, 3); ``i = -1`` is the one before it."""
-    if i >= 0:
-        return blocks[:, i]
-    return np.concatenate([before[None], blocks[:-1, -1]])
+_HALF_ANGLE_SERIES: Final = np.array(HALF_ANGLE_SERIES)
+
+
+@functools.cache
+def _terms(algorithm: str) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
+    """An algorithm's terms as the compiled loop takes them: ``i``, ``j`` and ``1 / k_ij``."""
+    terms = get_algorithm(algorithm).terms
+    return (
+        np.array([i for i, _, _ in terms], dtype=np.int64),
+        np.array([j for _, j, _ in terms], dtype=np.int64),
+        # dividing by 1/k (exactly 12 for 1/12) rounds the default as x / 12 always has
+        np.array([1.0 / k for _, _, k in terms], dtype=np.float64),
+    )
 
 
 def _rotated(theta: FloatArray, v: FloatArray) -> FloatArray:
@@ -173,24 +185,18 @@ def navigation_increments(
     prev_u = np.zeros(3) if previous is None else np.asarray(previous[1], dtype=float)
     d_blk = d.reshape(-1, per_sub, 3)
     u_blk = u.reshape(-1, per_sub, 3)
-    d_sum = d_blk.sum(axis=1)
-    u_sum = u_blk.sum(axis=1)
-    phi_s = d_sum
-    if per_sub == 1:
-        # the default's own form, kept bit for bit (see the module docstring)
-        u_s = u_sum + 0.5 * cross(d_sum, u_sum)
-    else:
-        u_s = _rotated(d_sum, u_sum)
-    for i, j, k in alg.terms:
-        d_i, u_i = _sample(d_blk, i, prev_d), _sample(u_blk, i, prev_u)
-        d_j, u_j = d_blk[:, j], u_blk[:, j]
-        # dividing by 1/k (exactly 12 for 1/12) rounds the default as x / 12 always has
-        scale = 1.0 / k
-        phi_s = phi_s + cross(d_i, d_j) / scale
-        u_s = u_s + (cross(d_i, u_j) + cross(u_i, d_j)) / scale
+    q_s, u_s = _subintervals(
+        np.ascontiguousarray(d_blk),
+        np.ascontiguousarray(u_blk),
+        prev_d,
+        prev_u,
+        *_terms(alg.name),
+        SERIES_ANGLE,
+        _HALF_ANGLE_SERIES,
+    )
     m = d.shape[0] // samples
     subs = samples // per_sub
-    q_s = rotvec_to_quat(phi_s).reshape(m, subs, 4)
+    q_s = q_s.reshape(m, subs, 4)
     u_s = u_s.reshape(m, subs, 3)
     inner: FloatArray | None = None
     if per_sub > 1:
@@ -205,6 +211,92 @@ def navigation_increments(
         has_inner,
     )
     return NavigationIncrements(quat_to_rotvec(q), dv_b, dp_b)
+
+
+@numba.njit(cache=True, inline="always")
+def cross_components(
+    a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
+) -> tuple[float, float, float]:
+    """``a x b`` of two vectors given by their components (compiled, for other kernels),
+    in the order of :func:`~flexobs.models.rotations.cross`."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@numba.njit(cache=True)
+def _subintervals(
+    d_blk: FloatArray,
+    u_blk: FloatArray,
+    prev_d: FloatArray,
+    prev_u: FloatArray,
+    term_i: NDArray[np.int64],
+    term_j: NDArray[np.int64],
+    term_scale: FloatArray,
+    series_angle: float,
+    series: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Each sub-interval's quaternion ``exp(phi_s)`` and sculled ``u_s`` (compiled).
+
+    ``d_blk``, ``u_blk`` (k, N, 3): the samples of each sub-interval; term ``t``
+    pairs samples ``term_i[t]`` (-1: the last of the sub-interval before, ``prev``
+    for the first) and ``term_j[t]``, divided by ``term_scale[t] = 1 / k_ij``. The
+    operations and their order are those of the array form (the sums over the
+    sub-interval, :func:`_rotated` or its first-order part for ``N = 1``, the
+    terms, then :func:`~flexobs.models.rotations.rotvec_to_quat` with its
+    ``series`` below ``series_angle``), one sub-interval at a time.
+    """
+    k_n, per_sub = d_blk.shape[0], d_blk.shape[1]
+    q_out = np.empty((k_n, 4))
+    u_out = np.empty((k_n, 3))
+    d_i = np.empty(3)
+    u_i = np.empty(3)
+    for k in range(k_n):
+        t0 = t1 = t2 = 0.0
+        v0 = v1 = v2 = 0.0
+        for l in range(per_sub):
+            t0 += d_blk[k, l, 0]
+            t1 += d_blk[k, l, 1]
+            t2 += d_blk[k, l, 2]
+            v0 += u_blk[k, l, 0]
+            v1 += u_blk[k, l, 1]
+            v2 += u_blk[k, l, 2]
+        c0, c1, c2 = cross_components(t0, t1, t2, v0, v1, v2)
+        if per_sub == 1:
+            s0, s1, s2 = v0 + 0.5 * c0, v1 + 0.5 * c1, v2 + 0.5 * c2
+        else:
+            e0, e1, e2 = cross_components(t0, t1, t2, c0, c1, c2)
+            s0 = v0 + 0.5 * c0 + e0 / 6.0
+            s1 = v1 + 0.5 * c1 + e1 / 6.0
+            s2 = v2 + 0.5 * c2 + e2 / 6.0
+        p0, p1, p2 = t0, t1, t2
+        for t in range(term_i.shape[0]):
+            i, j, scale = term_i[t], term_j[t], term_scale[t]
+            for a in range(3):
+                if i >= 0:
+                    d_i[a], u_i[a] = d_blk[k, i, a], u_blk[k, i, a]
+                elif k > 0:
+                    d_i[a], u_i[a] = d_blk[k - 1, per_sub - 1, a], u_blk[k - 1, per_sub - 1, a]
+                else:
+                    d_i[a], u_i[a] = prev_d[a], prev_u[a]
+            dj0, dj1, dj2 = d_blk[k, j, 0], d_blk[k, j, 1], d_blk[k, j, 2]
+            uj0, uj1, uj2 = u_blk[k, j, 0], u_blk[k, j, 1], u_blk[k, j, 2]
+            x0, x1, x2 = cross_components(d_i[0], d_i[1], d_i[2], dj0, dj1, dj2)
+            p0, p1, p2 = p0 + x0 / scale, p1 + x1 / scale, p2 + x2 / scale
+            x0, x1, x2 = cross_components(d_i[0], d_i[1], d_i[2], uj0, uj1, uj2)
+            y0, y1, y2 = cross_components(u_i[0], u_i[1], u_i[2], dj0, dj1, dj2)
+            s0, s1, s2 = s0 + (x0 + y0) / scale, s1 + (x1 + y1) / scale, s2 + (x2 + y2) / scale
+        # rotvec_to_quat: sin(|phi| / 2) / |phi| by its series below series_angle
+        angle = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+        if angle < series_angle:
+            a2 = angle * angle
+            half = series[-1]
+            for c in range(series.shape[0] - 2, -1, -1):
+                half = half * a2 + series[c]
+        else:
+            half = math.sin(0.5 * angle) / angle
+        q_out[k, 0], q_out[k, 1], q_out[k, 2] = half * p0, half * p1, half * p2
+        q_out[k, 3] = math.cos(0.5 * angle)
+        u_out[k, 0], u_out[k, 1], u_out[k, 2] = s0, s1, s2
+    return q_out, u_out
 
 
 @numba.njit(cache=True, inline="always")

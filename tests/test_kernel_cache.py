@@ -11,14 +11,14 @@ from pathlib import Path
 from numba.core.registry import CPUDispatcher
 
 from flexobs.datasets import _kernels
-from flexobs.estimators import _kernel
+from flexobs.estimators import _kernel, compensation, static_noise
 from flexobs.models import strapdown
 
 
 def test_every_compiled_kernel_is_cached_on_disk() -> None:
     kernels = [
         (module.__name__, name)
-        for module in (_kernels, _kernel, strapdown)
+        for module in (_kernels, _kernel, compensation, static_noise, strapdown)
         for name, obj in vars(module).items()
         if isinstance(obj, CPUDispatcher)
     ]
