@@ -63,6 +63,7 @@ _BETA_ROWS, _BETA_COLS = (
 
 
 _OFF_ROWS, _OFF_COLS = (np.array(x) for x in zip(*OFF_DIAGONAL, strict=True))
+_DIAGONAL = (np.arange(3), np.arange(3))
 _MATRIX_BLOCKS = ("gyro_misalignment", "accel_misalignment")
 PENDULUM: Final = (2, 0, 1)
 """Pendulum axis of the x, y, z accelerometer: z, x, y (the truth model's convention)."""
@@ -153,7 +154,8 @@ class SensorEstimates:
 
 
 def _inverse_gain(scale_factor: FloatArray, misalignment: FloatArray) -> FloatArray:
-    gain = np.eye(3) + np.diag(scale_factor) + misalignment
+    gain = np.array(misalignment, dtype=np.float64)
+    gain[_DIAGONAL] += 1.0 + scale_factor
     return np.asarray(np.linalg.inv(gain), dtype=np.float64)
 
 

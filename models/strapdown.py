@@ -81,7 +81,6 @@ from flexobs.models.rotations import (
     cross,
     quat_multiply,
     quat_to_dcm,
-    quat_to_rotvec,
     rotvec_to_quat,
 )
 
@@ -210,7 +209,7 @@ def navigation_increments(
         float(per_sub),
         has_inner,
     )
-    return NavigationIncrements(quat_to_rotvec(q), dv_b, dp_b)
+    return NavigationIncrements(_rotvecs(q), dv_b, dp_b)
 
 
 @numba.njit(cache=True, inline="always")
@@ -297,6 +296,26 @@ def _subintervals(
         q_out[k, 3] = math.cos(0.5 * angle)
         u_out[k, 0], u_out[k, 1], u_out[k, 2] = s0, s1, s2
     return q_out, u_out
+
+
+@numba.njit(cache=True)
+def _rotvecs(q: FloatArray) -> FloatArray:
+    """:func:`~flexobs.models.rotations.quat_to_rotvec` of each row of ``q`` (m, 4), its
+    operations one quaternion at a time (compiled)."""
+    m = q.shape[0]
+    out = np.empty((m, 3))
+    for k in range(m):
+        sign = -1.0 if q[k, 3] < 0.0 else 1.0
+        v0, v1, v2, w = q[k, 0] * sign, q[k, 1] * sign, q[k, 2] * sign, q[k, 3] * sign
+        s = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        # 2 atan2(s, w) / s, with its series in s/w where s is tiny
+        if s < 1e-6 * max(w, 1e-300):
+            ratio2 = (s / w) ** 2
+            factor = 2.0 / w * (1.0 - ratio2 / 3.0)
+        else:
+            factor = 2.0 * math.atan2(s, w) / s
+        out[k, 0], out[k, 1], out[k, 2] = factor * v0, factor * v1, factor * v2
+    return out
 
 
 @numba.njit(cache=True, inline="always")
