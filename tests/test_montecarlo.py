@@ -162,6 +162,12 @@ set = { "smoother.mode" = "batch", "filter.states" = ["beta"] }
         for c in ("xy", "xz", "yx", "yz", "zx", "zy"):
             sigma = min(a[f"beta_{c}_sigma"], b[f"beta_{c}_sigma"])
             assert abs(a[f"beta_{c}"] - b[f"beta_{c}"]) <= 0.2 * sigma
+    # the NEES of the same times: the smoother's keyframes are the filter's epochs and one
+    # at the start, which has no navigation-rate sample (the output starts a step later)
+    for f in sorted((out / "runs").glob("*.json")):
+        rows_of = json.loads(f.read_text())["record"]["rows"]
+        series = {k: v["series"] for k, v in rows_of.items()}
+        assert series["smoother"]["nees_t"] == series["eskf-rts"]["nees_t"]
 
 
 @pytest.mark.slow
