@@ -145,18 +145,23 @@ def test_noise_free_recursion_agrees_with_the_filter_covariance() -> None:
     assert np.max(np.abs(got - want)) < 0.05, (got, want)
 
 
+def _outage_profile(psd: tuple[list[float], list[float]]) -> sc.Scenario:
+    """Cruise, a half orbit and cruise under random vibration, GNSS out over 150-230 s."""
+    segs = [de._seg("cruise", 120.0), de._seg("turn", 60.0, heading_change_deg=180.0)]
+    segs += [de._seg("cruise", 60.0)]
+    scn = de._scenario("outage", segs, random=[de._random(["cruise", "turn"], psd)])
+    assert scn.gnss is not None
+    return scn.model_copy(
+        update={"gnss": scn.gnss.model_copy(update={"outages_s": [[150.0, 230.0]]})}
+    )
+
+
 def test_outage_drift_is_the_attitude_change_of_the_kept_recursion() -> None:
     # The covariance of the mean attitude-error rate over an outage, accumulated inside
     # the recursion, against the same from the kept per-epoch matrices: the covariance at
     # the outage's start by re-running P+ = (I + P- Y)^-1 P-, then x_end = M x_start + w
     # with M the product of the transitions and cov(w) their propagated noise.
-    segs = [de._seg("cruise", 120.0), de._seg("turn", 60.0, heading_change_deg=180.0)]
-    segs += [de._seg("cruise", 60.0)]
-    scn = de._scenario("outage", segs, random=[de._random(["cruise", "turn"], de.CRUISE_PSD)])
-    assert scn.gnss is not None
-    scn = scn.model_copy(
-        update={"gnss": scn.gnss.model_copy(update={"outages_s": [[150.0, 230.0]]})}
-    )
+    scn = _outage_profile(de.CRUISE_PSD)
     ps = de.analyse_profile(scn, keep_matrices=True)
     ((a, b, S),) = ps.outage_drift
     assert (a, b) == (150.0, 230.0)
@@ -179,6 +184,35 @@ def test_outage_drift_is_the_attitude_change_of_the_kept_recursion() -> None:
     np.testing.assert_allclose(S, want, rtol=1e-9)
 
 
+def test_outage_beta_drift_is_the_mean_error_of_the_kept_recursion() -> None:
+    # The mean attitude-error rate over an outage per unit beta error, against the same
+    # from the kept matrices with the update in gain form, m+ = m- - K H m- with
+    # K H = P+ Y, rather than the recursion's (I + P- Y)^-1 m-; with beta known (the
+    # oracle's recursion) its beta columns are what flexure alone does on the leg.
+    scn = _outage_profile(de.CLIMB_PSD)
+    for config in (None, de.oracle_config()):
+        ps = de.analyse_profile(scn, config=config, keep_matrices=True)
+        (J,) = ps.outage_beta_drift
+        assert ps.Phi is not None and ps.Q is not None and ps.information is not None
+        n = ps.layout.size
+        P, G = ps.P0.copy(), np.eye(n)[:, ps.beta]
+        start = int(np.searchsorted(ps.t, 150.0, side="right"))
+        stop = int(np.searchsorted(ps.t, 230.0, side="right"))
+        for k in range(start):
+            P = ps.Phi[k] @ P @ ps.Phi[k].T + ps.Q[k]
+            G = ps.Phi[k] @ G
+            P = np.linalg.solve(np.eye(n) + P @ ps.information[k], P)
+            G = G - P @ ps.information[k] @ G
+            P = 0.5 * (P + P.T)
+        M = np.eye(n)
+        for k in range(start, stop):
+            M = ps.Phi[k] @ M
+        att = ps.layout.slice("attitude")
+        want = (M[att] - np.eye(n)[att]) @ G / (ps.t[stop - 1] - ps.t[start - 1])
+        np.testing.assert_allclose(J, want, rtol=1e-7, atol=1e-9 * np.abs(want).max())
+    assert np.abs(J).max() > 0.0
+
+
 LEG_SEED = 3
 
 
@@ -193,7 +227,10 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     ratio of one seed's two norms ranges from below 1 to 1.4 (seeds 3 to 7: 1.43, 1.31,
     1.14, 0.94, 1.29). The expectation comes from the filters' own covariance recursions
     (``design.drift_spread``, no noise realisation): ``sqrt(tr S_flexure / tr S_oracle)``,
-    1.08 on this flight. Seed 3 then checks that recursion's prediction against a
+    1.08 on this flight. The same recursions carry the mean error that beta leaves
+    (``design.predicted_leg_drift``): with beta drawn from the prior the flexure filter's
+    RMS drift is 1.08 of the oracle's and 0.115 of the uncorrected run's, both goals;
+    with the scenario's beta 1.08 and 0.45. Seed 3 then checks that recursion's prediction against a
     realisation: each filter's leg drift ``d`` has ``d^T S^-1 d`` below the 99.9% point
     of ``chi2(3)`` (16.3). The flexure the filter leaves on the leg, ``J (beta_true -
     beta_hat)``, is at most 0.3 of the flexure drift with no correction, ``J beta_true``,
@@ -209,6 +246,14 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     spread = de.drift_spread(scn)
     ((a, b, S_flex),), ((_, _, S_oracle),) = spread["flexure"], spread["oracle"]
     assert math.sqrt(np.trace(S_flex) / np.trace(S_oracle)) <= 1.2
+    # both goals on the whole drift by prediction, beta drawn from the prior (what
+    # `flexobs drift --seeds` draws); with the scenario's own beta the first one (the
+    # second does not hold there: its uncorrected drift is 2.4 times the oracle's)
+    (leg,) = de.predicted_leg_drift(scn)
+    assert (leg.start, leg.end) == (a, b)
+    assert leg.flexure_prior <= 1.2 * leg.oracle, leg
+    assert leg.flexure_prior <= 0.3 * leg.uncorrected_prior, leg
+    assert leg.to_oracle <= 1.2, leg
     data = flexobs.simulate(name, seed=LEG_SEED, path=tmp_path / "data.h5")
     study = dr.analyse_drift(data, load_config(None), runs=("flexure", "oracle"))
     (w,) = study.windows

@@ -105,6 +105,14 @@ class ProfileSystem:
         the first epoch that starts inside it, the covariance ``S`` of the filter's mean
         attitude-error rate over it (north, east, down, (rad/s)^2), what its own model
         says the free-inertial drift spreads by over realisations (:func:`drift_spread`).
+    outage_beta_drift : list of ndarray (3, 6)
+        Per entry of ``outage_drift``, the filter's mean attitude-error rate over the
+        outage per unit error of beta at the start (north, east, down, rad/s per
+        rad/(m/s^2)): the mean error ``m`` of a filter whose data carry a beta that it
+        does not expect, propagated as ``m <- Phi m`` and ``m <- (I + P Y)^-1 m`` at an
+        update (its gain's ``I - K H``), from ``m = e_beta``. With beta known (the
+        oracle's recursion) it is the uncorrected filter's drift regressor: ``J beta_true``
+        is its mean drift on data that are not compensated.
     """
 
     t: FloatArray
@@ -118,6 +126,7 @@ class ProfileSystem:
     Q: FloatArray | None = None
     information: FloatArray | None = None
     outage_drift: list[tuple[float, float, FloatArray]] = field(default_factory=list)
+    outage_beta_drift: list[FloatArray] = field(default_factory=list)
 
     @property
     def beta(self) -> list[int]:
@@ -301,6 +310,9 @@ def analyse_profile(
     nav = np.zeros(NAV_SIZE)
     att = np.arange(n)[L.slice("attitude")]
     drift: list[tuple[float, float, FloatArray]] = []
+    beta_drift: list[FloatArray] = []
+    G = eye[:, beta].copy()  # mean error per unit beta error at the start, (n, 6)
+    G_start = G
     leg: tuple[float, float, float, FloatArray, FloatArray, FloatArray] | None = None
     for k in range(K):
         j = node[k]
@@ -312,6 +324,7 @@ def analyse_profile(
             for a, b in outages:
                 if a <= t0 < b:
                     leg = (float(a), float(b), t0, eye.copy(), np.zeros((n, n)), P.copy())
+                    G_start = G.copy()
                     break
         nav[NAV.position] = pos[j]
         nav[NAV.velocity] = vel[j]
@@ -338,6 +351,7 @@ def analyse_profile(
             decay=decay,
         )
         P = st.Phi @ P @ st.Phi.T + st.Q
+        G = st.Phi @ G
         Y = np.zeros((n, n))
         e = node[k + 1]
         te = t_grid[e]
@@ -349,6 +363,7 @@ def analyse_profile(
                 D = M[att] - eye[att]
                 S = (D @ Ps @ D.T + Pn[np.ix_(att, att)]) / (te - ts) ** 2
                 drift.append((a, b, 0.5 * (S + S.T)))
+                beta_drift.append(D @ G_start / (te - ts))
                 leg = None
         if gnss is not None and (k + 1) % gnss_every == 0 and not _outage(te, outages):
             a_n = (vel[e] - vel[e - 2]) / T
@@ -360,6 +375,7 @@ def analyse_profile(
             if gnss.velocity:
                 mv = meas.gnss_velocity(L, point, te, vel[e], sv, arm)
                 Y += mv.H.T @ (mv.H / sv[:, None] ** 2)
+            G = np.asarray(np.linalg.solve(eye + P @ Y, G), dtype=np.float64)
             P = np.asarray(np.linalg.solve(eye + P @ Y, P), dtype=np.float64)
         P = 0.5 * (P + P.T)
         P_beta[k] = P[np.ix_(beta, beta)]
@@ -378,6 +394,7 @@ def analyse_profile(
         Q=None if keep is None else keep[1],
         information=None if keep is None else keep[2],
         outage_drift=drift,
+        outage_beta_drift=beta_drift,
     )
 
 
@@ -412,6 +429,82 @@ def drift_spread(
     out = {}
     for name, cfg in (("flexure", config), ("oracle", oracle_config(config))):
         out[name] = analyse_profile(scn, config=cfg, step_hz=step_hz).outage_drift
+    return out
+
+
+@dataclass(frozen=True)
+class LegDrift:
+    """The predicted RMS drift over seeds of the three filters on one GNSS outage.
+
+    Each is ``sqrt(E |d|^2)`` of the mean attitude-error rate over the outage (norm of
+    north, east, down, rad/s) over noise realisations, the data set's beta fixed at the
+    scenario's true one: ``flexure`` ``tr S_f - tr J_f P_b J_f^T + |J_f beta_true|^2``
+    (its spread without the part that the beta prior adds, plus the mean that the true
+    beta leaves), ``oracle`` ``tr S_o``, ``uncorrected`` (the oracle's filter on data not
+    compensated) ``tr S_o + |J_o beta_true|^2``; ``*_prior`` the same with beta drawn
+    from the flexure filter's prior ``P_b`` (``tr S_f``, ``tr S_o + tr J_o P_b J_o^T``).
+    ``flexure_part`` is ``|J_o beta_true|``, the flexure drift with no correction.
+    """
+
+    start: float
+    end: float
+    flexure: float
+    oracle: float
+    uncorrected: float
+    flexure_prior: float
+    uncorrected_prior: float
+    flexure_part: float
+
+    @property
+    def to_oracle(self) -> float:
+        return self.flexure / self.oracle
+
+    @property
+    def to_uncorrected(self) -> float:
+        return self.flexure / self.uncorrected
+
+
+def true_beta_of(scn: sc.Scenario) -> FloatArray:
+    """The scenario's true flexure coefficients, (6,), rad/(m/s^2), in BETA_NAMES order."""
+    fl = scn.imu.flexure_arcsec_per_g
+    return np.array([float(fl[name]) for name in BETA_NAMES]) * units.ARCSEC_PER_G
+
+
+def predicted_leg_drift(
+    scn: sc.Scenario, config: EskfConfig | None = None, *, step_hz: float = 10.0
+) -> list[LegDrift]:
+    """The predicted RMS drift of the flexure filter, the oracle and the uncorrected run.
+
+    From the two covariance recursions of :func:`drift_spread` and their mean-error
+    propagation (:attr:`ProfileSystem.outage_beta_drift`), per GNSS outage
+    (:class:`LegDrift` says what each number is).
+    """
+    flex = analyse_profile(scn, config=config, step_hz=step_hz)
+    orac = analyse_profile(scn, config=oracle_config(config), step_hz=step_hz)
+    b = true_beta_of(scn)
+    Pb = flex.P0[np.ix_(flex.beta, flex.beta)]
+    out = []
+    for (a, e, S_f), J_f, (_, _, S_o), J_o in zip(
+        flex.outage_drift,
+        flex.outage_beta_drift,
+        orac.outage_drift,
+        orac.outage_beta_drift,
+        strict=True,
+    ):
+        noise_f = float(np.trace(S_f) - np.trace(J_f @ Pb @ J_f.T))
+        mean_f, mean_o = J_f @ b, J_o @ b
+        out.append(
+            LegDrift(
+                start=a,
+                end=e,
+                flexure=math.sqrt(noise_f + float(mean_f @ mean_f)),
+                oracle=math.sqrt(float(np.trace(S_o))),
+                uncorrected=math.sqrt(float(np.trace(S_o) + mean_o @ mean_o)),
+                flexure_prior=math.sqrt(float(np.trace(S_f))),
+                uncorrected_prior=math.sqrt(float(np.trace(S_o) + np.trace(J_o @ Pb @ J_o.T))),
+                flexure_part=float(np.linalg.norm(mean_o)),
+            )
+        )
     return out
 
 
