@@ -230,11 +230,11 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     1.08 on this flight. The same recursions carry the mean error that beta leaves
     (``design.predicted_leg_drift``): with beta drawn from the prior the flexure filter's
     RMS drift is 1.08 of the oracle's and 0.115 of the uncorrected run's, both goals;
-    with the scenario's beta 1.08 and 0.45. Seed 3 then checks that recursion's prediction against a
-    realisation: each filter's leg drift ``d`` has ``d^T S^-1 d`` below the 99.9% point
-    of ``chi2(3)`` (16.3). The flexure the filter leaves on the leg, ``J (beta_true -
-    beta_hat)``, is at most 0.3 of the flexure drift with no correction, ``J beta_true``,
-    both as its own predicted sigma and on the seed.
+    with the scenario's beta 1.08 and 0.45. Seed 3 then checks that recursion's
+    prediction against a realisation: each filter's leg drift ``d`` has ``d^T S^-1 d``
+    below the 99.9% point of ``chi2(3)`` (16.3). The flexure the filter leaves on the
+    leg, ``J (beta_true - beta_hat)``, is at most 0.3 of the flexure drift with no
+    correction, ``J beta_true``, both as its own predicted sigma and on the seed.
     """
     from scipy.stats import chi2
 
@@ -243,14 +243,12 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
 
     name = "flight-calibration-side-mount"
     scn, _ = sc.load(name)
-    spread = de.drift_spread(scn)
-    ((a, b, S_flex),), ((_, _, S_oracle),) = spread["flexure"], spread["oracle"]
-    assert math.sqrt(np.trace(S_flex) / np.trace(S_oracle)) <= 1.2
     # both goals on the whole drift by prediction, beta drawn from the prior (what
-    # `flexobs drift --seeds` draws); with the scenario's own beta the first one (the
-    # second does not hold there: its uncorrected drift is 2.4 times the oracle's)
+    # `flexobs drift --seeds` draws; the first is sqrt(tr S_flexure / tr S_oracle)); with
+    # the scenario's own beta the first one (the second does not hold there: its
+    # uncorrected drift is 2.4 times the oracle's)
     (leg,) = de.predicted_leg_drift(scn)
-    assert (leg.start, leg.end) == (a, b)
+    a, b, S_flex, S_oracle = leg.start, leg.end, leg.S_flexure, leg.S_oracle
     assert leg.flexure_prior <= 1.2 * leg.oracle, leg
     assert leg.flexure_prior <= 0.3 * leg.uncorrected_prior, leg
     assert leg.to_oracle <= 1.2, leg

@@ -443,7 +443,8 @@ class LegDrift:
     beta leaves), ``oracle`` ``tr S_o``, ``uncorrected`` (the oracle's filter on data not
     compensated) ``tr S_o + |J_o beta_true|^2``; ``*_prior`` the same with beta drawn
     from the flexure filter's prior ``P_b`` (``tr S_f``, ``tr S_o + tr J_o P_b J_o^T``).
-    ``flexure_part`` is ``|J_o beta_true|``, the flexure drift with no correction.
+    ``flexure_part`` is ``|J_o beta_true|``, the flexure drift with no correction;
+    ``S_flexure`` and ``S_oracle`` are the two filters' ``S`` (:func:`drift_spread`).
     """
 
     start: float
@@ -454,6 +455,8 @@ class LegDrift:
     flexure_prior: float
     uncorrected_prior: float
     flexure_part: float
+    S_flexure: FloatArray
+    S_oracle: FloatArray
 
     @property
     def to_oracle(self) -> float:
@@ -503,6 +506,8 @@ def predicted_leg_drift(
                 flexure_prior=math.sqrt(float(np.trace(S_f))),
                 uncorrected_prior=math.sqrt(float(np.trace(S_o) + np.trace(J_o @ Pb @ J_o.T))),
                 flexure_part=float(np.linalg.norm(mean_o)),
+                S_flexure=S_f,
+                S_oracle=S_o,
             )
         )
     return out
