@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 from benchmarks.common import Figure, package_tree, run_python
+from flexobs.estimators.state import OPTIONAL
 
 _DATA = r"""
 import sys
@@ -53,14 +54,10 @@ print(json.dumps({"filter": filtered, "total": total, "peak_mib": peak, "status"
 """
 
 
-PREVIOUS_DEFAULT = (
-    "gyro_bias_gm",
-    "accel_bias_gm",
-    "beta",
-    "gyro_scale_factor",
-    "gyro_misalignment",
-    "accel_scale_factor",
-    "accel_misalignment",
+PREVIOUS_DEFAULT = tuple(
+    b
+    for b in OPTIONAL
+    if b not in ("accel_g2_sensitivity", "accel_cross_coupling", "gyro_g_sensitivity")
 )
 """The grade's default before the accelerometers' rectification blocks (45 states)."""
 
