@@ -27,6 +27,7 @@ def run() -> list[Figure]:
     minutes = sum(float(s.t[-1]) for s in sweep.systems) / 60.0
     profile = next(p for p in sweep.profiles if p.axis == "switching" and p.value == 2.0)
     one = median_seconds(lambda: de.analyse_profile(profile.scenario), repeats=3)
+    states = de.analyse_profile(profile.scenario).layout.size
     with tempfile.TemporaryDirectory(dir=Path(__file__).parent) as tmp:
         scn_path = Path(tmp) / "profile.toml"
         scn_path.write_text(de.scenario_toml(profile.scenario), encoding="utf-8")
@@ -43,7 +44,7 @@ def run() -> list[Figure]:
             note=f"{count} profiles, {minutes:.0f} min of flight in all; target minutes",
         ),
         Figure(
-            f"  one profile ({length:.0f} min, 45 states)",
+            f"  one profile ({length:.0f} min, {states} states)",
             one,
             "s",
             "simulate + filter",

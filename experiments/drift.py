@@ -758,7 +758,7 @@ def drift_montecarlo(
             f"the filters of a drift campaign are the flexure filter and some of "
             f"{', '.join(n for n in RUNS if n != 'flexure')}, not {', '.join(filters)}"
         )
-    _, text = sc.load(scenario)
+    scn, text = sc.load(scenario)
     config = load_config(None, dict(overrides or {}))
     sigma = config.noise.beta_arcsec_per_g
     windows = None if outages is None else tuple((float(a), float(b)) for a, b in outages)
@@ -785,13 +785,90 @@ def drift_montecarlo(
         for k in range(runs)
     ]
     done = execute(tasks, drift_run, store, Cluster(workers=workers), progress=progress)
+    predicted = predicted_drift(scn, config) if outages is None and duration is None else {}
     return DriftCampaign(
-        Path(folder), done.records, residual_consistency(done.records), scenario, seed, chosen
+        Path(folder),
+        done.records,
+        residual_consistency(done.records, predicted=predicted),
+        scenario,
+        seed,
+        chosen,
     )
 
 
+def predicted_drift(
+    scn: sc.Scenario, config: EskfConfig
+) -> dict[tuple[float, float], dict[str, FloatArray]]:
+    """Each filter's drift covariance over units and noise, per GNSS outage of a scenario.
+
+    From the noise-free covariance recursion of the flight
+    (:func:`flexobs.experiments.studies.design.predicted_leg_drift`, ``docs/drift.md``,
+    "The predicted drift of a flight"), beta drawn from the filter's prior as a campaign
+    draws it: ``{(start, end): {"plain": S_u, "flexure": S_f, "oracle": S_o}}``,
+    north, east, down, (rad/s)^2. Empty for a scenario the recursion does not model
+    (swept sines) or without GNSS outages.
+    """
+    from flexobs.experiments.studies import design as de
+
+    try:
+        legs = de.predicted_leg_drift(scn, config)
+    except ValueError:  # a vibration the recursion does not model
+        return {}
+    return {
+        (leg.start, leg.end): {
+            "plain": leg.S_uncorrected,
+            "flexure": leg.S_flexure,
+            "oracle": leg.S_oracle,
+        }
+        for leg in legs
+    }
+
+
+def _mahalanobis(x: FloatArray, P: FloatArray) -> tuple[float, int]:
+    """``x^T P^+ x`` on the range of ``P`` and that range's dimension."""
+    w_, V = np.linalg.eigh(P)
+    keep = w_ > 1e-9 * max(float(w_[-1]), 1e-300)
+    y = V[:, keep].T @ x
+    return float(np.sum(y**2 / w_[keep])), int(np.count_nonzero(keep))
+
+
+RATIOS: Final = (("flexure", "oracle"), ("flexure", "plain"))
+"""The drift ratios a campaign reports: what correcting costs against a perfect
+calibration, and what it leaves of no correction."""
+
+
+def rms_ratio(
+    num: FloatArray, den: FloatArray, level: float = CONSISTENCY_LEVEL
+) -> tuple[float, float | None, float | None]:
+    r"""The ratio of two filters' RMS drift over paired runs, with its two-sided interval.
+
+    ``R = sqrt(mean |num_k|^2 / mean |den_k|^2)`` over the runs ``k`` (rows, each the
+    drift vector of one run). The interval is the delta method's on ``log R``: with
+    ``a_k = |num_k|^2 / mean a`` and ``b_k = |den_k|^2 / mean b``, ``var(log R) =
+    (var a + var b - 2 cov(a, b)) / (4 N)``, which keeps the pairing (both filters see
+    the same noise and the same beta in a run), and Student's ``t`` with ``N - 1``
+    degrees of freedom. For normal drifts the 99% interval holds the true ratio in about
+    98% of campaigns of 5 to 50 runs (``tests/test_drift.py``): the squared norms are
+    skewed, so it is a little short. ``None`` for fewer than two runs.
+    """
+    from scipy.stats import t as student
+
+    a = np.sum(np.square(num), axis=1)
+    b = np.sum(np.square(den), axis=1)
+    A, B = float(np.mean(a)), float(np.mean(b))
+    r = math.sqrt(A / B)
+    if a.size < 2:
+        return r, None, None
+    C = np.cov(np.vstack([a / A, b / B]))
+    se = math.sqrt(max(float(C[0, 0] + C[1, 1] - 2.0 * C[0, 1]), 0.0) / (4.0 * a.size))
+    z = float(student.ppf(0.5 + 0.5 * level, a.size - 1))
+    return r, r * math.exp(-z * se), r * math.exp(z * se)
+
+
 def residual_consistency(
-    records: Mapping[str, Mapping[str, Any]], level: float = CONSISTENCY_LEVEL
+    records: Mapping[str, Mapping[str, Any]],
+    level: float = CONSISTENCY_LEVEL,
+    predicted: Mapping[tuple[float, float], Mapping[str, FloatArray]] | None = None,
 ) -> list[dict[str, Any]]:
     """Observed spread of the residual flexure drift against the predicted, per window.
 
@@ -810,7 +887,15 @@ def residual_consistency(
         ``observed_sigma`` / ``predicted_sigma`` (3,) in deg/hr (RMS over the runs),
         ``rms_drift`` (by filter, (3,)): the RMS over the runs of each filter's measured
         drift rate per axis, and ``rms_uncorrected`` (3,): that of ``J beta_true``,
-        deg/hr.
+        deg/hr. ``ratios``: for each pair of :data:`RATIOS` run (``"flexure/oracle"``,
+        ``"flexure/plain"``), the ratio of their RMS drift (norm of north, east, down)
+        over the runs, ``observed`` with its ``interval`` (:func:`rms_ratio`) and
+        ``predicted``. With ``predicted`` (:func:`predicted_drift`) for the window, per
+        filter: ``predicted_drift`` (3,), the predicted sigma of its drift, deg/hr, and
+        ``drift_mahalanobis``, the mean over the runs of ``d^T S^-1 d`` of its drift
+        ``d``, which is ``chi2(3 N) / N`` for consistent filters and a right
+        prediction, with ``drift_mahalanobis_band``; otherwise these are empty and the
+        ratios' ``predicted`` is None.
     """
     from flexobs.experiments.montecarlo.stats import band
 
@@ -829,17 +914,30 @@ def residual_consistency(
         ratio = np.mean(r**2 / var, axis=0)
         ranks, maha = [], []
         for x, P in zip(r, S, strict=True):
-            w_, V = np.linalg.eigh(P)
-            keep = w_ > 1e-9 * max(float(w_[-1]), 1e-300)
-            y = V[:, keep].T @ x
-            maha.append(float(np.sum(y**2 / w_[keep])))
-            ranks.append(int(np.count_nonzero(keep)))
+            value, rank = _mahalanobis(x, P)
+            maha.append(value)
+            ranks.append(rank)
         dof = round(float(np.mean(ranks)))
         drifts: dict[str, list[FloatArray]] = {}
         for w in items:
             for run, rate in (w.get("drift") or {}).items():
                 drifts.setdefault(run, []).append(np.asarray(rate, dtype=float))
         uncorrected = [np.asarray(w["uncorrected"], float) for w in items if w.get("uncorrected")]
+        full = {run: np.array(v) for run, v in drifts.items() if len(v) == n}
+        pred = (predicted or {}).get((a, b), {})
+        pred = {run: np.asarray(P, dtype=float) for run, P in pred.items() if run in full}
+        ratios = {}
+        for num, den in RATIOS:
+            if num in full and den in full:
+                value, low, high = rms_ratio(full[num], full[den], level)
+                expect = None
+                if num in pred and den in pred:
+                    expect = math.sqrt(float(np.trace(pred[num]) / np.trace(pred[den])))
+                ratios[f"{num}/{den}"] = {
+                    "observed": value,
+                    "interval": [low, high],
+                    "predicted": expect,
+                }
         out.append(
             {
                 "start_s": a,
@@ -860,6 +958,16 @@ def residual_consistency(
                 "rms_uncorrected": (_rms(np.array(uncorrected)) / units.DEG_PER_HR).tolist()
                 if len(uncorrected) == n
                 else None,
+                "ratios": ratios,
+                "predicted_drift": {
+                    run: (np.sqrt(np.diag(P)) / units.DEG_PER_HR).tolist()
+                    for run, P in pred.items()
+                },
+                "drift_mahalanobis": {
+                    run: float(np.mean([_mahalanobis(d, P)[0] for d in full[run]]))
+                    for run, P in pred.items()
+                },
+                "drift_mahalanobis_band": list(band(n, 3, level)) if pred else None,
             }
         )
     return out
@@ -906,8 +1014,10 @@ def campaign_rows(campaign: DriftCampaign) -> list[dict[str, Any]]:
     ``observed_sigma_deg_per_hr`` and ``predicted_sigma_deg_per_hr`` (RMS over the seeds
     of the flexure filter's residual and of its predicted sigma), ``variance_ratio``
     (``mean r^2 / (J P J^T)``) with its band ``ratio_low``, ``ratio_high`` and
-    ``in_band``, and ``rms_drift_{filter}_deg_per_hr`` (each filter's measured drift,
-    RMS over the seeds) and ``rms_uncorrected_deg_per_hr``.
+    ``in_band``, ``rms_drift_{filter}_deg_per_hr`` (each filter's measured drift,
+    RMS over the seeds), ``predicted_drift_{filter}_deg_per_hr`` (its predicted sigma
+    over units and noise, NaN where the campaign has no prediction) and
+    ``rms_uncorrected_deg_per_hr``.
     """
     rows = []
     nan = float("nan")
@@ -930,6 +1040,9 @@ def campaign_rows(campaign: DriftCampaign) -> list[dict[str, Any]]:
             for run in campaign.runs:
                 v = w["rms_drift"].get(run)
                 row[f"rms_drift_{run}_deg_per_hr"] = nan if v is None else v[k]
+            for run in campaign.runs:
+                p = w["predicted_drift"].get(run)
+                row[f"predicted_drift_{run}_deg_per_hr"] = nan if p is None else p[k]
             u = w["rms_uncorrected"]
             row["rms_uncorrected_deg_per_hr"] = nan if u is None else u[k]
             rows.append(row)
@@ -968,6 +1081,23 @@ def campaign_text(campaign: DriftCampaign) -> str:
         for run in campaign.runs:
             v = w["rms_drift"].get(run)
             lines.append(f"  {'RMS drift, ' + run:28s} {fmt(v, '9.5f')}")
+            if run in w["predicted_drift"]:
+                sigma = fmt(w["predicted_drift"][run], "9.5f")
+                lines.append(f"  {'  predicted sigma':28s} {sigma}")
+        if w["drift_mahalanobis"]:
+            lo, hi = w["drift_mahalanobis_band"]
+            each = ", ".join(f"{run} {m:.2f}" for run, m in w["drift_mahalanobis"].items())
+            lines.append(
+                f"  drift against its prediction, Mahalanobis mean: {each} (band {lo:.2f}-{hi:.2f})"
+            )
+        for pair, r in w["ratios"].items():
+            low, high = r["interval"]
+            text = f"  RMS drift {pair:15s} {r['observed']:.3f}"
+            if low is not None:
+                text += f", {100 * CONSISTENCY_LEVEL:g}% interval {low:.3f}-{high:.3f}"
+            if r["predicted"] is not None:
+                text += f"; predicted {r['predicted']:.3f}"
+            lines.append(text)
     for f in doc["failed"]:
         lines.append(f"failed: {f['key']} (seed {f['seed']}): {f['reason']}")
     return "\n".join(lines)

@@ -167,3 +167,44 @@ def rectified_products(
     density = np.einsum("fij,fj->fi", np.real(a * np.conj(rate)), S)
     out: FloatArray = np.trapezoid(density, f, axis=0)
     return out
+
+
+def motion_covariance(
+    isolator: Isolator, frequency_hz: ArrayLike, base_psd: ArrayLike, derivative: int
+) -> FloatArray:
+    r"""Covariance of the IMU point's velocity or acceleration under random base vibration.
+
+    With ``x_ij(f) = (i w)^d u_ij(f)`` the ``d``-th derivative of the IMU point's
+    displacement along body axis ``i`` per unit base acceleration along ``j``
+    (:meth:`Isolator.response`) and independent base axes of one-sided PSD ``S_j``,
+
+    .. math:: E[x_i x_k] = \sum_j \int_0^\infty
+              \mathrm{Re}\bigl(x_{ij}(f)\,\overline{x_{kj}(f)}\bigr) S_j(f)\,df .
+
+    ``derivative`` 1 gives the block's vibration velocity, (m/s)^2, which a GNSS antenna
+    on the airframe does not see; 2 its acceleration, (m/s^2)^2, the fluctuation of the
+    specific force that the accelerometers' rectification ``K2 f_j^2`` and
+    cross-coupling ``K_ip f_i f_p`` take as a mean (``docs/estimation.md``).
+
+    Parameters
+    ----------
+    isolator : Isolator
+    frequency_hz : array_like, shape (nf,)
+        Increasing positive frequencies, Hz, fine enough for the isolator's modes.
+    base_psd : array_like, shape (nf, 3)
+        Base-acceleration PSD per body axis at those frequencies, (m/s^2)^2/Hz.
+    derivative : int
+        1 (velocity) or 2 (acceleration).
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    if derivative not in (1, 2):
+        raise ValueError(f"derivative must be 1 or 2, not {derivative!r}")
+    f = np.asarray(frequency_hz, dtype=float)
+    S = np.asarray(base_psd, dtype=float)
+    x = (1j * 2 * np.pi * f)[:, None, None] ** derivative * isolator.response(f)[:, :3]
+    density = np.einsum("fij,fkj,fj->fik", x, np.conj(x), S).real
+    out: FloatArray = np.trapezoid(density, f, axis=0)
+    return 0.5 * (out + out.T)

@@ -302,8 +302,12 @@ def test_design_command_refuses_an_unknown_axis() -> None:
 
 def test_z_gyro_information_grows_about_as_the_square_of_the_phase_length() -> None:
     # x-, y-, z-dominant phases on the usual mount: the information on beta_xz and
-    # beta_yz (1 / ratio^2 - 1) from phases of 2.5 and 5 minutes; the design tool
-    # reports an exponent near 2 (2.1 over 2.5-10 minutes)
+    # beta_yz (1 / ratio^2 - 1) from phases of 2.5 and 5 minutes grows faster than the
+    # phase length, about as its square: 2.8 here, 2.5 over 2.5-10 minutes (what the
+    # design tool reports) and 2.25 from 5 to 10. The short phases lose most to the
+    # block's vibration velocity in the GNSS velocity noise and to the accelerometers'
+    # rectification states, whose regressors change from phase to phase as well (without
+    # those states 2.3 over 2.5-10 minutes)
     info = []
     for minutes in (2.5, 5.0):
         segs, rnd, iso = de._dominant(minutes, de.STANDARD_MOUNT_DEG)
@@ -311,4 +315,4 @@ def test_z_gyro_information_grows_about_as_the_square_of_the_phase_length() -> N
         r = o.ratios[[de.BETA_NAMES.index("beta_xz"), de.BETA_NAMES.index("beta_yz")]]
         info.append(float(np.mean(1.0 / r**2 - 1.0)))
     slope = math.log(info[1] / info[0]) / math.log(2.0)
-    assert 1.5 < slope < 2.7, slope
+    assert 1.5 < slope < 3.2, slope

@@ -383,3 +383,140 @@ def test_predicted_residual_matches_the_observed_spread(tmp_path: Path) -> None:
         workers=1,
     )
     assert again.consistency == doc["windows"]
+
+
+def test_the_rms_ratio_interval_holds_the_true_ratio() -> None:
+    """The 99% interval of ``rms_ratio`` over 2000 synthetic campaigns of 24 paired runs.
+
+    The oracle's drift normal with sigmas (0.003, 0.003, 0.0065) deg/hr, the flexure
+    filter's that plus an independent normal excess (0.002, 0.0015, 0.002): the true
+    ratio of their RMS norms is ``sqrt((|s_o|^2 + |s_e|^2) / |s_o|^2)`` = 1.0817. The
+    interval must hold it in 97-99.7% of the campaigns (seed 20261222 gives 98.0%; the
+    binomial sd at 98% is 0.3%): an interval without the pairing's covariance would hold
+    it nearly always, one on the normal quantile instead of Student's about 97%.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(20261222))
+    so, se = np.array([0.003, 0.003, 0.0065]), np.array([0.002, 0.0015, 0.002])
+    true = float(np.sqrt((so @ so + se @ se) / (so @ so)))
+    hits = 0
+    for _ in range(2000):
+        o = rng.standard_normal((24, 3)) * so
+        f = o + rng.standard_normal((24, 3)) * se
+        r, low, high = dr.rms_ratio(f, o)
+        assert low is not None and high is not None and low < r < high
+        hits += low <= true <= high
+    assert 0.97 <= hits / 2000 <= 0.997, hits
+    assert dr.rms_ratio(f[:1], o[:1])[1:] == (None, None)
+
+
+def _synthetic_records(
+    rng: np.random.Generator, runs: int, S: dict[str, np.ndarray], window: tuple[float, float]
+) -> dict[str, dict[str, Any]]:
+    """Campaign records whose drifts are drawn from ``N(0, S[filter])``, rad/s."""
+    records = {}
+    for k in range(runs):
+        drift = {f: (np.linalg.cholesky(P) @ rng.standard_normal(3)).tolist() for f, P in S.items()}
+        records[f"run{k:04d}"] = {
+            "status": "ok",
+            "windows": [
+                {
+                    "start_s": window[0],
+                    "end_s": window[1],
+                    "residual": drift["flexure"],
+                    "predicted": S["flexure"].tolist(),
+                    "drift": drift,
+                    "uncorrected": drift["plain"],
+                }
+            ],
+        }
+    return records
+
+
+def test_each_filter_s_drift_is_held_to_its_prediction() -> None:
+    """``residual_consistency`` with a prediction: 40 runs drawn from the predicted spread.
+
+    With the drifts drawn from the covariances the prediction states, each filter's mean
+    ``d^T S^-1 d`` lies in the 99% band of ``chi2(120) / 40`` (2.10-4.09) and the
+    reported sigmas and ratios are the prediction's; a prediction a factor 2 too small
+    in sigma puts the mean near 12, far above it. Seed 11.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(11))
+    r = units.DEG_PER_HR
+    S = {
+        "plain": np.diag([0.03, 0.04, 0.045]) ** 2 * r**2,
+        "flexure": np.array([[1.0, 0.3, 0.0], [0.3, 1.1, 0.2], [0.0, 0.2, 4.6]]) * (0.003 * r) ** 2,
+        "oracle": np.diag([0.0028, 0.0029, 0.0065]) ** 2 * r**2,
+    }
+    window = (2830.0, 4630.0)
+    records = _synthetic_records(rng, 40, S, window)
+    (w,) = dr.residual_consistency(records, predicted={window: S})
+    lo, hi = w["drift_mahalanobis_band"]
+    assert (round(lo, 2), round(hi, 2)) == (2.1, 4.09)
+    for f, P in S.items():
+        assert lo <= w["drift_mahalanobis"][f] <= hi, (f, w["drift_mahalanobis"])
+        np.testing.assert_allclose(w["predicted_drift"][f], np.sqrt(np.diag(P)) / r, rtol=1e-12)
+    for pair, ratio in w["ratios"].items():
+        num, den = pair.split("/")
+        d = {f: np.array([rec["windows"][0]["drift"][f] for rec in records.values()]) for f in S}
+        observed = np.sqrt(np.mean(np.sum(d[num] ** 2, 1)) / np.mean(np.sum(d[den] ** 2, 1)))
+        assert ratio["observed"] == pytest.approx(observed, rel=1e-12)
+        assert ratio["predicted"] == pytest.approx(np.sqrt(np.trace(S[num]) / np.trace(S[den])))
+    small = {f: P / 4.0 for f, P in S.items()}
+    (w,) = dr.residual_consistency(records, predicted={window: small})
+    assert all(m > 2 * hi for m in w["drift_mahalanobis"].values()), w["drift_mahalanobis"]
+    # without a prediction: the observed ratios only
+    (w,) = dr.residual_consistency(records)
+    assert w["drift_mahalanobis"] == {} and w["predicted_drift"] == {}
+    assert w["drift_mahalanobis_band"] is None
+    assert all(r["predicted"] is None for r in w["ratios"].values())
+
+
+@pytest.mark.slow
+def test_a_campaign_on_the_scenario_s_outages_carries_the_flight_s_prediction(
+    tmp_path: Path,
+) -> None:
+    """``flexobs drift SCENARIO --seeds 2`` on the scenario's own GNSS outage: the report's
+    predicted sigmas and ratios are those of the flight's covariance recursion
+    (``design.predicted_leg_drift`` with beta drawn from the prior), and each filter's
+    drift Mahalanobis mean is recomputed from the records. A profile of cruise, a half
+    orbit and cruise under the cruise PSD at 400 Hz, GNSS out over 150-230 s."""
+    from flexobs.estimators.config import load_config
+    from flexobs.experiments.studies import design as de
+
+    segs = [de._seg("cruise", 120.0), de._seg("turn", 60.0, heading_change_deg=180.0)]
+    random = [de._random(["cruise", "turn"], de.CRUISE_PSD)]
+    scn = de._scenario("outage", [*segs, de._seg("cruise", 60.0)], random=random)
+    assert scn.gnss is not None
+    scn = scn.model_copy(
+        update={
+            "imu": scn.imu.model_copy(update={"rate_hz": 400.0}),
+            "gnss": scn.gnss.model_copy(update={"outages_s": [(150.0, 230.0)]}),
+        }
+    )
+    path = tmp_path / "outage.toml"
+    path.write_text(de.scenario_toml(scn), encoding="utf-8")
+    table = flexobs.drift_campaign(path, tmp_path / "mc", seeds=2, workers=1)
+    (w,) = table.attrs["report"]["windows"]
+    (leg,) = de.predicted_leg_drift(sc.load(str(path))[0], load_config(None))
+    assert (w["start_s"], w["end_s"]) == (leg.start, leg.end) == (150.0, 230.0)
+    S = {"plain": leg.S_uncorrected, "flexure": leg.S_flexure, "oracle": leg.S_oracle}
+    r = units.DEG_PER_HR
+    records = [
+        json.loads(p.read_text())["record"]["windows"][0]
+        for p in sorted((tmp_path / "mc" / "runs").glob("run*.json"))
+    ]
+    for f, P in S.items():
+        np.testing.assert_allclose(w["predicted_drift"][f], np.sqrt(np.diag(P)) / r, rtol=1e-9)
+        d = [np.array(rec["drift"][f]) for rec in records]
+        want = np.mean([x @ np.linalg.solve(P, x) for x in d])
+        assert w["drift_mahalanobis"][f] == pytest.approx(want, rel=1e-9)
+        np.testing.assert_allclose(
+            table[f"predicted_drift_{f}_deg_per_hr"], np.sqrt(np.diag(P)) / r, rtol=1e-9
+        )
+    assert w["ratios"]["flexure/oracle"]["predicted"] == pytest.approx(
+        leg.flexure_prior / leg.oracle
+    )
+    assert w["ratios"]["flexure/plain"]["predicted"] == pytest.approx(
+        leg.flexure_prior / leg.uncorrected_prior
+    )
+    assert "RMS drift flexure/oracle" in table.attrs["text"]

@@ -14,7 +14,7 @@ from flexobs.datasets.vibration import (
     SweptSine,
 )
 from flexobs.models import units
-from flexobs.models.isolator import Isolator
+from flexobs.models.isolator import Isolator, motion_covariance
 
 PSD = AccelerationPsd((10.0, 40.0, 500.0, 1500.0), (0.001, 0.004, 0.004, 0.001))
 
@@ -75,6 +75,33 @@ def test_random_vibration_has_the_requested_psd() -> None:
     assert np.abs(10 * np.log10(measured / wanted)).max() < 1.0
     # rms from the breakpoints
     assert a.std(axis=0) / units.G0 == pytest.approx(PSD.rms_g(), rel=0.05)
+
+
+def test_velocity_and_acceleration_covariance_match_the_isolator_prediction() -> None:
+    """Second moments of the block's velocity and acceleration against ``motion_covariance``.
+
+    60 s of one random process at 8 kHz (seed 3): each variance within 3 standard errors
+    (from 12 independent blocks) plus 3% of itself, each correlation within 0.05 of the
+    prediction's; the prediction's correlations are below 0.1, so the check of the
+    off-diagonal terms is that the axes stay nearly independent, as the model says.
+    """
+    iso = Isolator()
+    rv = RandomVibration((PSD,), (PhaseLevel(((-1e9, 1e9),)),), iso, np.random.SeedSequence(3))
+    t = np.arange(0.0, 60.0, 1 / 8000.0)
+    m = rv.motion(t)
+    f = np.geomspace(1.0, 5000.0, 6000)
+    for derivative, x in ((1, m.dp_dot), (2, m.dp_ddot)):
+        C = motion_covariance(iso, f, PSD(f), derivative)
+        blocks = np.array([b.T @ b / len(b) for b in x.reshape(12, -1, 3)])
+        E = blocks.mean(axis=0)
+        sem = blocks.std(axis=0, ddof=1) / np.sqrt(12)
+        d = np.diag(C)
+        assert np.all(np.abs(np.diag(E) - d) < 0.03 * d + 3 * np.diag(sem)), (np.diag(E), d)
+        corr = C / np.sqrt(np.outer(d, d))
+        got = E / np.sqrt(np.outer(np.diag(E), np.diag(E)))
+        assert np.abs(got - corr).max() < 0.05, (got, corr)
+    with pytest.raises(ValueError, match="derivative"):
+        motion_covariance(iso, f, PSD(f), 0)
 
 
 def test_rectified_products_match_the_isolator_prediction() -> None:

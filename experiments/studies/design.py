@@ -7,13 +7,17 @@ is computed without simulating the kHz data and without a noise realisation
 - the vehicle's smooth motion is taken from the mission at a short navigation
   step (10 Hz by default), its increments by quadrature of the truth
   trajectory without vibration;
-- the vibration enters only through what the filter's beta states see of it,
-  the *mean* rectified products ``E[f_i w_i]``: for random vibration from the
-  base PSD through the isolator's response
-  (:func:`flexobs.models.isolator.rectified_products`), for tones as the
-  average over one period of the source's own motion; each process weighted
-  by its power gain in time, added to the products of the vehicle's own
-  motion (``-g psi_dot`` in turns);
+- the vibration enters through the means the filter's model takes of it
+  (:func:`vibration_moments`): the rectified products ``E[f_i w_i]`` that the
+  beta states see, added to the products of the vehicle's own motion
+  (``-g psi_dot`` in turns); the block's acceleration covariance, which with the
+  vehicle's specific force makes the accelerometers' rectification regressors
+  ``E[f_j^2]`` and ``E[f_j f_p]``; and its vibration velocity, which adds to the
+  GNSS velocity noise as the filter adds it. For random vibration each comes
+  from the base PSD through the isolator's response
+  (:func:`flexobs.models.isolator.rectified_products`,
+  :func:`flexobs.models.isolator.motion_covariance`), for tones from one period
+  of the source's own motion; each process weighted by its power gain in time;
 - the filter's own transition and process noise
   (:func:`flexobs.estimators.propagation.propagate_stretch`, the compiled loop
   the ESKF runs) are evaluated along the truth, re-anchored to it at every
@@ -25,9 +29,8 @@ is computed without simulating the kHz data and without a noise realisation
 
 What it leaves out: the fluctuation of the regressors about their mean (the
 random part of ``f_i w_i`` over one epoch, which adds information a little
-and does not change which combinations are learned), the block's vibration
-velocity that inflates the GNSS velocity noise, the filter's attitude reset,
-and aiding other than GNSS. ``tests/test_design.py`` holds the recursion to
+and does not change which combinations are learned), the filter's attitude
+reset, and aiding other than GNSS. ``tests/test_design.py`` holds the recursion to
 the filter's own covariance on a simulated profile.
 """
 
@@ -59,8 +62,9 @@ from flexobs.estimators.propagation import noise_vector, propagate_stretch
 from flexobs.estimators.state import NAV, NAV_SIZE, StateLayout
 from flexobs.models import units
 from flexobs.models.earth import FlatEarth, Wgs84
-from flexobs.models.isolator import rectified_products
+from flexobs.models.isolator import motion_covariance, rectified_products
 from flexobs.models.rotations import dcm_to_quat
+from flexobs.models.sensors import PENDULUM_AXES
 from flexobs.models.strapdown import NavigationIncrements
 
 FloatArray = NDArray[np.float64]
@@ -148,9 +152,25 @@ def _earth_and_start(scn: sc.Scenario) -> tuple[Wgs84 | FlatEarth, FloatArray]:
     return FlatEarth(e.gravity_m_per_s2), np.array([0.0, 0.0, -e.start_alt_m])
 
 
-def _tone_products(source: Sinusoids) -> FloatArray:
-    """Mean ``f_i w_i`` of a set of tones while fully on, (3,), from one period of their motion."""
-    total = np.zeros(3)
+@dataclass(frozen=True)
+class VibrationMoments:
+    """The means of the block's vibration that the filter's model takes, at a set of times."""
+
+    products: FloatArray
+    """(n, 3): the rectified products ``E[f_i w_i]``, (m/s^2)(rad/s)."""
+    acceleration: FloatArray
+    """(n, 3, 3): the covariance of the block's acceleration, (m/s^2)^2."""
+    velocity: FloatArray
+    """(n, 3): the variance of its vibration velocity, (m/s)^2."""
+
+
+def _tone_moments(source: Sinusoids) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:class:`VibrationMoments` of a set of tones while fully on, from one period of each.
+
+    Tones of different frequencies are uncorrelated over a long stretch, so their
+    moments add.
+    """
+    prod, acc, vel = np.zeros(3), np.zeros((3, 3)), np.zeros(3)
     for f, a, pa, r, pr in zip(
         source.frequency_hz,
         source.accel,
@@ -162,35 +182,59 @@ def _tone_products(source: Sinusoids) -> FloatArray:
         one = Sinusoids((f,), (a,), (pa,), (r,), (pr,))
         t = np.arange(256) / (256 * f)
         m = one.motion(t)
-        total += np.mean(m.dp_ddot * m.dphi_dot, axis=0)
-    return total
+        prod += np.mean(m.dp_ddot * m.dphi_dot, axis=0)
+        acc += m.dp_ddot.T @ m.dp_ddot / t.size
+        vel += np.mean(m.dp_dot**2, axis=0)
+    return prod, acc, vel
 
 
-def vibration_products(scn: sc.Scenario, t: FloatArray) -> FloatArray:
-    """Mean rectified products of the scenario's vibration at times ``t``, (len(t), 3).
+def _tone_products(source: Sinusoids) -> FloatArray:
+    """Mean ``f_i w_i`` of a set of tones while fully on, (3,), from one period of their motion."""
+    return _tone_moments(source)[0]
 
-    Random processes: their PSD through the isolator, times each process's power
-    gain at ``t``. Tones: their period average, times the power gain of their
-    window. Swept sines are not modelled (they are refused).
+
+def vibration_moments(scn: sc.Scenario, t: FloatArray) -> VibrationMoments:
+    """The means of the scenario's vibration at times ``t`` (:class:`VibrationMoments`).
+
+    Random processes: from their PSD through the isolator
+    (:func:`~flexobs.models.isolator.rectified_products`,
+    :func:`~flexobs.models.isolator.motion_covariance`), times each process's power
+    gain at ``t``. Tones: their period average, times the power gain of their window.
+    Swept sines are not modelled (they are refused).
     """
     if scn.vibration.sweep:
         raise ValueError("the design analysis does not model swept sines")
-    out = np.zeros((t.size, 3))
+    prod, acc, vel = np.zeros((t.size, 3)), np.zeros((t.size, 3, 3)), np.zeros((t.size, 3))
+
+    def add(gain2: FloatArray, p: FloatArray, a: FloatArray, v: FloatArray) -> None:
+        prod[...] += gain2[:, None] * p
+        acc[...] += gain2[:, None, None] * a
+        vel[...] += gain2[:, None] * v
+
     for source in sm.build_vibration(scn, scn.seed):
         if isinstance(source, RandomVibration):
             for psd, level in zip(source.psds, source.levels, strict=True):
-                rect = rectified_products(source.isolator, PSD_GRID, psd(PSD_GRID))
-                out += (level.gain(t) ** 2)[:, None] * rect
+                S = psd(PSD_GRID)
+                add(
+                    level.gain(t) ** 2,
+                    rectified_products(source.isolator, PSD_GRID, S),
+                    motion_covariance(source.isolator, PSD_GRID, S, 2),
+                    np.diag(motion_covariance(source.isolator, PSD_GRID, S, 1)),
+                )
         elif isinstance(source, Sinusoids):
-            rect = _tone_products(source)
+            moments = _tone_moments(source)
             if source.window is None:
-                out += rect
+                add(np.ones(t.size), *moments)
             else:
                 from flexobs.datasets.vibration import _window_gain
 
-                g = _window_gain(t, source.window, source.ramp)[0]
-                out += (g**2)[:, None] * rect
-    return out
+                add(_window_gain(t, source.window, source.ramp)[0] ** 2, *moments)
+    return VibrationMoments(prod, acc, vel)
+
+
+def vibration_products(scn: sc.Scenario, t: FloatArray) -> FloatArray:
+    """Mean rectified products of the scenario's vibration at times ``t``, (len(t), 3)."""
+    return vibration_moments(scn, t).products
 
 
 def _vehicle_kinematics(
@@ -274,8 +318,14 @@ def analyse_profile(
     dv = T * f_b[mid]
     dp = 0.5 * T * dv
     t_mid = t_grid[mid]
-    reg = T * (f_b[mid] * w_b[mid] + vibration_products(scn, t_mid))
+    vib = vibration_moments(scn, t_mid)
+    reg = T * (f_b[mid] * w_b[mid] + vib.products)
+    # the accelerometers' rectification regressors: the means of f_j^2 and f_j f_p
+    second = f_b[mid][:, :, None] * f_b[mid][:, None, :] + vib.acceleration
+    axes, pendulum = np.arange(3), np.array(PENDULUM_AXES)
+    psi = T * np.concatenate([second[:, axes, axes], second[:, axes, pendulum]], axis=1)
     node = 2 * per * np.arange(K + 1)  # grid index of each epoch
+    vibration_var = vibration_moments(scn, t_grid[node]).velocity
     quats = dict(zip(node.tolist(), dcm_to_quat(C[node]), strict=True))
     flat = scn.earth.model == "flat"
     gravity = float(scn.earth.gravity_m_per_s2) if flat else 0.0
@@ -337,6 +387,7 @@ def analyse_profile(
             NavigationIncrements(dtheta[sl], dv[sl], dp[sl]),
             reg[sl],
             np.zeros(per),
+            psi[sl],
         )
         st = propagate_stretch(
             flat=flat,
@@ -373,8 +424,10 @@ def analyse_profile(
             mp = meas.gnss_position(L, earth, point, te, pos[e], sp, arm)
             Y += mp.H.T @ (mp.H / sp[:, None] ** 2)
             if gnss.velocity:
-                mv = meas.gnss_velocity(L, point, te, vel[e], sv, arm)
-                Y += mv.H.T @ (mv.H / sv[:, None] ** 2)
+                # the block's vibration velocity adds to the noise, as in the filter
+                sv_k = np.sqrt(sv**2 + vibration_var[k + 1])
+                mv = meas.gnss_velocity(L, point, te, vel[e], sv_k, arm)
+                Y += mv.H.T @ (mv.H / sv_k[:, None] ** 2)
             G = np.asarray(np.linalg.solve(eye + P @ Y, G), dtype=np.float64)
             P = np.asarray(np.linalg.solve(eye + P @ Y, P), dtype=np.float64)
         P = 0.5 * (P + P.T)
@@ -444,7 +497,10 @@ class LegDrift:
     compensated) ``tr S_o + |J_o beta_true|^2``; ``*_prior`` the same with beta drawn
     from the flexure filter's prior ``P_b`` (``tr S_f``, ``tr S_o + tr J_o P_b J_o^T``).
     ``flexure_part`` is ``|J_o beta_true|``, the flexure drift with no correction;
-    ``S_flexure`` and ``S_oracle`` are the two filters' ``S`` (:func:`drift_spread`).
+    ``S_flexure`` and ``S_oracle`` are the two filters' ``S`` (:func:`drift_spread`), and
+    ``S_uncorrected`` is ``S_o + J_o P_b J_o^T``, the uncorrected run's with beta drawn
+    from the prior: over units and noise the three drifts are normal with these
+    covariances (north, east, down, (rad/s)^2) when the filters are consistent.
     """
 
     start: float
@@ -457,6 +513,7 @@ class LegDrift:
     flexure_part: float
     S_flexure: FloatArray
     S_oracle: FloatArray
+    S_uncorrected: FloatArray
 
     @property
     def to_oracle(self) -> float:
@@ -469,8 +526,8 @@ class LegDrift:
 
 def true_beta_of(scn: sc.Scenario) -> FloatArray:
     """The scenario's true flexure coefficients, (6,), rad/(m/s^2), in BETA_NAMES order."""
-    fl = scn.imu.flexure_arcsec_per_g
-    return np.array([float(fl[name]) for name in BETA_NAMES]) * units.ARCSEC_PER_G
+    fl = scn.imu.flexure_arcsec_per_g  # a coefficient the scenario leaves out is zero
+    return np.array([float(fl.get(name, 0.0)) for name in BETA_NAMES]) * units.ARCSEC_PER_G
 
 
 def predicted_leg_drift(
@@ -504,10 +561,11 @@ def predicted_leg_drift(
                 oracle=math.sqrt(float(np.trace(S_o))),
                 uncorrected=math.sqrt(float(np.trace(S_o) + mean_o @ mean_o)),
                 flexure_prior=math.sqrt(float(np.trace(S_f))),
-                uncorrected_prior=math.sqrt(float(np.trace(S_o) + np.trace(J_o @ Pb @ J_o.T))),
+                uncorrected_prior=math.sqrt(float(np.trace(S_o + J_o @ Pb @ J_o.T))),
                 flexure_part=float(np.linalg.norm(mean_o)),
                 S_flexure=S_f,
                 S_oracle=S_o,
+                S_uncorrected=S_o + J_o @ Pb @ J_o.T,
             )
         )
     return out
