@@ -223,15 +223,16 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     The goal is over seeds: the flexure filter's RMS leg drift at most 1.2 times the
     oracle's (``docs/drift.md``; the oracle compensates the true beta). One seed cannot
     show it: the oracle's own drift (heading-gyro bias, random walk) spreads with a 1-sigma
-    of 0.0077 deg/hr (norm), the flexure filter's excess over it with 0.0031, so the
+    of 0.0080 deg/hr (norm), the flexure filter's excess over it with 0.0032, so the
     ratio of one seed's two norms ranges from below 1 to 1.4 (seeds 3 to 7: 1.43, 1.31,
     1.14, 0.94, 1.29). The expectation comes from the filters' own covariance recursions
     (``design.drift_spread``, no noise realisation): ``sqrt(tr S_flexure / tr S_oracle)``,
-    1.08 on this flight. The same recursions carry the mean error that beta leaves
+    1.07 on this flight. The same recursions carry the mean error that beta leaves
     (``design.predicted_leg_drift``): with beta drawn from the prior the flexure filter's
-    RMS drift is 1.08 of the oracle's and 0.115 of the uncorrected run's, both goals;
-    with the scenario's beta 1.08 and 0.45. Seed 3 then checks that recursion's
-    prediction against a realisation: each filter's leg drift ``d`` has ``d^T S^-1 d``
+    RMS drift is 1.07 of the oracle's and 0.107 of the uncorrected run's, both goals
+    (50 seeds measure them, ``docs/scenarios.md``); with the scenario's beta 1.07 and
+    0.32. Seed 3 then checks that recursion's prediction against a realisation: each
+    filter's leg drift ``d`` has ``d^T S^-1 d``
     below the 99.9% point of ``chi2(3)`` (16.3). The flexure the filter leaves on the
     leg, ``J (beta_true - beta_hat)``, is at most 0.3 of the flexure drift with no
     correction, ``J beta_true``, both as its own predicted sigma and on the seed.
@@ -246,7 +247,7 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     # both goals on the whole drift by prediction, beta drawn from the prior (what
     # `flexobs drift --seeds` draws; the first is sqrt(tr S_flexure / tr S_oracle)); with
     # the scenario's own beta the first one (the second does not hold there: its
-    # uncorrected drift is 2.4 times the oracle's)
+    # uncorrected drift is 3.3 times the oracle's)
     (leg,) = de.predicted_leg_drift(scn)
     a, b, S_flex, S_oracle = leg.start, leg.end, leg.S_flexure, leg.S_oracle
     assert leg.flexure_prior <= 1.2 * leg.oracle, leg
