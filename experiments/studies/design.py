@@ -232,11 +232,6 @@ def vibration_moments(scn: sc.Scenario, t: FloatArray) -> VibrationMoments:
     return VibrationMoments(prod, acc, vel)
 
 
-def vibration_products(scn: sc.Scenario, t: FloatArray) -> FloatArray:
-    """Mean rectified products of the scenario's vibration at times ``t``, (len(t), 3)."""
-    return vibration_moments(scn, t).products
-
-
 def _vehicle_kinematics(
     mission: Any, earth: Wgs84 | FlatEarth, start: FloatArray, t: FloatArray
 ) -> tuple[FloatArray, ...]:
