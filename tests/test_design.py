@@ -152,7 +152,7 @@ def _outage_profile(psd: tuple[list[float], list[float]]) -> sc.Scenario:
     scn = de._scenario("outage", segs, random=[de._random(["cruise", "turn"], psd)])
     assert scn.gnss is not None
     return scn.model_copy(
-        update={"gnss": scn.gnss.model_copy(update={"outages_s": [[150.0, 230.0]]})}
+        update={"gnss": scn.gnss.model_copy(update={"outages_s": [(150.0, 230.0)]})}
     )
 
 
