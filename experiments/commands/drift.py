@@ -30,7 +30,9 @@ def register(sub: Subparsers) -> None:
         "the flexure filter predicts from its beta covariance. With --seeds N, simulate a "
         "scenario N times with beta drawn from the filter's prior and report per window and "
         "axis the observed spread of the residual against the predicted one, with its "
-        "two-sided 99% band (docs/drift.md).",
+        "two-sided 99% band, and the ratios of the filters' RMS drifts with their 99% "
+        "intervals; on the scenario's own GNSS outages, each filter's drift against what "
+        "the flight's covariance recursion predicts (docs/drift.md).",
     )
     p.add_argument("data", metavar="DATA", help="flexobs HDF5 data set; with --seeds, a scenario")
     p.add_argument(
