@@ -226,8 +226,8 @@ def test_side_mount_calibration_flight_corrects_the_leg_drift(tmp_path: Path) ->
     of 0.0080 deg/hr (norm), the flexure filter's excess over it with 0.0032, so the
     ratio of one seed's two norms ranges from below 1 to 1.4 (seeds 3 to 7: 1.43, 1.31,
     1.14, 0.94, 1.29). The expectation comes from the filters' own covariance recursions
-    (``design.drift_spread``, no noise realisation): ``sqrt(tr S_flexure / tr S_oracle)``,
-    1.07 on this flight. The same recursions carry the mean error that beta leaves
+    (no noise realisation): ``sqrt(tr S_flexure / tr S_oracle)``, 1.07 on this flight.
+    The same recursions carry the mean error that beta leaves
     (``design.predicted_leg_drift``): with beta drawn from the prior the flexure filter's
     RMS drift is 1.07 of the oracle's and 0.107 of the uncorrected run's, both goals
     (50 seeds measure them, ``docs/scenarios.md``); with the scenario's beta 1.07 and

@@ -77,7 +77,6 @@ FloatArray = NDArray[np.float64]
 SUPPORTED_BLOCKS = OPTIONAL
 """Optional state blocks the smoother carries (every block of the filter); others are refused."""
 
-
 POSE_FREE_SIGMA = 1e5
 """1-sigma (m) of the position part of an attitude-only pose prior: no information."""
 
@@ -394,11 +393,6 @@ class _Builder:
         self.aiding.append(_Factor(a.stream, a.t, fac, sig, e))
 
 
-def _solve_batch(b: _Builder, max_iterations: int) -> tuple[gtsam.Values, dict[str, Any], str]:
-    """Levenberg-Marquardt over the whole graph, the frame terms included."""
-    return _optimize(b.graph, b.values, max_iterations)
-
-
 def _optimize(
     graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int
 ) -> tuple[gtsam.Values, dict[str, Any], str]:
@@ -497,7 +491,7 @@ def run_smoother(
     lagged: LaggedEstimates | None = None
     try:
         if mode == "batch":
-            sol, info, reason = _solve_batch(b, config.smoother.max_iterations)
+            sol, info, reason = _optimize(b.graph, b.values, config.smoother.max_iterations)
         elif mode == "incremental":
             sol, info = run_isam2(stages)
             reason = _check_error(b.graph, b.values, sol, info)

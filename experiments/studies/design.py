@@ -108,7 +108,7 @@ class ProfileSystem:
         Per GNSS outage that ends within the profile, ``(start, end, S)``: measured from
         the first epoch that starts inside it, the covariance ``S`` of the filter's mean
         attitude-error rate over it (north, east, down, (rad/s)^2), what its own model
-        says the free-inertial drift spreads by over realisations (:func:`drift_spread`).
+        says the free-inertial drift spreads by over realisations (:func:`predicted_leg_drift`).
     outage_beta_drift : list of ndarray (3, 6)
         Per entry of ``outage_drift``, the filter's mean attitude-error rate over the
         outage per unit error of beta at the start (north, east, down, rad/s per
@@ -312,15 +312,14 @@ def analyse_profile(
     dtheta = T * w_b[mid]
     dv = T * f_b[mid]
     dp = 0.5 * T * dv
-    t_mid = t_grid[mid]
-    vib = vibration_moments(scn, t_mid)
-    reg = T * (f_b[mid] * w_b[mid] + vib.products)
+    vib = vibration_moments(scn, t_grid)
+    reg = T * (f_b[mid] * w_b[mid] + vib.products[mid])
     # the accelerometers' rectification regressors: the means of f_j^2 and f_j f_p
-    second = f_b[mid][:, :, None] * f_b[mid][:, None, :] + vib.acceleration
+    second = f_b[mid][:, :, None] * f_b[mid][:, None, :] + vib.acceleration[mid]
     axes, pendulum = np.arange(3), np.array(PENDULUM_AXES)
     psi = T * np.concatenate([second[:, axes, axes], second[:, axes, pendulum]], axis=1)
     node = 2 * per * np.arange(K + 1)  # grid index of each epoch
-    vibration_var = vibration_moments(scn, t_grid[node]).velocity
+    vibration_var = vib.velocity[node]
     quats = dict(zip(node.tolist(), dcm_to_quat(C[node]), strict=True))
     flat = scn.earth.model == "flat"
     gravity = float(scn.earth.gravity_m_per_s2) if flat else 0.0
@@ -462,24 +461,6 @@ def oracle_config(config: EskfConfig | None = None) -> EskfConfig:
     return EskfConfig.model_validate(data)
 
 
-def drift_spread(
-    scn: sc.Scenario, config: EskfConfig | None = None, *, step_hz: float = 10.0
-) -> dict[str, list[tuple[float, float, FloatArray]]]:
-    """The predicted spread of the free-inertial drift of the flexure filter and the oracle.
-
-    Per GNSS outage of the scenario, the covariance of the mean attitude-error rate over
-    it (north, east, down, (rad/s)^2) from each one's noise-free covariance recursion
-    (:attr:`ProfileSystem.outage_drift`): ``flexure`` with beta estimated from its prior,
-    ``oracle`` with beta known (:func:`oracle_config`). Its trace is the mean squared norm
-    of the drift over realisations, so ``sqrt(tr S_flexure / tr S_oracle)`` is the ratio
-    of the two filters' RMS drift over seeds that a consistent filter reaches.
-    """
-    out = {}
-    for name, cfg in (("flexure", config), ("oracle", oracle_config(config))):
-        out[name] = analyse_profile(scn, config=cfg, step_hz=step_hz).outage_drift
-    return out
-
-
 @dataclass(frozen=True)
 class LegDrift:
     """The predicted RMS drift over seeds of the three filters on one GNSS outage.
@@ -492,10 +473,13 @@ class LegDrift:
     compensated) ``tr S_o + |J_o beta_true|^2``; ``*_prior`` the same with beta drawn
     from the flexure filter's prior ``P_b`` (``tr S_f``, ``tr S_o + tr J_o P_b J_o^T``).
     ``flexure_part`` is ``|J_o beta_true|``, the flexure drift with no correction;
-    ``S_flexure`` and ``S_oracle`` are the two filters' ``S`` (:func:`drift_spread`), and
-    ``S_uncorrected`` is ``S_o + J_o P_b J_o^T``, the uncorrected run's with beta drawn
-    from the prior: over units and noise the three drifts are normal with these
-    covariances (north, east, down, (rad/s)^2) when the filters are consistent.
+    ``S_flexure`` and ``S_oracle`` are the two filters' ``S``: the covariance of the mean
+    attitude-error rate over the outage (:attr:`ProfileSystem.outage_drift`) with beta
+    estimated from its prior and with beta known (:func:`oracle_config`); ``tr S`` is the
+    mean squared norm of the drift over realisations. ``S_uncorrected`` is
+    ``S_o + J_o P_b J_o^T``, the uncorrected run's with beta drawn from the prior: over
+    units and noise the three drifts are normal with these covariances (north, east,
+    down, (rad/s)^2) when the filters are consistent.
     """
 
     start: float
@@ -530,9 +514,10 @@ def predicted_leg_drift(
 ) -> list[LegDrift]:
     """The predicted RMS drift of the flexure filter, the oracle and the uncorrected run.
 
-    From the two covariance recursions of :func:`drift_spread` and their mean-error
-    propagation (:attr:`ProfileSystem.outage_beta_drift`), per GNSS outage
-    (:class:`LegDrift` says what each number is).
+    From the two filters' covariance recursions (:func:`analyse_profile`, with beta
+    estimated and with beta known) and their mean-error propagation
+    (:attr:`ProfileSystem.outage_beta_drift`), per GNSS outage (:class:`LegDrift` says
+    what each number is).
     """
     flex = analyse_profile(scn, config=config, step_hz=step_hz)
     orac = analyse_profile(scn, config=oracle_config(config), step_hz=step_hz)
