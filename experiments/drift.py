@@ -452,12 +452,13 @@ def analyse_drift(
         windows = sorted(set(windows))
         if not windows:
             raise DataError(
-                "no free-inertial window: the data set has no GNSS outage; give --outages",
+                "no free-inertial window: the data set has no GNSS outage; give --outages "
+                "(outages= in Python)",
                 file=path,
             )
         if "oracle" in runs and beta is None:
             raise DataError(
-                "states no true beta, so there is no oracle; leave it out",
+                "states no true beta, so there is no oracle; leave 'oracle' out of runs",
                 file=path,
                 field="/truth_parameters",
             )
