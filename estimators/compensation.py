@@ -49,7 +49,11 @@ from numpy.typing import NDArray
 
 from flexobs.estimators.state import OFF_DIAGONAL, StateLayout
 from flexobs.models.flexure import BETA_NAMES, FlexureCoefficients
-from flexobs.models.strapdown import NavigationIncrements, navigation_increments
+from flexobs.models.strapdown import (
+    NavigationIncrements,
+    check_increments,
+    navigation_increments,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -212,7 +216,13 @@ def compensate(
     Returns
     -------
     Compensated
+
+    Raises
+    ------
+    ValueError
+        For increments of different shapes, or ``n`` not a multiple of ``samples``.
     """
+    check_increments(dtheta, dv, samples)
     d, u, reg, psi = _apply_estimates(
         np.ascontiguousarray(dtheta, dtype=np.float64),
         np.ascontiguousarray(dv, dtype=np.float64),

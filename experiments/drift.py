@@ -811,10 +811,9 @@ def predicted_drift(
     """
     from flexobs.experiments.studies import design as de
 
-    try:
-        legs = de.predicted_leg_drift(scn, config)
-    except ValueError:  # a vibration the recursion does not model
+    if scn.vibration.sweep:
         return {}
+    legs = de.predicted_leg_drift(scn, config)
     return {
         (leg.start, leg.end): {
             "plain": leg.S_uncorrected,

@@ -171,15 +171,12 @@ def navigation_increments(
     per_sub = alg.samples
     d = np.asarray(dtheta, dtype=float)
     u = np.asarray(dv, dtype=float)
-    if d.shape != u.shape or d.ndim != 2 or d.shape[1] != 3:
-        raise ValueError("dtheta and dv must both have shape (n, 3)")
+    check_increments(d, u, samples)
     if samples % per_sub:
         raise ValueError(
             f"samples={samples} per navigation interval is not a multiple of the "
             f"{per_sub} samples per update of the {alg.name!r} algorithm"
         )
-    if d.shape[0] % samples:
-        raise ValueError(f"{d.shape[0]} samples are not a multiple of {samples}")
     prev_d = np.zeros(3) if previous is None else np.asarray(previous[0], dtype=float)
     prev_u = np.zeros(3) if previous is None else np.asarray(previous[1], dtype=float)
     d_blk = d.reshape(-1, per_sub, 3)
@@ -210,6 +207,21 @@ def navigation_increments(
         has_inner,
     )
     return NavigationIncrements(_rotvecs(q), dv_b, dp_b)
+
+
+def check_increments(dtheta: FloatArray, dv: FloatArray, samples: int) -> None:
+    """Refuse increments the compiled loops would read out of bounds.
+
+    Raises
+    ------
+    ValueError
+        Unless ``dtheta`` and ``dv`` both have shape (n, 3) with ``n`` a multiple of
+        ``samples``.
+    """
+    if dtheta.shape != dv.shape or dtheta.ndim != 2 or dtheta.shape[1] != 3:
+        raise ValueError("dtheta and dv must both have shape (n, 3)")
+    if dtheta.shape[0] % samples:
+        raise ValueError(f"{dtheta.shape[0]} samples are not a multiple of {samples}")
 
 
 @numba.njit(cache=True, inline="always")

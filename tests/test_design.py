@@ -25,20 +25,30 @@ def _products(mount_deg: tuple[float, float, float], axis_scale=(1.0, 1.0, 1.0))
     return rectified_products(iso, F, PSD(F) * np.asarray(axis_scale))
 
 
-def test_tone_products_are_the_closed_form() -> None:
-    # mean(f w) = (1/2) a nu A sin(phase) for f = a sin(nu t + phase), phi = A sin(nu t)
+def test_tone_moments_are_the_closed_form() -> None:
+    # f = a sin(nu t + phase) on x and (a/2) sin(nu t) on y, phi_x = A sin(nu t):
+    # mean(f_x w_x) = (1/2) a nu A sin(phase), mean(f_x f_y) = (1/4) a^2 cos(phase),
+    # mean(f_x^2) = a^2 / 2, mean(v_x^2) = a^2 / (2 nu^2) with v the velocity
     a, A, f = 9.80665, 100.0 * units.ARCSEC, 60.0
+    nu = 2 * np.pi * f
     for deg in (0.0, 30.0, 90.0, 150.0, 180.0):
         tone = Sinusoids(
             (f,),
-            (np.array([a, 0.0, 0.0]),),
+            (np.array([a, 0.5 * a, 0.0]),),
             (np.radians([deg, 0, 0]),),
             (np.array([A, 0.0, 0.0]),),
             (np.zeros(3),),
         )
-        got = de._tone_products(tone)[0]
-        want = 0.5 * a * 2 * np.pi * f * A * math.sin(math.radians(deg))
-        assert got == pytest.approx(want, abs=1e-12 * a * 2 * np.pi * f * A)
+        prod, acc, vel = de._tone_moments(tone)
+        want = 0.5 * a * nu * A * math.sin(math.radians(deg))
+        assert prod[0] == pytest.approx(want, abs=1e-12 * a * nu * A)
+        want_acc = np.zeros((3, 3))
+        want_acc[:2, :2] = [[a**2 / 2, a**2 / 4 * math.cos(math.radians(deg))], [0, a**2 / 8]]
+        want_acc[1, 0] = want_acc[0, 1]
+        np.testing.assert_allclose(acc, want_acc, rtol=0, atol=1e-12 * a**2)
+        np.testing.assert_allclose(
+            vel, [a**2 / (2 * nu**2), a**2 / (8 * nu**2), 0.0], rtol=0, atol=1e-12 * a**2 / nu**2
+        )
 
 
 def test_turning_the_isolator_about_its_normal_keeps_phi_x_minus_phi_y() -> None:

@@ -211,6 +211,19 @@ def test_compensate_is_the_array_form(
     _close(c.before_last, d_c[-2])
 
 
+def test_compensate_refuses_what_its_loop_would_read_out_of_bounds(
+    flight: tuple[np.ndarray, np.ndarray],
+) -> None:
+    # the compiled loop does not check its indices: a stretch that is not whole
+    # navigation intervals, or dv shorter than dtheta, is refused before it runs
+    d, u = flight
+    est = _estimates()
+    with pytest.raises(ValueError, match="7990 samples are not a multiple of 20"):
+        compensate(d[:7990], u[:7990], H, est, 20, None, "one-plus-previous")
+    with pytest.raises(ValueError, match="shape"):
+        compensate(d, u[:7980], H, est, 20, None, "one-plus-previous")
+
+
 def test_window_statistics_are_the_array_form(flight: tuple[np.ndarray, np.ndarray]) -> None:
     d, u = flight
     n1 = 500  # 0.25-s windows: 16 of them in the stretch

@@ -188,11 +188,6 @@ def _tone_moments(source: Sinusoids) -> tuple[FloatArray, FloatArray, FloatArray
     return prod, acc, vel
 
 
-def _tone_products(source: Sinusoids) -> FloatArray:
-    """Mean ``f_i w_i`` of a set of tones while fully on, (3,), from one period of their motion."""
-    return _tone_moments(source)[0]
-
-
 def vibration_moments(scn: sc.Scenario, t: FloatArray) -> VibrationMoments:
     """The means of the scenario's vibration at times ``t`` (:class:`VibrationMoments`).
 
@@ -422,8 +417,9 @@ def analyse_profile(
                 sv_k = np.sqrt(sv**2 + vibration_var[k + 1])
                 mv = meas.gnss_velocity(L, point, te, vel[e], sv_k, arm)
                 Y += mv.H.T @ (mv.H / sv_k[:, None] ** 2)
-            G = np.asarray(np.linalg.solve(eye + P @ Y, G), dtype=np.float64)
-            P = np.asarray(np.linalg.solve(eye + P @ Y, P), dtype=np.float64)
+            # P+ = (I + P Y)^-1 P- and the mean error through the same I - K H
+            PG = np.linalg.solve(eye + P @ Y, np.hstack([P, G]))
+            P, G = PG[:, :n], PG[:, n:]
         P = 0.5 * (P + P.T)
         P_beta[k] = P[np.ix_(beta, beta)]
         if keep is not None:
